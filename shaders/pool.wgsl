@@ -1,0 +1,133 @@
+// Max and average pooling in Caffe's semantics (ceil-mode output size, padding), forward and
+// backward. Max pooling saves the argmax (index within the input plane) and its backward is
+// a gather over the windows that can contain each input pixel: no float atomics.
+// Average pooling divides by the window clipped to the padded input (Caffe), so windows that
+// hang past the padded edge in ceil mode count only their real part.
+
+override WG: u32 = 256u;
+
+struct Params {
+    n: u32,
+    H: u32, W: u32,
+    OH: u32, OW: u32,
+    K: u32, stride: u32, pad: u32,
+}
+
+@group(0) @binding(0) var<uniform> P: Params;
+@group(0) @binding(1) var<storage, read> src: array<f32>;
+@group(0) @binding(2) var<storage, read_write> dst: array<f32>;
+@group(0) @binding(3) var<storage, read_write> argmax_out: array<u32>;
+@group(0) @binding(4) var<storage, read> argmax_in: array<u32>;
+
+fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return gid.x + gid.y * nwg.x * WG;
+}
+
+// src = x, dst = y, argmax_out = saved indices; one invocation per output.
+@compute @workgroup_size(WG)
+fn max_forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (i >= P.n) { return; }
+    let ow = i % P.OW;
+    let oh = (i / P.OW) % P.OH;
+    let plane = i / (P.OW * P.OH);
+    let hs = max(i32(oh * P.stride) - i32(P.pad), 0);
+    let ws = max(i32(ow * P.stride) - i32(P.pad), 0);
+    let he = min(i32(oh * P.stride + P.K) - i32(P.pad), i32(P.H));
+    let we = min(i32(ow * P.stride + P.K) - i32(P.pad), i32(P.W));
+    let base = plane * P.H * P.W;
+    var best = -3.4e38;
+    var best_idx = u32(hs) * P.W + u32(ws);
+    for (var h = hs; h < he; h++) {
+        for (var w = ws; w < we; w++) {
+            let idx = u32(h) * P.W + u32(w);
+            let v = src[base + idx];
+            if (v > best) { best = v; best_idx = idx; }
+        }
+    }
+    dst[i] = best;
+    argmax_out[i] = best_idx;
+}
+
+// Output windows [first, last] along one axis that contain input coordinate `x`.
+fn first_window(x: u32) -> u32 {
+    let xp = i32(x + P.pad) - i32(P.K);
+    if (xp < 0) { return 0u; }
+    return u32(xp) / P.stride + 1u;
+}
+
+// src = dy, argmax_in = saved indices, dst = dx; one invocation per input.
+@compute @workgroup_size(WG)
+fn max_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (i >= P.n) { return; }
+    let w = i % P.W;
+    let h = (i / P.W) % P.H;
+    let plane = i / (P.W * P.H);
+    let me = h * P.W + w;
+    let oh0 = first_window(h);
+    let ow0 = first_window(w);
+    let oh1 = min((h + P.pad) / P.stride + 1u, P.OH);
+    let ow1 = min((w + P.pad) / P.stride + 1u, P.OW);
+    let obase = plane * P.OH * P.OW;
+    var acc = 0.0;
+    for (var oh = oh0; oh < oh1; oh++) {
+        for (var ow = ow0; ow < ow1; ow++) {
+            let o = obase + oh * P.OW + ow;
+            if (argmax_in[o] == me) { acc += src[o]; }
+        }
+    }
+    dst[i] = acc;
+}
+
+fn window_size(oh: u32, ow: u32) -> f32 {
+    let hs = i32(oh * P.stride) - i32(P.pad);
+    let ws = i32(ow * P.stride) - i32(P.pad);
+    let he = min(hs + i32(P.K), i32(P.H + P.pad));
+    let we = min(ws + i32(P.K), i32(P.W + P.pad));
+    return f32((he - hs) * (we - ws));
+}
+
+// src = x, dst = y
+@compute @workgroup_size(WG)
+fn avg_forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (i >= P.n) { return; }
+    let ow = i % P.OW;
+    let oh = (i / P.OW) % P.OH;
+    let plane = i / (P.OW * P.OH);
+    let hs = max(i32(oh * P.stride) - i32(P.pad), 0);
+    let ws = max(i32(ow * P.stride) - i32(P.pad), 0);
+    let he = min(i32(oh * P.stride + P.K) - i32(P.pad), i32(P.H));
+    let we = min(i32(ow * P.stride + P.K) - i32(P.pad), i32(P.W));
+    let base = plane * P.H * P.W;
+    var acc = 0.0;
+    for (var h = hs; h < he; h++) {
+        for (var w = ws; w < we; w++) {
+            acc += src[base + u32(h) * P.W + u32(w)];
+        }
+    }
+    dst[i] = acc / window_size(oh, ow);
+}
+
+// src = dy, dst = dx
+@compute @workgroup_size(WG)
+fn avg_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (i >= P.n) { return; }
+    let w = i % P.W;
+    let h = (i / P.W) % P.H;
+    let plane = i / (P.W * P.H);
+    let oh0 = first_window(h);
+    let ow0 = first_window(w);
+    let oh1 = min((h + P.pad) / P.stride + 1u, P.OH);
+    let ow1 = min((w + P.pad) / P.stride + 1u, P.OW);
+    let obase = plane * P.OH * P.OW;
+    var acc = 0.0;
+    for (var oh = oh0; oh < oh1; oh++) {
+        for (var ow = ow0; ow < ow1; ow++) {
+            acc += src[obase + oh * P.OW + ow] / window_size(oh, ow);
+        }
+    }
+    dst[i] = acc;
+}

@@ -1,0 +1,157 @@
+//! The differentiable ops: each runs its forward kernels and records the backward that the
+//! op module provides.
+
+use super::{Tape, Var};
+use crate::error::{shape_err, Result};
+use crate::ops::conv::{self, Conv2d};
+use crate::ops::lrn::{self, Lrn};
+use crate::ops::pool::{self, Pool2d};
+use crate::ops::{concat, elementwise, linear, reduce};
+use crate::tensor::Tensor;
+
+impl Tape {
+    /// Convolution with optional bias.
+    pub fn conv2d(&mut self, x: &Var, w: &Var, b: Option<&Var>, p: Conv2d) -> Result<Var> {
+        let y = conv::forward(&x.value, &w.value, b.map(|b| &b.value), p)?;
+        let (xs, ws) = (x.value.clone(), w.value.clone());
+        let mut inputs = vec![x, w];
+        inputs.extend(b);
+        Ok(self.record("conv2d", &inputs, y, move |dy, want| {
+            let dx = if want[0] { Some(conv::backward_input(xs.shape(), &ws, dy, p)?) } else { None };
+            let (dw, db) = if want[1] || want.get(2) == Some(&true) {
+                let (dw, db) = conv::backward_params(&xs, &ws, dy, p)?;
+                (Some(dw), Some(db))
+            } else {
+                (None, None)
+            };
+            let mut out = vec![dx, dw];
+            if want.len() == 3 {
+                out.push(db);
+            }
+            Ok(out)
+        }))
+    }
+
+    /// Fully connected layer y = x W^T + b (x flattened past the batch axis).
+    pub fn linear(&mut self, x: &Var, w: &Var, b: Option<&Var>) -> Result<Var> {
+        let y = linear::forward(&x.value, &w.value, b.map(|b| &b.value))?;
+        let (xs, ws) = (x.value.clone(), w.value.clone());
+        let mut inputs = vec![x, w];
+        inputs.extend(b);
+        Ok(self.record("linear", &inputs, y, move |dy, want| {
+            let dx = if want[0] { Some(linear::backward_input(xs.shape(), &ws, dy)?) } else { None };
+            let (dw, db) = linear::backward_params(&xs, &ws, dy)?;
+            let mut out = vec![dx, Some(dw)];
+            if want.len() == 3 {
+                out.push(Some(db));
+            }
+            Ok(out)
+        }))
+    }
+
+    pub fn relu(&mut self, x: &Var) -> Result<Var> {
+        let y = elementwise::relu(&x.value)?;
+        let xs = x.value.clone();
+        Ok(self.record("relu", &[x], y, move |dy, _| Ok(vec![Some(elementwise::relu_backward(&xs, dy)?)])))
+    }
+
+    /// Inverted dropout; `seed` fixes the mask (the backward reuses it).
+    pub fn dropout(&mut self, x: &Var, p: f32, seed: u32) -> Result<Var> {
+        let y = elementwise::dropout(&x.value, p, seed)?;
+        Ok(self.record("dropout", &[x], y, move |dy, _| Ok(vec![Some(elementwise::dropout(dy, p, seed)?)])))
+    }
+
+    pub fn max_pool(&mut self, x: &Var, p: Pool2d) -> Result<Var> {
+        let (y, argmax) = pool::max_forward(&x.value, p)?;
+        let shape = x.shape().to_vec();
+        Ok(self.record("max_pool", &[x], y, move |dy, _| Ok(vec![Some(pool::max_backward(&shape, &argmax, dy, p)?)])))
+    }
+
+    pub fn avg_pool(&mut self, x: &Var, p: Pool2d) -> Result<Var> {
+        let y = pool::avg_forward(&x.value, p)?;
+        let shape = x.shape().to_vec();
+        Ok(self.record("avg_pool", &[x], y, move |dy, _| Ok(vec![Some(pool::avg_backward(&shape, dy, p)?)])))
+    }
+
+    pub fn lrn(&mut self, x: &Var, p: Lrn) -> Result<Var> {
+        let (y, scale) = lrn::forward(&x.value, p)?;
+        let (xs, ys) = (x.value.clone(), y.clone());
+        Ok(self.record("lrn", &[x], y, move |dy, _| Ok(vec![Some(lrn::backward(&xs, &ys, &scale, dy, p)?)])))
+    }
+
+    pub fn concat_channels(&mut self, parts: &[&Var]) -> Result<Var> {
+        let values: Vec<&Tensor> = parts.iter().map(|v| &v.value).collect();
+        let y = concat::concat_channels(&values)?;
+        let channels: Vec<usize> = parts.iter().map(|v| v.shape()[1]).collect();
+        Ok(self.record("concat", parts, y, move |dy, _| {
+            Ok(concat::split_channels(dy, &channels)?.into_iter().map(Some).collect())
+        }))
+    }
+
+    pub fn slice_batch(&mut self, x: &Var, start: usize, len: usize) -> Result<Var> {
+        let y = concat::slice_batch(&x.value, start, len)?;
+        let (gpu, shape) = (x.value.gpu().clone(), x.shape().to_vec());
+        Ok(self.record("slice_batch", &[x], y, move |dy, _| {
+            let dx = Tensor::zeros(&gpu, &shape)?;
+            concat::write_batch(&dx, start, dy)?;
+            Ok(vec![Some(dx)])
+        }))
+    }
+
+    pub fn add(&mut self, a: &Var, b: &Var) -> Result<Var> {
+        let y = elementwise::add(&a.value, &b.value)?;
+        Ok(self.record("add", &[a, b], y, |dy, _| Ok(vec![Some(dy.clone()), Some(dy.clone())])))
+    }
+
+    pub fn mul(&mut self, a: &Var, b: &Var) -> Result<Var> {
+        let y = elementwise::mul(&a.value, &b.value)?;
+        let (av, bv) = (a.value.clone(), b.value.clone());
+        Ok(self.record("mul", &[a, b], y, move |dy, want| {
+            let da = if want[0] { Some(elementwise::mul(dy, &bv)?) } else { None };
+            let db = if want[1] { Some(elementwise::mul(dy, &av)?) } else { None };
+            Ok(vec![da, db])
+        }))
+    }
+
+    pub fn scale(&mut self, x: &Var, alpha: f32) -> Result<Var> {
+        let y = elementwise::scale(&x.value, alpha)?;
+        Ok(self.record("scale", &[x], y, move |dy, _| Ok(vec![Some(elementwise::scale(dy, alpha)?)])))
+    }
+
+    /// The sum of all elements (a one-element tensor).
+    pub fn sum(&mut self, x: &Var) -> Result<Var> {
+        let y = reduce::sum_all(&x.value)?;
+        let (gpu, shape) = (x.value.gpu().clone(), x.shape().to_vec());
+        Ok(self.record("sum", &[x], y, move |dy, _| Ok(vec![Some(broadcast_scalar(&gpu, &shape, dy, 1.0)?)])))
+    }
+
+    pub fn mean(&mut self, x: &Var) -> Result<Var> {
+        let y = reduce::mean_all(&x.value)?;
+        let (gpu, shape) = (x.value.gpu().clone(), x.shape().to_vec());
+        let n = x.value.numel() as f32;
+        Ok(self.record("mean", &[x], y, move |dy, _| Ok(vec![Some(broadcast_scalar(&gpu, &shape, dy, 1.0 / n)?)])))
+    }
+
+    pub fn reshape(&mut self, x: &Var, shape: &[usize]) -> Result<Var> {
+        let y = x.value.reshape(shape)?;
+        let orig = x.shape().to_vec();
+        Ok(self.record("reshape", &[x], y, move |dy, _| Ok(vec![Some(dy.reshape(&orig)?)])))
+    }
+}
+
+/// A tensor of `shape` filled with alpha * the one value of `g`, built on the device (the
+/// scalar gradient stays on the GPU: no read-back inside backward).
+fn broadcast_scalar(gpu: &crate::Gpu, shape: &[usize], g: &Tensor, alpha: f32) -> Result<Tensor> {
+    if g.numel() != 1 {
+        return shape_err("broadcast", format!("{:?} is not a scalar", g.shape()));
+    }
+    let n = crate::tensor::numel(shape);
+    // A [1] x [1, n] product with alpha: the GEMM kernel already broadcasts.
+    let ones = elementwise::full(gpu, &[1, n], 1.0)?;
+    let out = Tensor::uninit(gpu, shape)?;
+    let mut gm = crate::ops::gemm::Gemm::new(1, n, 1);
+    gm.alpha = alpha;
+    use crate::ops::gemm::View;
+    crate::ops::gemm::gemm(&gm, g, View::row_major(1), &ones, View::row_major(n), &out, View::row_major(n), None, None)?;
+    Ok(out)
+}

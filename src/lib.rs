@@ -1,0 +1,17 @@
+//! rpnet-gpu: RPNet relative camera pose on a from-scratch WGSL compute engine.
+//!
+//! Layers, bottom up: `gpu` (device, pool, pipelines, dispatch) <- `tensor` <- `ops`
+//! (kernels with their shape rules) <- `autograd` (the tape). `reference` is the f64 CPU
+//! oracle and depends on nothing else.
+
+pub mod autograd;
+pub mod error;
+pub mod gpu;
+pub mod ops;
+pub mod reference;
+pub mod tensor;
+
+pub use autograd::{Grads, Tape, Var};
+pub use error::{Error, Result};
+pub use gpu::Gpu;
+pub use tensor::Tensor;

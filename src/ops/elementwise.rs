@@ -1,0 +1,85 @@
+//! ReLU, dropout, linear combinations, products, fill.
+
+use super::{bits, ELEMENTWISE, WG};
+use crate::error::{shape_err, Result};
+use crate::gpu::Kernel;
+use crate::tensor::Tensor;
+
+fn same_shape(op: &'static str, a: &Tensor, b: &Tensor) -> Result<()> {
+    if a.shape() != b.shape() {
+        return shape_err(op, format!("{:?} vs {:?}", a.shape(), b.shape()));
+    }
+    Ok(())
+}
+
+fn launch(entry: &'static str, n: usize, params: [u32; 5], inputs: &[&Tensor], out: &Tensor) {
+    let gpu = out.gpu();
+    let mut buffers: Vec<(u32, &wgpu::Buffer)> = inputs.iter().enumerate().map(|(i, t)| (i as u32 + 1, t.buffer())).collect();
+    buffers.push((3, out.buffer()));
+    let mut p = params;
+    p[0] = n as u32;
+    gpu.dispatch(&Kernel::new(&ELEMENTWISE, entry).with("WG", WG as f64), &p, &buffers, gpu.grid_1d(n, WG));
+}
+
+pub fn relu(x: &Tensor) -> Result<Tensor> {
+    let y = Tensor::uninit(x.gpu(), x.shape())?;
+    launch("relu_forward", x.numel(), [0; 5], &[x], &y);
+    Ok(y)
+}
+
+/// dx = dy where x > 0.
+pub fn relu_backward(x: &Tensor, dy: &Tensor) -> Result<Tensor> {
+    same_shape("relu_backward", x, dy)?;
+    let dx = Tensor::uninit(x.gpu(), x.shape())?;
+    launch("relu_backward", x.numel(), [0; 5], &[x, dy], &dx);
+    Ok(dx)
+}
+
+/// Inverted dropout with rate `p` and a seeded mask; the backward is the same call on dy.
+pub fn dropout(x: &Tensor, p: f32, seed: u32) -> Result<Tensor> {
+    if !(0.0..1.0).contains(&p) {
+        return shape_err("dropout", format!("rate {p} outside [0, 1)"));
+    }
+    let y = Tensor::uninit(x.gpu(), x.shape())?;
+    let threshold = crate::reference::elementwise::dropout_threshold(p as f64);
+    launch("dropout", x.numel(), [0, bits(1.0 / (1.0 - p)), 0, seed, threshold], &[x], &y);
+    Ok(y)
+}
+
+/// alpha * x + beta * y
+pub fn axpby(alpha: f32, x: &Tensor, beta: f32, y: &Tensor) -> Result<Tensor> {
+    same_shape("axpby", x, y)?;
+    let z = Tensor::uninit(x.gpu(), x.shape())?;
+    launch("axpby", x.numel(), [0, bits(alpha), bits(beta), 0, 0], &[x, y], &z);
+    Ok(z)
+}
+
+pub fn add(x: &Tensor, y: &Tensor) -> Result<Tensor> {
+    axpby(1.0, x, 1.0, y).map_err(|e| rename(e, "add"))
+}
+
+pub fn mul(x: &Tensor, y: &Tensor) -> Result<Tensor> {
+    same_shape("mul", x, y)?;
+    let z = Tensor::uninit(x.gpu(), x.shape())?;
+    launch("mul", x.numel(), [0; 5], &[x, y], &z);
+    Ok(z)
+}
+
+pub fn scale(x: &Tensor, alpha: f32) -> Result<Tensor> {
+    let y = Tensor::uninit(x.gpu(), x.shape())?;
+    launch("scale", x.numel(), [0, bits(alpha), 0, 0, 0], &[x], &y);
+    Ok(y)
+}
+
+pub fn full(gpu: &crate::Gpu, shape: &[usize], value: f32) -> Result<Tensor> {
+    let y = Tensor::uninit(gpu, shape)?;
+    launch("fill", y.numel(), [0, bits(value), 0, 0, 0], &[], &y);
+    Ok(y)
+}
+
+fn rename(e: crate::Error, op: &'static str) -> crate::Error {
+    match e {
+        crate::Error::Shape { detail, .. } => crate::Error::Shape { op, detail },
+        other => other,
+    }
+}

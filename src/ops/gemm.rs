@@ -1,0 +1,170 @@
+//! The strided, batched GEMM every matrix product goes through (FC layers, convolutions
+//! and their gradients), and the choice of schedule per adapter.
+
+use super::{as_u32, bits, GEMM};
+use crate::error::{shape_err, Result};
+use crate::gpu::{Gpu, Kernel, KernelProfile};
+use crate::tensor::Tensor;
+
+/// Where one operand's elements live: element (z, r, row, col) is at
+/// `offset + z * batch + r * reduce + row * rows + col * cols`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct View {
+    pub offset: usize,
+    pub rows: usize,
+    pub cols: usize,
+    pub batch: usize,
+    pub reduce: usize,
+}
+
+impl View {
+    /// A row-major matrix with `cols_len` columns.
+    pub fn row_major(cols_len: usize) -> View {
+        View { rows: cols_len, cols: 1, ..View::default() }
+    }
+
+    /// The transpose of a row-major matrix with `cols_len` columns.
+    pub fn transposed(cols_len: usize) -> View {
+        View { rows: 1, cols: cols_len, ..View::default() }
+    }
+
+    pub fn at(mut self, offset: usize) -> View {
+        self.offset = offset;
+        self
+    }
+
+    pub fn batch(mut self, stride: usize) -> View {
+        self.batch = stride;
+        self
+    }
+
+    pub fn reduce(mut self, stride: usize) -> View {
+        self.reduce = stride;
+        self
+    }
+
+    /// The largest element index touched over the given extents.
+    fn last_index(&self, batches: usize, reduces: usize, rows: usize, cols: usize) -> usize {
+        self.offset + (batches - 1) * self.batch + (reduces - 1) * self.reduce + (rows - 1) * self.rows + (cols - 1) * self.cols
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bias {
+    None,
+    PerRow,
+    PerCol,
+}
+
+/// C (M x N) = alpha * sum_r A_r (M x K) B_r (K x N), over `batch` independent products.
+#[derive(Debug, Clone, Copy)]
+pub struct Gemm {
+    pub m: usize,
+    pub n: usize,
+    pub k: usize,
+    pub batch: usize,
+    pub reduce: usize,
+    pub alpha: f32,
+    pub accumulate: bool,
+}
+
+impl Gemm {
+    pub fn new(m: usize, n: usize, k: usize) -> Gemm {
+        Gemm { m, n, k, batch: 1, reduce: 1, alpha: 1.0, accumulate: false }
+    }
+}
+
+/// Which kernel runs a GEMM; by default the one that suits the adapter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Schedule {
+    Registers,
+    Tiled,
+}
+
+impl Schedule {
+    pub fn for_gpu(gpu: &Gpu) -> Schedule {
+        match gpu.profile() {
+            KernelProfile::Registers => Schedule::Registers,
+            KernelProfile::Tiled => Schedule::Tiled,
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn gemm(
+    g: &Gemm,
+    a: &Tensor,
+    av: View,
+    b: &Tensor,
+    bv: View,
+    c: &Tensor,
+    cv: View,
+    bias: Option<(&Tensor, Bias)>,
+    schedule: Option<Schedule>,
+) -> Result<()> {
+    const OP: &str = "gemm";
+    if g.m == 0 || g.n == 0 || g.batch == 0 {
+        return Ok(());
+    }
+    if g.k == 0 || g.reduce == 0 {
+        return shape_err(OP, format!("empty inner dimension (K = {}, reduce = {})", g.k, g.reduce));
+    }
+    let check = |name: &str, t: &Tensor, last: usize| {
+        if last >= t.numel() {
+            shape_err(OP, format!("operand {name} {:?} has {} elements but the product reads index {last}", t.shape(), t.numel()))
+        } else {
+            Ok(())
+        }
+    };
+    check("A", a, av.last_index(g.batch, g.reduce, g.m, g.k))?;
+    check("B", b, bv.last_index(g.batch, g.reduce, g.k, g.n))?;
+    check("C", c, cv.last_index(g.batch, 1, g.m, g.n))?;
+    let (bias_mode, bias_t) = match bias {
+        Some((t, Bias::PerRow)) if t.numel() >= g.m => (1u32, t),
+        Some((t, Bias::PerCol)) if t.numel() >= g.n => (2u32, t),
+        Some((t, mode)) => return shape_err(OP, format!("bias {:?} too short for {mode:?} of a {}x{} product", t.shape(), g.m, g.n)),
+        None => (0u32, c),
+    };
+    let gpu = c.gpu();
+    if g.batch as u64 > gpu.limits().max_compute_workgroups_per_dimension as u64 {
+        return shape_err(OP, format!("batch {} passes the workgroup grid limit", g.batch));
+    }
+    let u = |v: usize| as_u32(OP, v);
+    let params = [
+        u(g.m)?, u(g.n)?, u(g.k)?, u(g.reduce)?,
+        u(av.offset)?, u(av.rows)?, u(av.cols)?, u(av.batch)?, u(av.reduce)?,
+        u(bv.offset)?, u(bv.rows)?, u(bv.cols)?, u(bv.batch)?, u(bv.reduce)?,
+        u(cv.offset)?, u(cv.rows)?, u(cv.cols)?, u(cv.batch)?,
+        bias_mode, g.accumulate as u32, bits(g.alpha),
+    ];
+    let schedule = schedule.unwrap_or_else(|| Schedule::for_gpu(gpu));
+    let (entry, block) = match schedule {
+        Schedule::Registers => ("gemm_registers", 64),
+        Schedule::Tiled => ("gemm_tiled", 64),
+    };
+    // A bias-less product still binds something at the bias slot (the layout is fixed).
+    let bias_buffer = if bias_mode == 0 { a.buffer() } else { bias_t.buffer() };
+    gpu.dispatch(
+        &Kernel::new(&GEMM, entry),
+        &params,
+        &[(1, a.buffer()), (2, b.buffer()), (3, bias_buffer), (4, c.buffer())],
+        [g.n.div_ceil(block) as u32, g.m.div_ceil(block) as u32, g.batch as u32],
+    );
+    Ok(())
+}
+
+/// Row-major A [M, K] times B [K, N]; leading dimensions of A are a batch when B is 2-D.
+pub fn matmul(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    matmul_with(a, b, None)
+}
+
+pub fn matmul_with(a: &Tensor, b: &Tensor, schedule: Option<Schedule>) -> Result<Tensor> {
+    let (as_, bs) = (a.shape(), b.shape());
+    if as_.len() != 2 || bs.len() != 2 || as_[1] != bs[0] {
+        return shape_err("matmul", format!("A {as_:?} times B {bs:?}: need [M, K] x [K, N]"));
+    }
+    let (m, k, n) = (as_[0], as_[1], bs[1]);
+    let c = Tensor::uninit(a.gpu(), &[m, n])?;
+    gemm(&Gemm::new(m, n, k), a, View::row_major(k), b, View::row_major(n), &c, View::row_major(n), None, schedule)?;
+    Ok(c)
+}

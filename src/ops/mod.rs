@@ -1,0 +1,35 @@
+//! GPU ops: one module per family. Each checks its shapes (an error names the op and the
+//! shapes; the shaders trust their indices), then records its kernels into the pending
+//! encoder. Forward and backward launches live side by side; the tape (`autograd`) wires
+//! them together.
+
+pub mod concat;
+pub mod conv;
+pub mod elementwise;
+pub mod gemm;
+pub mod linear;
+pub mod lrn;
+pub mod pool;
+pub mod reduce;
+
+use crate::gpu::Shader;
+
+pub(crate) static ELEMENTWISE: Shader = Shader { name: "elementwise", source: include_str!("../../shaders/elementwise.wgsl") };
+pub(crate) static GEMM: Shader = Shader { name: "gemm", source: include_str!("../../shaders/gemm.wgsl") };
+pub(crate) static CONV2D: Shader = Shader { name: "conv2d", source: include_str!("../../shaders/conv2d.wgsl") };
+pub(crate) static POOL: Shader = Shader { name: "pool", source: include_str!("../../shaders/pool.wgsl") };
+pub(crate) static LRN: Shader = Shader { name: "lrn", source: include_str!("../../shaders/lrn.wgsl") };
+pub(crate) static CONCAT: Shader = Shader { name: "concat", source: include_str!("../../shaders/concat.wgsl") };
+pub(crate) static REDUCE: Shader = Shader { name: "reduce", source: include_str!("../../shaders/reduce.wgsl") };
+
+/// Elementwise kernels' workgroup size (one lane group of 8 on lavapipe runs 32 times).
+pub(crate) const WG: u32 = 256;
+
+pub(crate) fn bits(v: f32) -> u32 {
+    v.to_bits()
+}
+
+/// u32 index arithmetic in the kernels: refuse tensors whose element count would overflow.
+pub(crate) fn as_u32(op: &'static str, v: usize) -> crate::Result<u32> {
+    u32::try_from(v).map_err(|_| crate::Error::Shape { op, detail: format!("size {v} passes the 32-bit index range") })
+}

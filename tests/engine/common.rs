@@ -1,0 +1,75 @@
+//! Shared helpers: the device, seeded random data, and closeness checks that report the
+//! worst element.
+
+use rpnet_gpu::{Gpu, Tensor};
+
+pub fn gpu() -> Gpu {
+    rpnet_gpu::gpu::shared().expect("a Vulkan adapter (install mesa-vulkan-drivers for lavapipe)")
+}
+
+/// SplitMix64: small, seeded, good enough for test data.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [-1, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+    pub fn vec(&mut self, n: usize, scale: f64) -> Vec<f64> {
+        (0..n).map(|_| self.uniform() * scale).collect()
+    }
+    /// Values that are exactly representable in f32 (so GPU and reference see the same input).
+    pub fn vec_f32(&mut self, n: usize, scale: f64) -> Vec<f64> {
+        self.vec(n, scale).into_iter().map(|v| v as f32 as f64).collect()
+    }
+    /// Distinct values with gaps of at least `gap` (max pooling without ties), f32-exact.
+    pub fn distinct(&mut self, n: usize, gap: f64) -> Vec<f64> {
+        let mut order: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            order.swap(i, (self.next_u64() % (i as u64 + 1)) as usize);
+        }
+        order.into_iter().map(|r| ((r as f64 - n as f64 / 2.0) * gap) as f32 as f64).collect()
+    }
+}
+
+pub fn upload(shape: &[usize], data: &[f64]) -> Tensor {
+    let f: Vec<f32> = data.iter().map(|&v| v as f32).collect();
+    Tensor::from_slice(&gpu(), shape, &f).expect("upload")
+}
+
+pub fn download(t: &Tensor) -> Vec<f64> {
+    t.to_vec().expect("download").into_iter().map(f64::from).collect()
+}
+
+/// Asserts |got - want| <= tol * max(1, max |want|) everywhere; the scale keeps the bound
+/// meaningful for both small and large outputs. Reports the worst element.
+pub fn assert_close(what: &str, got: &[f64], want: &[f64], tol: f64) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    let scale = want.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    let (mut worst, mut at) = (0.0f64, 0);
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        assert!(g.is_finite(), "{what}: element {i} is {g}");
+        let e = (g - w).abs();
+        if e > worst {
+            worst = e;
+            at = i;
+        }
+    }
+    assert!(
+        worst <= tol * scale,
+        "{what}: worst error {worst:.3e} at element {at} (got {}, want {}), allowed {:.3e}",
+        got[at],
+        want[at],
+        tol * scale
+    );
+}

@@ -1,0 +1,8 @@
+//! The engine's integration tests, in one binary so wgpu links once and every test shares
+//! one device (lavapipe in CI).
+
+mod common;
+mod errors;
+mod gradients;
+mod kernels;
+mod tape;
