@@ -5,7 +5,7 @@
 override WG: u32 = 256u;
 
 struct Params {
-    n: u32,         // elements this dispatch covers
+    n: u32,         // unused (the grid is 3-D); kept so the layout matches conv.rs
     C: u32, H: u32, W: u32,
     KH: u32, KW: u32,
     stride: u32, pad: u32,
@@ -16,61 +16,104 @@ struct Params {
 @group(0) @binding(0) var<uniform> P: Params;
 @group(0) @binding(1) var<storage, read> src: array<f32>;
 @group(0) @binding(2) var<storage, read_write> dst: array<f32>;
+@group(0) @binding(3) var<storage, read_write> dst4: array<vec4<f32>>;
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * WG;
-}
-
-// src = x (from x_off), dst = col chunk [b][(c, kh, kw)][oh * OW + ow]
+// src = x (from x_off), dst = col chunk [b][(c, kh, kw)][oh * OW + ow].
+// Grid: x over output pixels, y over column rows, z over images, so that the row's
+// (c, kh, kw) is uniform per workgroup and each invocation divides only once (integer
+// division is scalarised on CPU Vulkan).
 @compute @workgroup_size(WG)
-fn im2col(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = linear(gid, nwg);
-    if (i >= P.n) { return; }
+fn im2col(@builtin(global_invocation_id) gid: vec3<u32>) {
     let ohw = P.OH * P.OW;
+    let p = gid.x;
+    if (p >= ohw) { return; }
+    let row = gid.y;
+    let b = gid.z;
     let rows = P.C * P.KH * P.KW;
-    let p = i % ohw;
-    let row = (i / ohw) % rows;
-    let b = i / (ohw * rows);
-    let ow = p % P.OW;
-    let oh = p / P.OW;
     let kw = row % P.KW;
     let kh = (row / P.KW) % P.KH;
     let c = row / (P.KW * P.KH);
+    let oh = p / P.OW;
+    let ow = p - oh * P.OW;
     let h = i32(oh * P.stride + kh) - i32(P.pad);
     let w = i32(ow * P.stride + kw) - i32(P.pad);
     var v = 0.0;
     if (h >= 0 && h < i32(P.H) && w >= 0 && w < i32(P.W)) {
         v = src[P.x_off + ((b * P.C + c) * P.H + u32(h)) * P.W + u32(w)];
     }
-    dst[i] = v;
+    dst[(b * rows + row) * ohw + p] = v;
+}
+
+fn x_value(b: u32, c: u32, oh: u32, ow: u32, kh: u32, kw: u32) -> f32 {
+    let h = i32(oh * P.stride + kh) - i32(P.pad);
+    let w = i32(ow * P.stride + kw) - i32(P.pad);
+    if (h < 0 || h >= i32(P.H) || w < 0 || w >= i32(P.W)) { return 0.0; }
+    return src[P.x_off + ((b * P.C + c) * P.H + u32(h)) * P.W + u32(w)];
+}
+
+// As im2col, four neighbouring pixels per invocation stored as one vec4 (each storage
+// access costs a loop over the SIMD lanes on CPU Vulkan, so fewer, wider stores win).
+// Needs OH * OW to be a multiple of 4.
+@compute @workgroup_size(WG)
+fn im2col4(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let ohw = P.OH * P.OW;
+    let p0 = gid.x * 4u;
+    if (p0 >= ohw) { return; }
+    let row = gid.y;
+    let b = gid.z;
+    let kw = row % P.KW;
+    let kh = (row / P.KW) % P.KH;
+    let c = row / (P.KW * P.KH);
+    var oh = p0 / P.OW;
+    var ow = p0 - oh * P.OW;
+    var v: array<f32, 4>;
+    for (var i = 0u; i < 4u; i++) {
+        v[i] = x_value(b, c, oh, ow, kh, kw);
+        ow += 1u;
+        if (ow == P.OW) { ow = 0u; oh += 1u; }
+    }
+    let rows = P.C * P.KH * P.KW;
+    dst4[((b * rows + row) * ohw + p0) / 4u] = vec4<f32>(v[0], v[1], v[2], v[3]);
+}
+
+// Output index along one axis read by input coordinate x at kernel tap t, or -1.
+fn tap_out(x: u32, t: u32, n_out: u32) -> i32 {
+    let xp = i32(x + P.pad) - i32(t);
+    if (xp < 0) { return -1; }
+    var o = u32(xp);
+    if (P.stride == 2u) {
+        if ((o & 1u) != 0u) { return -1; }
+        o = o >> 1u;
+    } else if (P.stride != 1u) {
+        if (o % P.stride != 0u) { return -1; }
+        o = o / P.stride;
+    }
+    if (o >= n_out) { return -1; }
+    return i32(o);
 }
 
 // src = dcol chunk, dst = dx (from x_off): dx[b][c][h][w] = sum of the dcol entries whose
-// receptive field covers (h, w).
+// receptive field covers (h, w). Grid: x over the input plane, y over channels, z over images.
 @compute @workgroup_size(WG)
-fn col2im(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = linear(gid, nwg);
-    if (i >= P.n) { return; }
-    let w = i % P.W;
-    let h = (i / P.W) % P.H;
-    let c = (i / (P.W * P.H)) % P.C;
-    let b = i / (P.W * P.H * P.C);
+fn col2im(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let hw = gid.x;
+    if (hw >= P.H * P.W) { return; }
+    let c = gid.y;
+    let b = gid.z;
+    let h = hw / P.W;
+    let w = hw - h * P.W;
     let ohw = P.OH * P.OW;
     let rows = P.C * P.KH * P.KW;
     var acc = 0.0;
     for (var kh = 0u; kh < P.KH; kh++) {
-        let hp = i32(h + P.pad) - i32(kh);
-        if (hp < 0 || hp % i32(P.stride) != 0) { continue; }
-        let oh = u32(hp) / P.stride;
-        if (oh >= P.OH) { continue; }
+        let oh = tap_out(h, kh, P.OH);
+        if (oh < 0) { continue; }
         for (var kw = 0u; kw < P.KW; kw++) {
-            let wp = i32(w + P.pad) - i32(kw);
-            if (wp < 0 || wp % i32(P.stride) != 0) { continue; }
-            let ow = u32(wp) / P.stride;
-            if (ow >= P.OW) { continue; }
+            let ow = tap_out(w, kw, P.OW);
+            if (ow < 0) { continue; }
             let row = (c * P.KH + kh) * P.KW + kw;
-            acc += src[(b * rows + row) * ohw + oh * P.OW + ow];
+            acc += src[(b * rows + row) * ohw + u32(oh) * P.OW + u32(ow)];
         }
     }
-    dst[P.x_off + i] = acc;
+    dst[P.x_off + ((b * P.C + c) * P.H + h) * P.W + w] = acc;
 }

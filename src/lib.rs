@@ -9,6 +9,7 @@ pub mod error;
 pub mod gpu;
 pub mod ops;
 pub mod reference;
+pub mod selfcheck;
 pub mod tensor;
 
 pub use autograd::{Grads, Tape, Var};

@@ -83,6 +83,16 @@ fn chunk_images(gpu: &Gpu, g: &Geometry) -> Result<usize> {
     Ok(((budget / per_image) as usize).clamp(1, g.batch))
 }
 
+/// Workgroups for an (x items, y, z) grid with WG invocations along x.
+fn grid_3d(gpu: &Gpu, op: &'static str, x: usize, y: usize, z: usize) -> Result<[u32; 3]> {
+    let max = gpu.limits().max_compute_workgroups_per_dimension as usize;
+    let groups = [x.div_ceil(WG as usize), y, z];
+    if groups.iter().any(|&g| g > max) {
+        return shape_err(op, format!("grid {groups:?} passes the per-dimension limit {max}"));
+    }
+    Ok(groups.map(|g| g as u32))
+}
+
 fn conv_params(g: &Geometry, n: usize, x_off: usize) -> Result<[u32; 11]> {
     let u = |v: usize| as_u32("conv2d", v);
     Ok([u(n)?, u(g.c)?, u(g.h)?, u(g.w)?, u(g.k)?, u(g.k)?, u(g.stride)?, u(g.pad)?, u(g.oh)?, u(g.ow)?, u(x_off)?])
@@ -90,14 +100,17 @@ fn conv_params(g: &Geometry, n: usize, x_off: usize) -> Result<[u32; 11]> {
 
 /// Lays images b0..b0+nb of x out as columns in `col` ([nb, rows, OH*OW]).
 fn im2col(g: &Geometry, x: &Tensor, b0: usize, nb: usize, col: &Tensor) -> Result<()> {
-    let n = nb * g.rows() * g.out_plane();
     let gpu = x.gpu();
-    gpu.dispatch(
-        &Kernel::new(&CONV2D, "im2col").with("WG", WG as f64),
-        &conv_params(g, n, b0 * g.in_image())?,
-        &[(1, x.buffer()), (2, col.buffer())],
-        gpu.grid_1d(n, WG),
-    );
+    let params = conv_params(g, 0, b0 * g.in_image())?;
+    if g.out_plane() % 4 == 0 {
+        let grid = grid_3d(gpu, "im2col", g.out_plane() / 4, g.rows(), nb)?;
+        let kernel = Kernel::new(&CONV2D, "im2col4").with("WG", WG as f64);
+        gpu.dispatch(&kernel, &params, &[(1, x.buffer()), (3, col.buffer())], grid);
+    } else {
+        let grid = grid_3d(gpu, "im2col", g.out_plane(), g.rows(), nb)?;
+        let kernel = Kernel::new(&CONV2D, "im2col").with("WG", WG as f64);
+        gpu.dispatch(&kernel, &params, &[(1, x.buffer()), (2, col.buffer())], grid);
+    }
     Ok(())
 }
 
@@ -187,12 +200,12 @@ pub fn backward_input(x_shape: &[usize], weight: &Tensor, dy: &Tensor, p: Conv2d
         dcol = Some(col.clone());
         let colv = View::row_major(g.out_plane()).batch(g.rows() * g.out_plane());
         gemm(&gm, weight, View::transposed(g.rows()), dy, dyv, &col, colv, None, None)?;
-        let n = nb * g.in_image();
+        let grid = grid_3d(gpu, "col2im", g.h * g.w, g.c, nb)?;
         gpu.dispatch(
             &Kernel::new(&CONV2D, "col2im").with("WG", WG as f64),
-            &conv_params(&g, n, b0 * g.in_image())?,
+            &conv_params(&g, 0, b0 * g.in_image())?,
             &[(1, col.buffer()), (2, dx.buffer())],
-            gpu.grid_1d(n, WG),
+            grid,
         );
     }
     Ok(dx)

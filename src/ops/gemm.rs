@@ -1,7 +1,7 @@
 //! The strided, batched GEMM every matrix product goes through (FC layers, convolutions
 //! and their gradients), and the choice of schedule per adapter.
 
-use super::{as_u32, bits, GEMM};
+use super::{as_u32, bits, GEMM, GEMM_VEC4};
 use crate::error::{shape_err, Result};
 use crate::gpu::{Gpu, Kernel, KernelProfile};
 use crate::tensor::Tensor;
@@ -74,6 +74,33 @@ impl Gemm {
     }
 }
 
+/// Output block of one scalar `gemm_registers` workgroup (see gemm.wgsl).
+const REGISTER_ROWS: usize = 64;
+const REGISTER_COLS: usize = 64;
+/// Rows per workgroup and columns per invocation of the vec4 kernels (gemm_vec4.wgsl).
+const VEC4_ROWS: usize = 16;
+const VEC4_COLS: usize = 16;
+
+/// Every offset and stride but the contiguous one must be a multiple of 4 for vec4 loads.
+fn quad_aligned(v: &View, contiguous_rows: bool) -> bool {
+    let other = if contiguous_rows { v.cols } else { v.rows };
+    [v.offset, other, v.batch, v.reduce].iter().all(|x| x % 4 == 0)
+}
+
+/// The vec4 kernel that fits the operands' layouts, if any (see gemm_vec4.wgsl).
+fn vec4_entry(g: &Gemm, a: &View, b: &View) -> Option<&'static str> {
+    let a_k4 = a.cols == 1 && g.k % 4 == 0 && quad_aligned(a, false);
+    let a_m4 = a.rows == 1 && g.m % 4 == 0 && quad_aligned(a, true);
+    let b_n4 = b.cols == 1 && g.n % 4 == 0 && quad_aligned(b, false);
+    let b_k4 = b.rows == 1 && g.k % 4 == 0 && quad_aligned(b, true);
+    match (a_k4, a_m4, b_n4, b_k4) {
+        (true, _, true, _) => Some("gemm_k4_n4"),
+        (true, _, _, true) => Some("gemm_k4_k4"),
+        (_, true, true, _) => Some("gemm_m4_n4"),
+        _ => None,
+    }
+}
+
 /// Which kernel runs a GEMM; by default the one that suits the adapter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Schedule {
@@ -87,6 +114,15 @@ impl Schedule {
             KernelProfile::Registers => Schedule::Registers,
             KernelProfile::Tiled => Schedule::Tiled,
         }
+    }
+}
+
+/// The kernel a product runs on: tiled on GPUs; on CPU Vulkan the vec4 kernel that fits
+/// the operands' layouts, else the scalar one.
+pub fn entry_point(g: &Gemm, a: &View, b: &View, schedule: Schedule) -> &'static str {
+    match schedule {
+        Schedule::Tiled => "gemm_tiled",
+        Schedule::Registers => vec4_entry(g, a, b).unwrap_or("gemm_registers"),
     }
 }
 
@@ -138,17 +174,23 @@ pub fn gemm(
         bias_mode, g.accumulate as u32, bits(g.alpha),
     ];
     let schedule = schedule.unwrap_or_else(|| Schedule::for_gpu(gpu));
-    let (entry, block) = match schedule {
-        Schedule::Registers => ("gemm_registers", 64),
-        Schedule::Tiled => ("gemm_tiled", 64),
-    };
     // A bias-less product still binds something at the bias slot (the layout is fixed).
     let bias_buffer = if bias_mode == 0 { a.buffer() } else { bias_t.buffer() };
+    let entry = entry_point(g, &av, &bv, schedule);
+    let (kernel, rows, cols) = match entry {
+        "gemm_tiled" => (Kernel::new(&GEMM, entry), 64, 64),
+        "gemm_registers" => (Kernel::new(&GEMM, entry), REGISTER_ROWS, REGISTER_COLS),
+        _ => {
+            // Narrow workgroups for narrow products: each invocation owns 16 columns.
+            let width = g.n.div_ceil(VEC4_COLS).next_power_of_two().clamp(8, 64);
+            (Kernel::new(&GEMM_VEC4, entry).with("WGX", width as f64), VEC4_ROWS, VEC4_COLS * width)
+        }
+    };
     gpu.dispatch(
-        &Kernel::new(&GEMM, entry),
+        &kernel,
         &params,
         &[(1, a.buffer()), (2, b.buffer()), (3, bias_buffer), (4, c.buffer())],
-        [g.n.div_ceil(block) as u32, g.m.div_ceil(block) as u32, g.batch as u32],
+        [g.n.div_ceil(cols) as u32, g.m.div_ceil(rows) as u32, g.batch as u32],
     );
     Ok(())
 }

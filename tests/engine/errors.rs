@@ -67,3 +67,12 @@ fn uploads_check_their_length() {
     let err = Tensor::from_slice(&gpu(), &[2, 3], &[1.0; 5]).unwrap_err();
     assert!(err.to_string().contains("[2, 3]") && err.to_string().contains('5'), "{err}");
 }
+
+#[test]
+fn the_self_check_passes_on_this_device() {
+    let results = rpnet_gpu::selfcheck::run(&gpu()).unwrap();
+    assert!(results.len() >= 10);
+    for r in &results {
+        assert!(r.passed(), "{}: error {:.2e} over {:.0e}", r.name, r.error, r.tolerance);
+    }
+}

@@ -90,6 +90,46 @@ fn gemm_views_batches_reduction_accumulate_and_bias() {
     }
 }
 
+/// Each register-kernel variant on a layout made for it, with ragged edges (M, N not
+/// multiples of the 16 x 16 block), a batch, a reduction and 4-aligned offsets.
+#[test]
+fn every_gemm_kernel_variant_matches_reference() {
+    let mut rng = Rng::new(12);
+    let (m, n, k, batch, reduce) = (21, 36, 12, 2, 3);
+    // (name, A contiguous along k?, A contiguous along m?, B contiguous along n?)
+    let cases = [("gemm_k4_n4", true, true), ("gemm_k4_k4", true, false), ("gemm_m4_n4", false, true), ("gemm_registers", false, false)];
+    for (entry, a_along_k, b_along_n) in cases {
+        let (m, k) = if entry == "gemm_registers" { (m, k + 1) } else if entry == "gemm_m4_n4" { (m + 3, k) } else { (m, k) };
+        let pad = 4; // operands start at a 4-aligned offset
+        let a = rng.vec_f32(pad + batch * reduce * m * k, 1.0);
+        let b = rng.vec_f32(pad + batch * reduce * k * n, 1.0);
+        let a_at = |z: usize, r: usize, i: usize, p: usize| {
+            pad + (z * reduce + r) * m * k + if a_along_k { i * k + p } else { p * m + i }
+        };
+        let b_at = |z: usize, r: usize, p: usize, j: usize| {
+            pad + (z * reduce + r) * k * n + if b_along_n { p * n + j } else { j * k + p }
+        };
+        let mut want = vec![0.0; batch * m * n];
+        for z in 0..batch {
+            for i in 0..m {
+                for j in 0..n {
+                    want[(z * m + i) * n + j] =
+                        (0..reduce).flat_map(|r| (0..k).map(move |p| (r, p))).map(|(r, p)| a[a_at(z, r, i, p)] * b[b_at(z, r, p, j)]).sum();
+                }
+            }
+        }
+        let av = if a_along_k { View::row_major(k) } else { View::transposed(m) }.at(pad).batch(reduce * m * k).reduce(m * k);
+        let bv = if b_along_n { View::row_major(n) } else { View::transposed(k) }.at(pad).batch(reduce * k * n).reduce(k * n);
+        let g = Gemm { m, n, k, batch, reduce, alpha: 1.0, accumulate: false };
+        assert_eq!(gemm::entry_point(&g, &av, &bv, Schedule::Registers), entry, "layout picks {entry}");
+        for schedule in [Schedule::Registers, Schedule::Tiled] {
+            let c = Tensor::zeros(&gpu(), &[batch * m * n]).unwrap();
+            gemm::gemm(&g, &upload(&[a.len()], &a), av, &upload(&[b.len()], &b), bv, &c, View::row_major(n).batch(m * n), None, Some(schedule)).unwrap();
+            assert_close(&format!("{entry} layout on {schedule:?}"), &download(&c), &want, 2e-5);
+        }
+    }
+}
+
 pub fn conv_cases() -> Vec<ConvShape> {
     let c = |batch, in_channels, height, width, out_channels, kernel, stride, pad| ConvShape {
         batch,
@@ -108,6 +148,8 @@ pub fn conv_cases() -> Vec<ConvShape> {
         c(2, 16, 7, 7, 8, 1, 1, 0),  // pointwise: the GEMM path without im2col
         c(2, 4, 6, 6, 5, 1, 2, 0),   // 1x1 with stride 2 goes through im2col
         c(1, 2, 5, 5, 3, 3, 2, 0),   // no padding, stride 2, odd size
+        c(2, 8, 6, 6, 20, 3, 1, 1),  // 4-aligned sizes: every pass on the vec4 kernels
+        c(3, 8, 4, 4, 12, 1, 1, 0),  // pointwise, 4-aligned
     ]
 }
 
