@@ -46,7 +46,7 @@ impl Bench {
         self.gpu.sync().unwrap();
         let mut times = Vec::new();
         let start = Instant::now();
-        while times.len() < 3 || (times.len() < 15 && start.elapsed().as_secs_f64() < 2.0) {
+        while times.len() < 5 || (times.len() < 25 && start.elapsed().as_secs_f64() < 3.0) {
             let t = Instant::now();
             f();
             self.gpu.sync().unwrap();

@@ -23,6 +23,9 @@ struct Params {
     bias_mode: u32,
     accumulate: u32,
     alpha: f32,
+    // > 0: the batch is folded into the columns, n = image * n_fold + pixel, image strides
+    // b_bs (B) and c_bs (C); small images then still fill whole workgroups.
+    n_fold: u32,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -33,10 +36,16 @@ struct Params {
 
 fn store(z: u32, m: u32, n: u32, acc: f32) {
     if (m >= P.M || n >= P.N) { return; }
-    let idx = P.c_off + z * P.c_bs + m * P.c_rs + n * P.c_ns;
+    var zz = z;
+    var nn = n;
+    if (P.n_fold > 0u) {
+        zz = n / P.n_fold;
+        nn = n - zz * P.n_fold;
+    }
+    let idx = P.c_off + zz * P.c_bs + m * P.c_rs + nn * P.c_ns;
     var v = P.alpha * acc;
     if (P.bias_mode == 1u) { v += bias[m]; }
-    if (P.bias_mode == 2u) { v += bias[n]; }
+    if (P.bias_mode == 2u) { v += bias[nn]; }
     if (P.accumulate == 1u) { v += C[idx]; }
     C[idx] = v;
 }
@@ -66,10 +75,15 @@ fn gemm_k4_n4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     let ar14 = min(m0 + 14u, mlast) * P.a_rs / 4u;
     let ar15 = min(m0 + 15u, mlast) * P.a_rs / 4u;
     let nqlast = P.N / 4u - 1u;
-    let bq0 = min(n0 / 4u + 0u, nqlast);
-    let bq1 = min(n0 / 4u + 1u, nqlast);
-    let bq2 = min(n0 / 4u + 2u, nqlast);
-    let bq3 = min(n0 / 4u + 3u, nqlast);
+    let fold_q = max(P.n_fold / 4u, 1u);
+    var bq0 = min(n0 / 4u + 0u, nqlast);
+    if (P.n_fold > 0u) { let img = bq0 / fold_q; bq0 = img * (P.b_bs / 4u) + bq0 - img * fold_q; }
+    var bq1 = min(n0 / 4u + 1u, nqlast);
+    if (P.n_fold > 0u) { let img = bq1 / fold_q; bq1 = img * (P.b_bs / 4u) + bq1 - img * fold_q; }
+    var bq2 = min(n0 / 4u + 2u, nqlast);
+    if (P.n_fold > 0u) { let img = bq2 / fold_q; bq2 = img * (P.b_bs / 4u) + bq2 - img * fold_q; }
+    var bq3 = min(n0 / 4u + 3u, nqlast);
+    if (P.n_fold > 0u) { let img = bq3 / fold_q; bq3 = img * (P.b_bs / 4u) + bq3 - img * fold_q; }
     var c0_0 = vec4<f32>(0.0); var c0_1 = vec4<f32>(0.0); var c0_2 = vec4<f32>(0.0); var c0_3 = vec4<f32>(0.0);
     var c1_0 = vec4<f32>(0.0); var c1_1 = vec4<f32>(0.0); var c1_2 = vec4<f32>(0.0); var c1_3 = vec4<f32>(0.0);
     var c2_0 = vec4<f32>(0.0); var c2_1 = vec4<f32>(0.0); var c2_2 = vec4<f32>(0.0); var c2_3 = vec4<f32>(0.0);
@@ -876,10 +890,15 @@ fn gemm_m4_n4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     let aq2 = min(m0 / 4u + 2u, mqlast);
     let aq3 = min(m0 / 4u + 3u, mqlast);
     let nqlast = P.N / 4u - 1u;
-    let bq0 = min(n0 / 4u + 0u, nqlast);
-    let bq1 = min(n0 / 4u + 1u, nqlast);
-    let bq2 = min(n0 / 4u + 2u, nqlast);
-    let bq3 = min(n0 / 4u + 3u, nqlast);
+    let fold_q = max(P.n_fold / 4u, 1u);
+    var bq0 = min(n0 / 4u + 0u, nqlast);
+    if (P.n_fold > 0u) { let img = bq0 / fold_q; bq0 = img * (P.b_bs / 4u) + bq0 - img * fold_q; }
+    var bq1 = min(n0 / 4u + 1u, nqlast);
+    if (P.n_fold > 0u) { let img = bq1 / fold_q; bq1 = img * (P.b_bs / 4u) + bq1 - img * fold_q; }
+    var bq2 = min(n0 / 4u + 2u, nqlast);
+    if (P.n_fold > 0u) { let img = bq2 / fold_q; bq2 = img * (P.b_bs / 4u) + bq2 - img * fold_q; }
+    var bq3 = min(n0 / 4u + 3u, nqlast);
+    if (P.n_fold > 0u) { let img = bq3 / fold_q; bq3 = img * (P.b_bs / 4u) + bq3 - img * fold_q; }
     var c0_0 = vec4<f32>(0.0); var c0_1 = vec4<f32>(0.0); var c0_2 = vec4<f32>(0.0); var c0_3 = vec4<f32>(0.0);
     var c1_0 = vec4<f32>(0.0); var c1_1 = vec4<f32>(0.0); var c1_2 = vec4<f32>(0.0); var c1_3 = vec4<f32>(0.0);
     var c2_0 = vec4<f32>(0.0); var c2_1 = vec4<f32>(0.0); var c2_2 = vec4<f32>(0.0); var c2_3 = vec4<f32>(0.0);

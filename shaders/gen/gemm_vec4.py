@@ -34,6 +34,9 @@ struct Params {
     bias_mode: u32,
     accumulate: u32,
     alpha: f32,
+    // > 0: the batch is folded into the columns, n = image * n_fold + pixel, image strides
+    // b_bs (B) and c_bs (C); small images then still fill whole workgroups.
+    n_fold: u32,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -44,10 +47,16 @@ struct Params {
 
 fn store(z: u32, m: u32, n: u32, acc: f32) {
     if (m >= P.M || n >= P.N) { return; }
-    let idx = P.c_off + z * P.c_bs + m * P.c_rs + n * P.c_ns;
+    var zz = z;
+    var nn = n;
+    if (P.n_fold > 0u) {
+        zz = n / P.n_fold;
+        nn = n - zz * P.n_fold;
+    }
+    let idx = P.c_off + zz * P.c_bs + m * P.c_rs + nn * P.c_ns;
     var v = P.alpha * acc;
     if (P.bias_mode == 1u) { v += bias[m]; }
-    if (P.bias_mode == 2u) { v += bias[n]; }
+    if (P.bias_mode == 2u) { v += bias[nn]; }
     if (P.accumulate == 1u) { v += C[idx]; }
     C[idx] = v;
 }
@@ -74,8 +83,10 @@ def kernel(name, a_mode, b_mode, doc):
             w(f'    let aq{i} = min(m0 / 4u + {i}u, mqlast);')
     if b_mode == 'n4':
         w('    let nqlast = P.N / 4u - 1u;')
+        w('    let fold_q = max(P.n_fold / 4u, 1u);')
         for j in range(TQ):
-            w(f'    let bq{j} = min(n0 / 4u + {j}u, nqlast);')
+            w(f'    var bq{j} = min(n0 / 4u + {j}u, nqlast);')
+            w(f'    if (P.n_fold > 0u) {{ let img = bq{j} / fold_q; bq{j} = img * (P.b_bs / 4u) + bq{j} - img * fold_q; }}')
     else:  # k4: one column per accumulator column
         w('    let nlast = P.N - 1u;')
         for j in range(4 * TQ):

@@ -166,7 +166,7 @@ pub fn gemm(
         return shape_err(OP, format!("batch {} passes the workgroup grid limit", g.batch));
     }
     let u = |v: usize| as_u32(OP, v);
-    let params = [
+    let mut params = vec![
         u(g.m)?, u(g.n)?, u(g.k)?, u(g.reduce)?,
         u(av.offset)?, u(av.rows)?, u(av.cols)?, u(av.batch)?, u(av.reduce)?,
         u(bv.offset)?, u(bv.rows)?, u(bv.cols)?, u(bv.batch)?, u(bv.reduce)?,
@@ -177,12 +177,18 @@ pub fn gemm(
     // A bias-less product still binds something at the bias slot (the layout is fixed).
     let bias_buffer = if bias_mode == 0 { a.buffer() } else { bias_t.buffer() };
     let entry = entry_point(g, &av, &bv, schedule);
+    // The vec4 kernels with B along n can fold a batch that shares A (a convolution's
+    // weights) into the columns: per-image products of small images then fill workgroups.
+    let fold = entry.ends_with("_n4") && g.batch > 1 && av.batch == 0 && cv.cols == 1 && bv.batch % 4 == 0;
+    let (n_cols, grid_batch) = if fold { (g.n * g.batch, 1) } else { (g.n, g.batch) };
+    params[1] = u(n_cols)?;
+    params.push(if fold { u(g.n)? } else { 0 });
     let (kernel, rows, cols) = match entry {
         "gemm_tiled" => (Kernel::new(&GEMM, entry), 64, 64),
         "gemm_registers" => (Kernel::new(&GEMM, entry), REGISTER_ROWS, REGISTER_COLS),
         _ => {
             // Narrow workgroups for narrow products: each invocation owns 16 columns.
-            let width = g.n.div_ceil(VEC4_COLS).next_power_of_two().clamp(8, 64);
+            let width = n_cols.div_ceil(VEC4_COLS).next_power_of_two().clamp(8, 64);
             (Kernel::new(&GEMM_VEC4, entry).with("WGX", width as f64), VEC4_ROWS, VEC4_COLS * width)
         }
     };
@@ -190,7 +196,7 @@ pub fn gemm(
         &kernel,
         &params,
         &[(1, a.buffer()), (2, b.buffer()), (3, bias_buffer), (4, c.buffer())],
-        [g.n.div_ceil(cols) as u32, g.m.div_ceil(rows) as u32, g.batch as u32],
+        [n_cols.div_ceil(cols) as u32, g.m.div_ceil(rows) as u32, grid_batch as u32],
     );
     Ok(())
 }
