@@ -12,6 +12,8 @@ pub enum Error {
     Device(String),
     /// Misuse of the autograd tape (unknown variable, backward from a non-scalar, ...).
     Tape(String),
+    /// A file that could not be read or parsed: where, and what was wrong.
+    Input { file: String, line: Option<usize>, detail: String },
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -28,11 +30,18 @@ impl fmt::Display for Error {
             ),
             Error::Device(msg) => write!(f, "device: {msg}"),
             Error::Tape(msg) => write!(f, "autograd tape: {msg}"),
+            Error::Input { file, line: Some(line), detail } => write!(f, "{file}:{line}: {detail}"),
+            Error::Input { file, line: None, detail } => write!(f, "{file}: {detail}"),
         }
     }
 }
 
 impl std::error::Error for Error {}
+
+/// An input error about `file` (at `line`, 1-based, when known).
+pub fn input_err(file: &std::path::Path, line: Option<usize>, detail: impl Into<String>) -> Error {
+    Error::Input { file: file.display().to_string(), line, detail: detail.into() }
+}
 
 /// Shorthand for building a shape error inside an op's checks.
 pub(crate) fn shape_err<T>(op: &'static str, detail: impl Into<String>) -> Result<T> {

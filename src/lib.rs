@@ -5,7 +5,10 @@
 //! oracle and depends on nothing else.
 
 pub mod autograd;
+pub mod data;
 pub mod error;
+pub mod fsutil;
+pub mod geometry;
 pub mod gpu;
 pub mod ops;
 pub mod reference;

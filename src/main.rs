@@ -1,5 +1,8 @@
 //! The `rpnet-gpu` command line: parses arguments and calls the library.
 
+mod commands;
+
+use rpnet_gpu::data::synth::SynthConfig;
 use rpnet_gpu::gpu::{list_adapters, Gpu};
 use std::process::ExitCode;
 
@@ -9,6 +12,12 @@ rpnet-gpu: RPNet relative camera pose on a hand-written WGSL engine
 USAGE:
     rpnet-gpu devices              list the GPU adapters this build can drive
     rpnet-gpu check [--device D]   run every kernel on a device against the CPU reference
+    rpnet-gpu pairs --scene DIR [--out DIR] [--seed N] [--json]
+                                   write the train / validation / test pair lists of a
+                                   scene (pairs_*.txt) and print relative-pose statistics
+    rpnet-gpu synth --out DIR [--seed N] [--frames N] [--train-seqs N] [--test-seqs N]
+                    [--width W] [--height H] [--points N] [--poses SCENE_DIR]
+                                   render a synthetic scene in the Cambridge layout
 
 The device is picked by --device (an index from `devices`, or part of the name), else by
 the RPNET_DEVICE environment variable, else the most capable adapter. RPNET_KERNELS=
@@ -25,11 +34,49 @@ fn main() -> ExitCode {
     }
 }
 
-/// The value following `--name`, if given.
-fn option<'a>(args: &'a [String], name: &str) -> Result<Option<&'a str>, String> {
-    match args.iter().position(|a| a == name) {
-        None => Ok(None),
-        Some(i) => args.get(i + 1).map(|v| Some(v.as_str())).ok_or_else(|| format!("{name} needs a value")),
+/// Command options: `--name value` pairs and `--flag`s, each known to the command.
+struct Options<'a> {
+    command: &'a str,
+    args: &'a [String],
+}
+
+impl<'a> Options<'a> {
+    /// Fails on any option the command does not know.
+    fn new(command: &'a str, args: &'a [String], valued: &[&str], flags: &[&str]) -> Result<Options<'a>, String> {
+        let mut i = 0;
+        while i < args.len() {
+            let a = args[i].as_str();
+            if valued.contains(&a) {
+                if i + 1 >= args.len() {
+                    return Err(format!("{a} needs a value"));
+                }
+                i += 2;
+            } else if flags.contains(&a) {
+                i += 1;
+            } else {
+                return Err(format!("{command}: unexpected argument {a:?}\n\n{USAGE}"));
+            }
+        }
+        Ok(Options { command, args })
+    }
+
+    fn value(&self, name: &str) -> Option<&'a str> {
+        self.args.iter().position(|a| a == name).and_then(|i| self.args.get(i + 1)).map(String::as_str)
+    }
+
+    fn flag(&self, name: &str) -> bool {
+        self.args.iter().any(|a| a == name)
+    }
+
+    fn required(&self, name: &str) -> Result<&'a str, String> {
+        self.value(name).ok_or_else(|| format!("{} needs {name}", self.command))
+    }
+
+    fn number<T: std::str::FromStr>(&self, name: &str, default: T) -> Result<T, String> {
+        match self.value(name) {
+            None => Ok(default),
+            Some(v) => v.parse().map_err(|_| format!("{name} expects a number, got {v:?}")),
+        }
     }
 }
 
@@ -50,12 +97,8 @@ fn run(args: &[String]) -> Result<ExitCode, String> {
             Ok(ExitCode::SUCCESS)
         }
         Some("check") => {
-            for a in &args[1..] {
-                if a.starts_with("--") && a != "--device" {
-                    return Err(format!("check: unknown option {a}\n\n{USAGE}"));
-                }
-            }
-            let gpu = Gpu::new(option(args, "--device")?).map_err(|e| e.to_string())?;
+            let opts = Options::new("check", &args[1..], &["--device"], &[])?;
+            let gpu = Gpu::new(opts.value("--device")).map_err(|e| e.to_string())?;
             let a = gpu.adapter();
             println!("device: {} ({}, {}), GEMM schedule {:?}", a.name, a.backend, a.device_type, gpu.profile());
             let results = rpnet_gpu::selfcheck::run(&gpu).map_err(|e| e.to_string())?;
@@ -66,6 +109,60 @@ fn run(args: &[String]) -> Result<ExitCode, String> {
             let failed = results.iter().filter(|r| !r.passed()).count();
             println!("{} passed, {} failed", results.len() - failed, failed);
             Ok(if failed == 0 { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+        }
+        Some("pairs") => {
+            let opts = Options::new("pairs", &args[1..], &["--scene", "--out", "--seed"], &["--json"])?;
+            let scene = std::path::PathBuf::from(opts.required("--scene")?);
+            let out = opts.value("--out").map(std::path::PathBuf::from).unwrap_or_else(|| scene.clone());
+            let report = commands::pairs(&scene, &out, opts.number("--seed", 1u64)?).map_err(|e| e.to_string())?;
+            if opts.flag("--json") {
+                println!("{}", serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?);
+            } else {
+                print!("{}", commands::pairs_table(&report));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Some("synth") => {
+            let opts = Options::new(
+                "synth",
+                &args[1..],
+                &["--out", "--seed", "--frames", "--train-seqs", "--test-seqs", "--width", "--height", "--points", "--poses"],
+                &[],
+            )?;
+            let d = SynthConfig::default();
+            let cfg = SynthConfig {
+                seed: opts.number("--seed", d.seed)?,
+                width: opts.number("--width", d.width)?,
+                height: opts.number("--height", d.height)?,
+                train_sequences: opts.number("--train-seqs", d.train_sequences)?,
+                test_sequences: opts.number("--test-seqs", d.test_sequences)?,
+                frames_per_sequence: opts.number("--frames", d.frames_per_sequence)?,
+                points: opts.number("--points", d.points)?,
+                poses: opts.value("--poses").map(Into::into),
+                ..d
+            };
+            let out = std::path::PathBuf::from(opts.required("--out")?);
+            let started = std::time::Instant::now();
+            let summary = rpnet_gpu::data::synth::generate(&out, &cfg, |done, total| {
+                let rate = done as f64 / started.elapsed().as_secs_f64().max(1e-9);
+                eprint!("\rrendering {done}/{total} frames, {rate:.1} frames/s, {:.0} s left   ", (total - done) as f64 / rate);
+                if done == total {
+                    eprintln!();
+                }
+            })
+            .map_err(|e| e.to_string())?;
+            println!(
+                "wrote {}: {} train and {} test frames ({}x{}), {} points, in {:.1} s ({:.1} frames/s)",
+                out.display(),
+                summary.train_frames,
+                summary.test_frames,
+                cfg.width,
+                cfg.height,
+                summary.points,
+                summary.seconds,
+                (summary.train_frames + summary.test_frames) as f64 / summary.seconds.max(1e-9)
+            );
+            Ok(ExitCode::SUCCESS)
         }
         Some(other) => Err(format!("unknown command {other:?}\n\n{USAGE}")),
     }

@@ -1,0 +1,62 @@
+//! The work behind the CLI commands that is more than a call: kept out of main.rs so that
+//! main only parses and dispatches.
+
+use rpnet_gpu::data::cambridge::Scene;
+use rpnet_gpu::data::pairs::{generate_pairs, pair_stats, split_validation, write_pair_list, PairRecord, PairStats, Rng};
+use rpnet_gpu::Result;
+use std::fmt::Write as _;
+use std::path::Path;
+
+#[derive(serde::Serialize)]
+pub struct SplitReport {
+    pub split: &'static str,
+    pub file: String,
+    pub images: usize,
+    pub stats: Option<PairStats>,
+}
+
+#[derive(serde::Serialize)]
+pub struct PairsReport {
+    pub scene: String,
+    pub seed: u64,
+    pub splits: Vec<SplitReport>,
+}
+
+/// Generates and writes the pair lists of a scene: the validation hold-out of the training
+/// images, then the authors' pair rule inside each split.
+pub fn pairs(scene_dir: &Path, out: &Path, seed: u64) -> Result<PairsReport> {
+    let scene = Scene::open(scene_dir)?;
+    let mut rng = Rng::new(seed);
+    let (train_idx, val_idx) = split_validation(&scene.train, &mut rng);
+    let test_idx: Vec<usize> = (0..scene.test.len()).collect();
+    let mut splits = Vec::new();
+    for (name, frames, subset) in [("train", &scene.train, train_idx), ("validation", &scene.train, val_idx), ("test", &scene.test, test_idx)] {
+        let records: Vec<PairRecord> =
+            generate_pairs(frames, &subset, &mut rng).into_iter().map(|(a, b)| PairRecord::from_frames(&frames[a], &frames[b])).collect();
+        let file = out.join(format!("pairs_{name}.txt"));
+        write_pair_list(&file, &records)?;
+        splits.push(SplitReport { split: name, file: file.display().to_string(), images: subset.len(), stats: pair_stats(&records) });
+    }
+    Ok(PairsReport { scene: scene.name(), seed, splits })
+}
+
+pub fn pairs_table(r: &PairsReport) -> String {
+    let mut s = format!("scene {} (seed {})\n\n", r.scene, r.seed);
+    let _ = writeln!(s, "{:<11} {:>7} {:>7}   {}", "split", "images", "pairs", "file");
+    for sp in &r.splits {
+        let _ = writeln!(s, "{:<11} {:>7} {:>7}   {}", sp.split, sp.images, sp.stats.as_ref().map_or(0, |st| st.pairs), sp.file);
+    }
+    let _ = writeln!(s, "\nrelative translation T12 (m, camera 2 frame) and rotation (deg):");
+    let _ = writeln!(s, "{:<11} {:<6} {:>9} {:>9} {:>9} {:>9}", "split", "axis", "min", "max", "mean", "std");
+    for sp in &r.splits {
+        let Some(st) = &sp.stats else {
+            let _ = writeln!(s, "{:<11} (no pairs)", sp.split);
+            continue;
+        };
+        for (axis, v) in [("X", st.x), ("Y", st.y), ("Z", st.z), ("|T|", st.length), ("angle", st.rotation_deg)] {
+            let _ = writeln!(s, "{:<11} {:<6} {:>9.2} {:>9.2} {:>9.2} {:>9.2}", sp.split, axis, v.min, v.max, v.mean, v.std);
+        }
+        let _ = writeln!(s, "{:<11} median |T| {:.2} m, median angle {:.1} deg", sp.split, st.median_length, st.median_rotation_deg);
+    }
+    s
+}

@@ -1,0 +1,180 @@
+//! Reading a Cambridge Landmarks scene folder: `dataset_train.txt` / `dataset_test.txt`
+//! (three header lines, then `seqN/frameNNNNN.png X Y Z W P Q R`), and the per-image focal
+//! lengths of `reconstruction.nvm`.
+
+use crate::error::{input_err, Error, Result};
+use crate::geometry::{quat_wxyz, Pose};
+use glam::DVec3;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// One labelled image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// Path relative to the scene folder, e.g. `seq2/frame00008.png`.
+    pub image: String,
+    /// The sequence folder, e.g. `seq2`.
+    pub sequence: String,
+    pub pose: Pose,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Split {
+    Train,
+    Test,
+}
+
+impl Split {
+    pub fn file_name(self) -> &'static str {
+        match self {
+            Split::Train => "dataset_train.txt",
+            Split::Test => "dataset_test.txt",
+        }
+    }
+}
+
+/// A scene folder with its parsed pose files.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    pub root: PathBuf,
+    pub train: Vec<Frame>,
+    pub test: Vec<Frame>,
+}
+
+impl Scene {
+    /// Reads both pose files of a scene folder (images are not touched).
+    pub fn open(root: &Path) -> Result<Scene> {
+        if !root.is_dir() {
+            return Err(input_err(root, None, "not a scene folder (expected dataset_train.txt and dataset_test.txt inside)"));
+        }
+        Ok(Scene {
+            root: root.to_path_buf(),
+            train: read_pose_file(&root.join(Split::Train.file_name()))?,
+            test: read_pose_file(&root.join(Split::Test.file_name()))?,
+        })
+    }
+
+    pub fn frames(&self, split: Split) -> &[Frame] {
+        match split {
+            Split::Train => &self.train,
+            Split::Test => &self.test,
+        }
+    }
+
+    pub fn image_path(&self, frame: &Frame) -> PathBuf {
+        self.root.join(&frame.image)
+    }
+
+    /// The name of the scene (its folder name).
+    pub fn name(&self) -> String {
+        self.root.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into())
+    }
+}
+
+fn read_text(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|e| input_err(path, None, format!("cannot read: {e}")))
+}
+
+/// The sequence folder of a relative image path (`seq2/frame00008.png` -> `seq2`).
+pub fn sequence_of(image: &str) -> Option<&str> {
+    let (seq, file) = image.rsplit_once('/')?;
+    (!seq.is_empty() && !file.is_empty()).then(|| seq.rsplit('/').next().unwrap_or(seq))
+}
+
+/// Parses one `X Y Z W P Q R` pose from seven fields; the quaternion is normalised (real
+/// files hold rows with |q| up to 2).
+pub(crate) fn parse_pose(fields: &[&str], file: &Path, line: usize) -> Result<Pose> {
+    let mut v = [0.0f64; 7];
+    for (i, (slot, text)) in v.iter_mut().zip(fields).enumerate() {
+        *slot = text.parse::<f64>().map_err(|_| {
+            let name = ["X", "Y", "Z", "W", "P", "Q", "R"][i];
+            input_err(file, Some(line), format!("field {name} is not a number: {text:?}"))
+        })?;
+        if !slot.is_finite() {
+            return Err(input_err(file, Some(line), format!("field {} is not finite: {text:?}", i + 1)));
+        }
+    }
+    let q = quat_wxyz(v[3], v[4], v[5], v[6]);
+    if q.length() < 1e-9 {
+        return Err(input_err(file, Some(line), "the quaternion is zero"));
+    }
+    Ok(Pose::new(DVec3::new(v[0], v[1], v[2]), q.normalize()))
+}
+
+/// Reads a `dataset_*.txt` pose file. Every bad line is an error naming the file and line.
+pub fn read_pose_file(path: &Path) -> Result<Vec<Frame>> {
+    let text = read_text(path)?;
+    let mut frames = Vec::new();
+    let mut lines = 0;
+    for (i, raw) in text.lines().enumerate() {
+        lines += 1;
+        let line = i + 1;
+        if line <= 3 {
+            continue; // "Visual Landmark Dataset V1", the column names, a blank line
+        }
+        let raw = raw.trim();
+        if raw.is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = raw.split_whitespace().collect();
+        if fields.len() != 8 {
+            return Err(input_err(path, Some(line), format!("expected an image path and 7 numbers, found {} fields", fields.len())));
+        }
+        let image = fields[0].to_string();
+        let sequence = sequence_of(&image)
+            .ok_or_else(|| input_err(path, Some(line), format!("image path {image:?} has no sequence folder (seqN/frameNNNNN.png)")))?
+            .to_string();
+        frames.push(Frame { image, sequence, pose: parse_pose(&fields[1..], path, line)? });
+    }
+    if lines < 3 {
+        return Err(input_err(path, None, "empty or truncated: expected three header lines and then one image per line"));
+    }
+    if frames.is_empty() {
+        return Err(input_err(path, None, "no images listed after the three header lines"));
+    }
+    Ok(frames)
+}
+
+/// Per-image focal lengths (pixels of the frames) from an NVM_V3 reconstruction, keyed by
+/// the image path with the `.png` extension the frames use (NVM names end in `.jpg`).
+pub fn read_nvm_focals(path: &Path) -> Result<HashMap<String, f64>> {
+    let text = read_text(path)?;
+    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim()));
+    match lines.next() {
+        Some((_, h)) if h.starts_with("NVM_V3") => {}
+        _ => return Err(input_err(path, Some(1), "not an NVM_V3 file (first line must be NVM_V3)")),
+    }
+    let (count_line, count) = lines
+        .by_ref()
+        .find(|(_, l)| !l.is_empty())
+        .ok_or_else(|| input_err(path, None, "missing the camera count"))?;
+    let count: usize = count.parse().map_err(|_| input_err(path, Some(count_line), format!("camera count is not a number: {count:?}")))?;
+    let mut focals = HashMap::with_capacity(count);
+    for _ in 0..count {
+        let (line, text) = lines.next().ok_or_else(|| input_err(path, None, format!("file ends before its {count} cameras")))?;
+        let fields: Vec<&str> = text.split_whitespace().collect();
+        if fields.len() < 2 {
+            return Err(input_err(path, Some(line), "expected `<name> <focal> <qw qx qy qz> <cx cy cz> <k> 0`"));
+        }
+        let focal: f64 = fields[1].parse().map_err(|_| input_err(path, Some(line), format!("focal length is not a number: {:?}", fields[1])))?;
+        if !(focal.is_finite() && focal > 0.0) {
+            return Err(input_err(path, Some(line), format!("focal length must be positive, got {focal}")));
+        }
+        let name = fields[0].replace('\\', "/");
+        let name = match name.strip_suffix(".jpg") {
+            Some(stem) => format!("{stem}.png"),
+            None => name,
+        };
+        focals.insert(name, focal);
+    }
+    Ok(focals)
+}
+
+/// The focal length of one frame from an NVM map, with a clear error when it is missing.
+pub fn focal_of(focals: &HashMap<String, f64>, nvm: &Path, image: &str) -> Result<f64> {
+    focals.get(image).copied().ok_or_else(|| Error::Input {
+        file: nvm.display().to_string(),
+        line: None,
+        detail: format!("no camera for image {image}"),
+    })
+}

@@ -1,0 +1,144 @@
+//! Camera poses, the relative pose and the error metrics, in f64, in the Cambridge / NVM
+//! convention: a pose is the camera centre `c` (world, metres) and the w-first unit
+//! quaternion `q` of the world-to-camera rotation `R`, so a world point X maps to camera
+//! coordinates by `R (X - c)` and `t = -R c`.
+//!
+//! The relative pose is expressed in camera 2's frame (OpenCV): `x2 = R12 x1 + T12` with
+//! `R12 = q2 * conj(q1)` and `T12 = R2 (c1 - c2)`.
+
+use glam::{DMat3, DQuat, DVec3};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// Camera centre in world coordinates.
+    pub centre: DVec3,
+    /// World-to-camera rotation, unit quaternion.
+    pub rotation: DQuat,
+}
+
+/// A quaternion from its w-first components (the dataset's `W P Q R`).
+pub fn quat_wxyz(w: f64, x: f64, y: f64, z: f64) -> DQuat {
+    DQuat::from_xyzw(x, y, z, w)
+}
+
+/// The w-first components of a quaternion.
+pub fn wxyz(q: DQuat) -> [f64; 4] {
+    [q.w, q.x, q.y, q.z]
+}
+
+impl Pose {
+    pub fn new(centre: DVec3, rotation: DQuat) -> Pose {
+        Pose { centre, rotation }
+    }
+
+    /// The world-to-camera rotation matrix.
+    pub fn rotation_matrix(&self) -> DMat3 {
+        DMat3::from_quat(self.rotation)
+    }
+
+    /// The translation `t = -R c` of `x_cam = R X + t`.
+    pub fn translation(&self) -> DVec3 {
+        -(self.rotation_matrix() * self.centre)
+    }
+
+    /// Camera coordinates of a world point.
+    pub fn to_camera(&self, world: DVec3) -> DVec3 {
+        self.rotation_matrix() * (world - self.centre)
+    }
+
+    /// The camera's viewing direction (+z of the camera) in world coordinates.
+    pub fn forward(&self) -> DVec3 {
+        self.rotation_matrix().transpose() * DVec3::Z
+    }
+}
+
+/// The pose of camera 2 relative to camera 1, in camera 2's frame: (T12, q12).
+pub fn relative_pose(p1: &Pose, p2: &Pose) -> (DVec3, DQuat) {
+    let q12 = p2.rotation * p1.rotation.conjugate();
+    let t12 = p2.rotation_matrix() * (p1.centre - p2.centre);
+    (t12, q12)
+}
+
+/// ||T_hat - T|| in metres.
+pub fn translation_error(t_hat: DVec3, t: DVec3) -> f64 {
+    (t_hat - t).length()
+}
+
+/// 2 acos(|<q_hat, q>|) in degrees, both normalised first (un-normalised predictions are
+/// allowed; a zero quaternion gives 180).
+pub fn rotation_error_deg(q_hat: DQuat, q: DQuat) -> f64 {
+    let (a, b) = (q_hat.length(), q.length());
+    if a == 0.0 || b == 0.0 {
+        return 180.0;
+    }
+    let d = (q_hat.dot(q) / (a * b)).abs().clamp(-1.0, 1.0);
+    2.0 * d.acos().to_degrees()
+}
+
+/// The angle between two translation directions in degrees (180 when either is zero: a
+/// zero vector has no direction to be right about).
+pub fn direction_error_deg(t_hat: DVec3, t: DVec3) -> f64 {
+    let (a, b) = (t_hat.length(), t.length());
+    if a == 0.0 || b == 0.0 {
+        return 180.0;
+    }
+    (t_hat.dot(t) / (a * b)).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+/// The rotation angle of a quaternion in degrees (its distance from the identity).
+pub fn rotation_angle_deg(q: DQuat) -> f64 {
+    rotation_error_deg(q, DQuat::IDENTITY)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn yaw(deg: f64) -> DQuat {
+        DQuat::from_rotation_z(deg.to_radians())
+    }
+
+    #[test]
+    fn pure_translation_is_the_centre_offset_seen_from_camera_2() {
+        let p1 = Pose::new(DVec3::new(1.0, 2.0, 3.0), DQuat::IDENTITY);
+        let p2 = Pose::new(DVec3::new(4.0, 2.0, 3.0), DQuat::IDENTITY);
+        let (t, q) = relative_pose(&p1, &p2);
+        assert_relative_eq!(t, DVec3::new(-3.0, 0.0, 0.0), epsilon = 1e-12);
+        assert_relative_eq!(rotation_angle_deg(q), 0.0, epsilon = 1e-6);
+    }
+
+    #[test]
+    fn pure_rotation_has_zero_translation_and_the_angle_between() {
+        let c = DVec3::new(5.0, -1.0, 2.0);
+        let (t, q) = relative_pose(&Pose::new(c, yaw(10.0)), &Pose::new(c, yaw(35.0)));
+        assert_relative_eq!(t.length(), 0.0, epsilon = 1e-12);
+        assert_relative_eq!(rotation_angle_deg(q), 25.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn the_relative_pose_maps_camera_1_coordinates_to_camera_2() {
+        let p1 = Pose::new(DVec3::new(0.3, -2.0, 1.5), quat_wxyz(0.7, 0.1, -0.5, 0.2).normalize());
+        let p2 = Pose::new(DVec3::new(-1.0, 4.0, 1.7), quat_wxyz(0.2, 0.9, 0.1, -0.3).normalize());
+        let (t, q) = relative_pose(&p1, &p2);
+        for x in [DVec3::new(1.0, 2.0, 3.0), DVec3::new(-7.0, 0.5, 10.0)] {
+            let x1 = p1.to_camera(x);
+            let x2 = p2.to_camera(x);
+            assert_relative_eq!(DMat3::from_quat(q) * x1 + t, x2, epsilon = 1e-9);
+        }
+        // Order reversed gives the inverse: x1 = R21 x2 + T21 with R21 = R12^T, T21 = -R12^T T12.
+        let (t21, q21) = relative_pose(&p2, &p1);
+        assert_relative_eq!(rotation_error_deg(q21, q.conjugate()), 0.0, epsilon = 1e-6);
+        assert_relative_eq!(t21, -(DMat3::from_quat(q).transpose() * t), epsilon = 1e-9);
+    }
+
+    #[test]
+    fn metrics_on_known_cases() {
+        assert_relative_eq!(translation_error(DVec3::new(1.0, 2.0, 2.0), DVec3::ZERO), 3.0);
+        assert_relative_eq!(rotation_error_deg(yaw(30.0), yaw(-15.0)), 45.0, epsilon = 1e-9);
+        // q and -q are the same rotation; scale does not matter.
+        assert_relative_eq!(rotation_error_deg(-yaw(20.0) * 3.0, yaw(20.0)), 0.0, epsilon = 1e-6);
+        assert_relative_eq!(direction_error_deg(DVec3::X, DVec3::Y * 5.0), 90.0, epsilon = 1e-9);
+        assert_eq!(direction_error_deg(DVec3::ZERO, DVec3::X), 180.0);
+    }
+}

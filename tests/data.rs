@@ -1,0 +1,238 @@
+//! The data path on the real ShopFacade pose files and on synthetic scenes: parsing, the
+//! relative pose, the pair rule, pair lists, the renderer's agreement with its own files,
+//! and errors that name the file and line.
+
+use glam::DVec3;
+use rpnet_gpu::data::cambridge::{read_nvm_focals, read_pose_file, Frame, Scene};
+use rpnet_gpu::data::pairs::{self, generate_pairs, read_pair_list, split_validation, write_pair_list, PairRecord, Rng};
+use rpnet_gpu::data::synth::{self, SynthConfig};
+use rpnet_gpu::geometry::{rotation_angle_deg, Pose};
+use rpnet_gpu::Error;
+use std::path::{Path, PathBuf};
+
+fn shop_facade() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/cambridge/ShopFacade")
+}
+
+/// A fresh, empty folder under the system temp dir.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("rpnet-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A small rendered scene, made once per test binary run.
+fn tiny_scene() -> &'static Path {
+    static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = scratch("synth");
+        let cfg = SynthConfig { width: 96, height: 64, train_sequences: 3, test_sequences: 1, frames_per_sequence: 45, points: 300, ..Default::default() };
+        synth::generate(&dir, &cfg, |_, _| {}).unwrap();
+        dir
+    })
+}
+
+#[test]
+fn shop_facade_pose_files_parse_with_unit_quaternions() {
+    let scene = Scene::open(&shop_facade()).unwrap();
+    assert_eq!((scene.train.len(), scene.test.len()), (231, 103));
+    assert!(scene.train.iter().all(|f| f.sequence == "seq2"));
+    for f in scene.train.iter().chain(&scene.test) {
+        assert!((f.pose.rotation.length() - 1.0).abs() < 1e-12, "{}", f.image);
+    }
+    // The real outliers parse like any other frame.
+    let outlier = scene.train.iter().find(|f| f.image == "seq2/frame00036.png").unwrap();
+    assert!(outlier.pose.centre.is_finite());
+}
+
+#[test]
+fn authors_pair_lists_parse_and_match_hand_checked_relative_poses() {
+    let dir = shop_facade();
+    let counts: Vec<usize> =
+        ["train_set.txt", "validation_set.txt", "test_set.txt"].iter().map(|f| read_pair_list(&dir.join(f)).unwrap().len()).collect();
+    assert_eq!(counts, [1385, 258, 607]);
+    let train = read_pair_list(&dir.join("train_set.txt")).unwrap();
+    let first = &train[0];
+    // The foreign prefix is dropped: only the trailing seqN/frameNNNNN.png remains.
+    assert_eq!((first.image_a.as_str(), first.image_b.as_str()), ("seq2/frame00104.png", "seq2/frame00122.png"));
+    // Hand-checked with numpy from the raw line: T = R2 (-R1^T t1) + t2, q12 = q2 conj(q1).
+    let (t, q) = first.relative();
+    assert!((t - DVec3::new(-9.60297813, 1.51762858, 9.23741997)).length() < 1e-6, "{t}");
+    let want_q = [0.70583828, 0.03796683, 0.70616762, -0.04096505];
+    let got_q = rpnet_gpu::geometry::wxyz(q);
+    for (g, w) in got_q.iter().zip(want_q) {
+        assert!((g - w).abs() < 1e-7, "{got_q:?}");
+    }
+    assert!((rotation_angle_deg(q) - 90.20538603).abs() < 1e-5);
+}
+
+#[test]
+fn pair_rule_stays_in_sequence_offsets_and_partner_count_and_is_seeded() {
+    let scene = Scene::open(tiny_scene()).unwrap();
+    let frames = &scene.train;
+    let all: Vec<usize> = (0..frames.len()).collect();
+    let pairs = generate_pairs(frames, &all, &mut Rng::new(7));
+    assert!(!pairs.is_empty());
+    let position = |i: usize| {
+        let mut same: Vec<&Frame> = frames.iter().filter(|f| f.sequence == frames[i].sequence).collect();
+        same.sort_by(|a, b| a.image.cmp(&b.image));
+        same.iter().position(|f| f.image == frames[i].image).unwrap() as isize
+    };
+    let mut per_image = std::collections::HashMap::new();
+    for &(a, b) in &pairs {
+        assert_eq!(frames[a].sequence, frames[b].sequence);
+        let offset = (position(a) - position(b)).unsigned_abs();
+        assert!((pairs::MIN_OFFSET..=pairs::MAX_OFFSET).contains(&offset), "offset {offset}");
+        *per_image.entry(a).or_insert(0) += 1;
+    }
+    assert!(per_image.values().all(|&n| n <= pairs::PARTNERS));
+    // The middle images of a 45-frame sequence have every candidate in range: exactly 8.
+    assert!(per_image.values().any(|&n| n == pairs::PARTNERS));
+    assert_eq!(pairs, generate_pairs(frames, &all, &mut Rng::new(7)), "same seed, same pairs");
+    assert_ne!(pairs, generate_pairs(frames, &all, &mut Rng::new(8)), "another seed, other pairs");
+}
+
+#[test]
+fn validation_holds_out_the_smallest_sequence_or_a_fifth() {
+    let scene = Scene::open(tiny_scene()).unwrap();
+    // Three training sequences of 45 frames: ties go to the last by name.
+    let (train, val) = split_validation(&scene.train, &mut Rng::new(1));
+    assert_eq!(val.len(), 45);
+    assert!(val.iter().all(|&i| scene.train[i].sequence == "seq3"));
+    assert_eq!(train.len() + val.len(), scene.train.len());
+    // One sequence (ShopFacade): a random 20 %.
+    let shop = Scene::open(&shop_facade()).unwrap();
+    let (train, val) = split_validation(&shop.train, &mut Rng::new(1));
+    assert_eq!(val.len(), 46);
+    assert_eq!(train.len(), 185);
+}
+
+#[test]
+fn a_pair_list_written_and_read_back_is_identical() {
+    let dir = scratch("pairlist");
+    let records = read_pair_list(&shop_facade().join("test_set.txt")).unwrap();
+    let path = dir.join("pairs.txt");
+    write_pair_list(&path, &records).unwrap();
+    let back = read_pair_list(&path).unwrap();
+    assert_eq!(back.len(), records.len());
+    for (a, b) in records.iter().zip(&back) {
+        assert_eq!((&a.image_a, &a.image_b), (&b.image_a, &b.image_b));
+        for (p, q) in [(a.pose_a, b.pose_a), (a.pose_b, b.pose_b)] {
+            assert!((p.centre - q.centre).length() < 1e-6 && p.rotation.dot(q.rotation).abs() > 1.0 - 1e-10);
+        }
+    }
+    // Written once more from what was read, the file is byte-identical.
+    let again = dir.join("again.txt");
+    write_pair_list(&again, &back).unwrap();
+    assert_eq!(std::fs::read(&path).unwrap(), std::fs::read(&again).unwrap());
+}
+
+#[test]
+fn a_rendered_scene_agrees_with_its_own_pose_files() {
+    let dir = tiny_scene();
+    let scene = Scene::open(dir).unwrap();
+    let focals = read_nvm_focals(&dir.join("reconstruction.nvm")).unwrap();
+    let (names, points) = synth::read_nvm_points(&dir.join("reconstruction.nvm")).unwrap();
+    assert!(points.len() > 100, "{} points", points.len());
+    let frames: std::collections::HashMap<String, &Frame> = scene.train.iter().chain(&scene.test).map(|f| (f.image.clone(), f)).collect();
+    let (cx, cy) = (48.0, 32.0);
+    for p in &points {
+        let image = names[p.frame].replace(".jpg", ".png");
+        let frame = frames[&image];
+        let focal = focals[&image];
+        // Project with the pose and focal read back from the files.
+        let x = frame.pose.to_camera(p.position);
+        assert!(x.z > 0.0);
+        let (u, v) = (focal * x.x / x.z + cx, focal * x.y / x.z + cy);
+        let (mu, mv) = (p.offset.0 + cx, p.offset.1 + cy);
+        assert!((u - mu).abs() < 0.01 && (v - mv).abs() < 0.01, "{image}: projects to ({u}, {v}), drawn at ({mu}, {mv})");
+        // And the frame on disk has the point's colour at that pixel.
+        let img = image::open(dir.join(&image)).unwrap().to_rgb8();
+        assert_eq!(img.get_pixel(mu.round() as u32, mv.round() as u32).0, p.colour, "{image} at ({mu}, {mv})");
+    }
+}
+
+#[test]
+fn synthesis_is_deterministic_and_follows_real_trajectories() {
+    let cfg = SynthConfig { width: 32, height: 24, train_sequences: 1, test_sequences: 1, frames_per_sequence: 3, points: 10, ..Default::default() };
+    let (a, b) = (scratch("det-a"), scratch("det-b"));
+    synth::generate(&a, &cfg, |_, _| {}).unwrap();
+    synth::generate(&b, &cfg, |_, _| {}).unwrap();
+    for f in ["dataset_train.txt", "dataset_test.txt", "reconstruction.nvm", "seq1/frame00002.png", "seq2/frame00003.png"] {
+        assert_eq!(std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap(), "{f}");
+    }
+    // Along ShopFacade's own trajectories: same frame names, same poses (to 6 decimals).
+    let out = scratch("shop");
+    let cfg = SynthConfig { width: 24, height: 16, points: 20, poses: Some(shop_facade()), ..Default::default() };
+    let summary = synth::generate(&out, &cfg, |_, _| {}).unwrap();
+    assert_eq!((summary.train_frames, summary.test_frames), (231, 103));
+    let real = read_pose_file(&shop_facade().join("dataset_test.txt")).unwrap();
+    let synth = read_pose_file(&out.join("dataset_test.txt")).unwrap();
+    let by_name: std::collections::HashMap<&str, &Pose> = synth.iter().map(|f| (f.image.as_str(), &f.pose)).collect();
+    for f in &real {
+        let p = by_name[f.image.as_str()];
+        assert!((p.centre - f.pose.centre).length() < 1e-5 && p.rotation.dot(f.pose.rotation).abs() > 1.0 - 1e-9, "{}", f.image);
+    }
+}
+
+fn expect_input_error(r: rpnet_gpu::Result<impl std::fmt::Debug>, file: &Path, line: Option<usize>, mentions: &str) {
+    let err = r.expect_err("expected an input error");
+    match &err {
+        Error::Input { file: f, line: l, detail } => {
+            assert_eq!(f, &file.display().to_string());
+            assert_eq!(*l, line, "{err}");
+            assert!(detail.contains(mentions), "{err} should mention {mentions:?}");
+        }
+        other => panic!("expected Error::Input, got {other}"),
+    }
+    if let Some(line) = line {
+        assert!(err.to_string().starts_with(&format!("{}:{line}: ", file.display())), "{err}");
+    }
+}
+
+#[test]
+fn bad_pose_files_name_the_file_and_line() {
+    let dir = scratch("bad");
+    let header = "Visual Landmark Dataset V1\nImageFile, Camera Position [X Y Z W P Q R]\n\n";
+    let write = |name: &str, body: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, format!("{header}{body}")).unwrap();
+        p
+    };
+    let ok = "seq1/frame00001.png 1 2 3 1 0 0 0\n";
+    let p = write("short.txt", &format!("{ok}seq1/frame00002.png 1 2 3 1 0 0\n"));
+    expect_input_error(read_pose_file(&p), &p, Some(5), "found 7 fields");
+    let p = write("nan.txt", &format!("{ok}{ok}seq1/frame00003.png 1 2 x3 1 0 0 0\n"));
+    expect_input_error(read_pose_file(&p), &p, Some(6), "field Z is not a number");
+    let p = write("zeroq.txt", "seq1/frame00001.png 1 2 3 0 0 0 0\n");
+    expect_input_error(read_pose_file(&p), &p, Some(4), "quaternion is zero");
+    let p = write("noseq.txt", "frame00001.png 1 2 3 1 0 0 0\n");
+    expect_input_error(read_pose_file(&p), &p, Some(4), "no sequence folder");
+    let p = dir.join("empty.txt");
+    std::fs::write(&p, "").unwrap();
+    expect_input_error(read_pose_file(&p), &p, None, "empty");
+    let p = dir.join("missing.txt");
+    expect_input_error(read_pose_file(&p), &p, None, "cannot read");
+    let p = write("badpair.txt", "a/seq1/frame1.png 1 2 3 1 0 0 0 seq1/frame2.png 1 2 3 1 0 0\n");
+    expect_input_error(read_pair_list(&p), &p, Some(4), "expected 16 fields");
+}
+
+#[test]
+fn nvm_focals_are_keyed_by_the_frame_names() {
+    let focals = read_nvm_focals(&tiny_scene().join("reconstruction.nvm")).unwrap();
+    let f = focals["seq1/frame00001.png"];
+    assert!((f - SynthConfig { width: 96, ..Default::default() }.focal()).abs() < 1e-5);
+    let dir = scratch("nvm");
+    let p = dir.join("bad.nvm");
+    std::fs::write(&p, "NVM_V3\n\n2\nseq1/frame00001.jpg\t500 1 0 0 0 0 0 0 0 0\nseq1/frame00002.jpg\tabc 1 0 0 0 0 0 0 0 0\n").unwrap();
+    expect_input_error(read_nvm_focals(&p), &p, Some(5), "focal length is not a number");
+}
+
+#[test]
+fn pair_records_from_frames_keep_their_poses() {
+    let scene = Scene::open(&shop_facade()).unwrap();
+    let r = PairRecord::from_frames(&scene.test[0], &scene.test[10]);
+    let (t, _) = r.relative();
+    assert!((t.length() - (scene.test[0].pose.centre - scene.test[10].pose.centre).length()).abs() < 1e-9);
+}
