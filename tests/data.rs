@@ -236,3 +236,138 @@ fn pair_records_from_frames_keep_their_poses() {
     let (t, _) = r.relative();
     assert!((t.length() - (scene.test[0].pose.centre - scene.test[10].pose.centre).length()).abs() < 1e-9);
 }
+
+mod preprocessing_and_loading {
+    use super::*;
+    use rpnet_gpu::data::loader::{Loader, LoaderConfig};
+    use rpnet_gpu::data::preprocess::{self, centre_window, random_window, resized_size, to_network_input, MeanImage, Window};
+
+    fn pairs_of(scene: &Scene, n: usize) -> Vec<PairRecord> {
+        let all: Vec<usize> = (0..scene.train.len()).collect();
+        generate_pairs(&scene.train, &all, &mut Rng::new(3)).into_iter().take(n).map(|(a, b)| PairRecord::from_frames(&scene.train[a], &scene.train[b])).collect()
+    }
+
+    #[test]
+    fn sizes_and_crop_windows() {
+        assert_eq!(resized_size(1920, 1080, 256), (455, 256));
+        assert_eq!(resized_size(1080, 1920, 256), (256, 455));
+        assert_eq!(resized_size(96, 64, 256), (384, 256));
+        assert_eq!(centre_window(455, 256, 224), Window { x: 115, y: 16 });
+        let mut rng = Rng::new(5);
+        let windows: Vec<Window> = (0..200).map(|_| random_window(455, 256, 224, &mut rng)).collect();
+        assert!(windows.iter().all(|w| w.x <= 231 && w.y <= 32));
+        assert!(windows.iter().any(|w| w.x == 0) || windows.iter().any(|w| w.x > 200), "windows spread over the range");
+        let mut again = Rng::new(5);
+        assert_eq!(windows[0], random_window(455, 256, 224, &mut again), "seeded");
+    }
+
+    #[test]
+    fn network_input_is_bgr_chw_minus_the_mean() {
+        let mut img = image::RgbImage::new(4, 3);
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            *p = image::Rgb([(10 * x + y) as u8, 100, (200 + x) as u8]);
+        }
+        let mean = MeanImage { width: 4, height: 3, images: 1, data: vec![1.0; 36] };
+        let mut out = vec![0.0; 3 * 2 * 2];
+        to_network_input(&img, &mean, Window { x: 1, y: 1 }, 2, &mut out).unwrap();
+        // Channel 0 is blue, 1 green, 2 red; pixel (row 0, col 1) of the crop is image (2, 1).
+        assert_eq!(out[1], (200 + 2) as f32 - 1.0);
+        assert_eq!(out[4 + 1], 100.0 - 1.0);
+        assert_eq!(out[8 + 1], (10 * 2 + 1) as f32 - 1.0);
+        assert!(to_network_input(&img, &mean, Window { x: 3, y: 0 }, 2, &mut out).is_err(), "crop past the edge");
+    }
+
+    #[test]
+    fn the_mean_image_is_cached_beside_the_scene_and_refreshed_when_the_split_changes() {
+        let dir = scratch("mean");
+        let cfg = SynthConfig { width: 64, height: 48, train_sequences: 1, test_sequences: 1, frames_per_sequence: 4, points: 5, ..Default::default() };
+        synth::generate(&dir, &cfg, |_, _| {}).unwrap();
+        let scene = Scene::open(&dir).unwrap();
+        let mean = MeanImage::for_scene(&dir, &scene.train, 2).unwrap();
+        assert_eq!((mean.width, mean.height, mean.images), (341, 256, 4));
+        // Straight from the definition: the average of the resized frames.
+        let frames: Vec<image::RgbImage> = scene.train.iter().map(|f| preprocess::load_resized(&dir, &f.image, "").unwrap()).collect();
+        let i = 1000;
+        let want: f64 = frames.iter().map(|f| f.as_raw()[i] as f64).sum::<f64>() / 4.0;
+        assert!((mean.data[i] as f64 - want).abs() < 1e-4);
+        assert!(MeanImage::cache_path(&dir).exists());
+        // The cache is used: with a frame gone the mean still comes back.
+        std::fs::remove_file(dir.join(&scene.train[0].image)).unwrap();
+        assert_eq!(MeanImage::for_scene(&dir, &scene.train, 2).unwrap(), mean);
+        // A changed split invalidates it: recomputing now meets the missing frame.
+        let listing = dir.join("dataset_train.txt");
+        let mut text = std::fs::read_to_string(&listing).unwrap();
+        text.push('\n');
+        std::fs::write(&listing, text).unwrap();
+        let err = MeanImage::for_scene(&dir, &scene.train, 2).unwrap_err().to_string();
+        assert!(err.contains(&scene.train[0].image) && err.contains("cannot open image") && err.contains("dataset_train.txt:4"), "{err}");
+    }
+
+    #[test]
+    fn loader_batches_are_ordered_shaped_and_reproducible() {
+        let dir = tiny_scene();
+        let scene = Scene::open(dir).unwrap();
+        let mean = MeanImage::for_scene(dir, &scene.train, 2).unwrap();
+        let pairs = pairs_of(&scene, 10);
+        let cfg = LoaderConfig { batch_pairs: 4, workers: 3, crop: 224, seed: 9, epochs: Some(2), ..Default::default() };
+        let run = |cfg: LoaderConfig| -> Vec<rpnet_gpu::data::loader::Batch> {
+            Loader::start(dir.to_path_buf(), pairs.clone(), mean.clone(), cfg).unwrap().map(|b| b.unwrap()).collect()
+        };
+        let a = run(cfg.clone());
+        assert_eq!(a.len(), 6, "3 batches per epoch (4 + 4 + 2), 2 epochs");
+        assert_eq!(a.iter().map(|b| b.index).collect::<Vec<_>>(), (0..6).collect::<Vec<_>>());
+        assert_eq!(a[0].images.len(), 2 * 4 * 3 * 224 * 224);
+        assert_eq!(a[2].pairs.len(), 2);
+        // Each epoch holds every pair once.
+        let mut seen: Vec<String> = a[..3].iter().flat_map(|b| b.pairs.iter().map(|p| format!("{}>{}", p.image_a, p.image_b))).collect();
+        seen.sort();
+        let mut want: Vec<String> = pairs.iter().map(|p| format!("{}>{}", p.image_a, p.image_b)).collect();
+        want.sort();
+        assert_eq!(seen, want);
+        let b = run(cfg.clone());
+        assert!(a.iter().zip(&b).all(|(x, y)| x.images == y.images), "same seed, same batches");
+        let c = run(LoaderConfig { seed: 10, ..cfg.clone() });
+        assert!(a.iter().zip(&c).any(|(x, y)| x.images != y.images), "another seed, other crops and order");
+        // Test mode: the list's order and centre crops, independent of the seed.
+        let t1 = run(LoaderConfig { train: false, epochs: Some(1), ..cfg.clone() });
+        let t2 = run(LoaderConfig { train: false, epochs: Some(1), seed: 77, ..cfg });
+        assert_eq!(t1[0].pairs[0].image_a, pairs[0].image_a);
+        assert!(t1.iter().zip(&t2).all(|(x, y)| x.images == y.images));
+    }
+
+    #[test]
+    fn the_same_window_crops_both_images_alike_unless_asked_otherwise() {
+        let dir = tiny_scene();
+        let scene = Scene::open(dir).unwrap();
+        let mean = MeanImage::for_scene(dir, &scene.train, 2).unwrap();
+        // A pair of one frame with itself: identical halves exactly when the windows agree.
+        let f = &scene.train[0];
+        let pairs = vec![PairRecord::from_frames(f, f); 6];
+        let halves_equal = |same_window: bool| {
+            let cfg = LoaderConfig { batch_pairs: 6, workers: 1, same_window, seed: 4, ..Default::default() };
+            let batch = Loader::start(dir.to_path_buf(), pairs.clone(), mean.clone(), cfg).unwrap().next().unwrap().unwrap();
+            let half = batch.images.len() / 2;
+            batch.images[..half] == batch.images[half..]
+        };
+        assert!(halves_equal(true));
+        assert!(!halves_equal(false));
+    }
+
+    #[test]
+    fn missing_and_corrupt_images_name_the_file_and_the_listing_line() {
+        let dir = scratch("badimg");
+        let cfg = SynthConfig { width: 64, height: 48, train_sequences: 1, test_sequences: 1, frames_per_sequence: 3, points: 5, ..Default::default() };
+        synth::generate(&dir, &cfg, |_, _| {}).unwrap();
+        let scene = Scene::open(&dir).unwrap();
+        let mean = MeanImage::for_scene(&dir, &scene.train, 1).unwrap();
+        let list = dir.join("pairs.txt");
+        write_pair_list(&list, &[PairRecord::from_frames(&scene.train[0], &scene.train[1])]).unwrap();
+        let pairs = read_pair_list(&list).unwrap();
+        std::fs::write(dir.join(&scene.train[1].image), b"\x89PNG\r\n\x1a\nthis is not a png").unwrap();
+        let err = Loader::start(dir.clone(), pairs.clone(), mean.clone(), LoaderConfig::default()).unwrap().next().unwrap().unwrap_err().to_string();
+        assert!(err.contains(&scene.train[1].image) && err.contains("cannot decode image") && err.contains("pairs.txt:4"), "{err}");
+        std::fs::remove_file(dir.join(&scene.train[0].image)).unwrap();
+        let err = Loader::start(dir.clone(), pairs, mean, LoaderConfig::default()).unwrap().next().unwrap().unwrap_err().to_string();
+        assert!(err.contains(&scene.train[0].image) && err.contains("cannot open image") && err.contains("pairs.txt:4"), "{err}");
+    }
+}

@@ -16,6 +16,15 @@ pub struct Frame {
     /// The sequence folder, e.g. `seq2`.
     pub sequence: String,
     pub pose: Pose,
+    /// Where the frame was listed (pose file and 1-based line), for error messages.
+    pub source: Option<(PathBuf, usize)>,
+}
+
+impl Frame {
+    /// " (listed at FILE:LINE)" when known, to append to an error about this frame.
+    pub fn listed_at(&self) -> String {
+        self.source.as_ref().map(|(f, l)| format!(" (listed at {}:{l})", f.display())).unwrap_or_default()
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -124,7 +133,7 @@ pub fn read_pose_file(path: &Path) -> Result<Vec<Frame>> {
         let sequence = sequence_of(&image)
             .ok_or_else(|| input_err(path, Some(line), format!("image path {image:?} has no sequence folder (seqN/frameNNNNN.png)")))?
             .to_string();
-        frames.push(Frame { image, sequence, pose: parse_pose(&fields[1..], path, line)? });
+        frames.push(Frame { image, sequence, pose: parse_pose(&fields[1..], path, line)?, source: Some((path.to_path_buf(), line)) });
     }
     if lines < 3 {
         return Err(input_err(path, None, "empty or truncated: expected three header lines and then one image per line"));

@@ -1,1 +1,243 @@
-//! placeholder
+//! The batch loader: background threads decode, resize, crop and normalise the pairs of the
+//! next batches into a bounded queue, so the trainer never waits on decoding when the
+//! queue keeps up. Batches come out in a fixed order that depends only on the seed (workers
+//! finish out of order; the loader puts them back in order).
+
+use super::pairs::{PairRecord, Rng};
+use super::preprocess::{centre_window, load_resized, random_window, to_network_input, MeanImage, Window, CROP};
+use crate::error::{input_err, Error, Result};
+use image::RgbImage;
+use std::collections::{BTreeMap, HashMap};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver};
+use std::sync::{Arc, Mutex};
+
+#[derive(Debug, Clone)]
+pub struct LoaderConfig {
+    pub batch_pairs: usize,
+    pub workers: usize,
+    /// Batches prepared ahead of the consumer.
+    pub queue_depth: usize,
+    pub crop: u32,
+    /// Training: shuffled pairs and random crops; otherwise the list's order and centre crops.
+    pub train: bool,
+    /// The same crop window for both images of a pair (the authors' choice).
+    pub same_window: bool,
+    pub seed: u64,
+    /// Passes over the pairs; None repeats forever.
+    pub epochs: Option<usize>,
+    /// Keep decoded, resized frames in memory up to this many bytes (0: decode every time).
+    pub cache_bytes: usize,
+    /// Drop the last batch when it would be short (training wants equal batches).
+    pub drop_last: bool,
+}
+
+impl Default for LoaderConfig {
+    fn default() -> LoaderConfig {
+        LoaderConfig {
+            batch_pairs: 4,
+            workers: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2),
+            queue_depth: 4,
+            crop: CROP,
+            train: true,
+            same_window: true,
+            seed: 1,
+            epochs: Some(1),
+            cache_bytes: 2 << 30,
+            drop_last: false,
+        }
+    }
+}
+
+/// One batch: images [2B, 3, crop, crop] (the B first images of the pairs, then the B
+/// second ones), and the pairs they came from.
+#[derive(Debug, Clone)]
+pub struct Batch {
+    pub index: usize,
+    pub epoch: usize,
+    pub images: Vec<f32>,
+    pub pairs: Vec<PairRecord>,
+}
+
+/// A batch to build: which pairs, and the crop windows decided up front from the seed.
+struct Job {
+    index: usize,
+    epoch: usize,
+    pairs: Vec<usize>,
+    seed: u64,
+}
+
+struct Shared {
+    root: PathBuf,
+    pairs: Vec<PairRecord>,
+    mean: MeanImage,
+    cfg: LoaderConfig,
+    cache: Mutex<(HashMap<String, Arc<RgbImage>>, usize)>,
+    stop: AtomicBool,
+}
+
+impl Shared {
+    fn frame(&self, image: &str, listed_at: &str) -> Result<Arc<RgbImage>> {
+        if let Some(img) = self.cache.lock().unwrap().0.get(image) {
+            return Ok(img.clone());
+        }
+        let img = Arc::new(load_resized(&self.root, image, listed_at)?);
+        let mut cache = self.cache.lock().unwrap();
+        let bytes = img.as_raw().len();
+        if cache.1 + bytes <= self.cfg.cache_bytes {
+            cache.1 += bytes;
+            cache.0.insert(image.to_string(), img.clone());
+        }
+        Ok(img)
+    }
+
+    fn build(&self, job: &Job) -> Result<Batch> {
+        let crop = self.cfg.crop;
+        let per_image = (3 * crop * crop) as usize;
+        let b = job.pairs.len();
+        let mut images = vec![0.0f32; 2 * b * per_image];
+        let mut rng = Rng::new(job.seed);
+        let mut records = Vec::with_capacity(b);
+        for (slot, &pi) in job.pairs.iter().enumerate() {
+            let pair = &self.pairs[pi];
+            let listed_at = pair.source.as_ref().map(|(f, l)| format!(" (listed at {}:{l})", f.display())).unwrap_or_default();
+            let (ia, ib) = (self.frame(&pair.image_a, &listed_at)?, self.frame(&pair.image_b, &listed_at)?);
+            let window = |img: &RgbImage, rng: &mut Rng| -> Window {
+                if self.cfg.train {
+                    random_window(img.width(), img.height(), crop, rng)
+                } else {
+                    centre_window(img.width(), img.height(), crop)
+                }
+            };
+            let wa = window(&ia, &mut rng);
+            let wb = if self.cfg.same_window { wa } else { window(&ib, &mut rng) };
+            let check = |img: &RgbImage, name: &str| {
+                if img.width() < crop || img.height() < crop {
+                    Err(input_err(&self.root.join(name), None, format!("resized to {}x{}, smaller than the {crop} crop{listed_at}", img.width(), img.height())))
+                } else {
+                    Ok(())
+                }
+            };
+            check(&ia, &pair.image_a)?;
+            check(&ib, &pair.image_b)?;
+            to_network_input(&ia, &self.mean, wa, crop, &mut images[slot * per_image..(slot + 1) * per_image])?;
+            to_network_input(&ib, &self.mean, wb, crop, &mut images[(b + slot) * per_image..(b + slot + 1) * per_image])?;
+            records.push(pair.clone());
+        }
+        Ok(Batch { index: job.index, epoch: job.epoch, images, pairs: records })
+    }
+}
+
+/// Iterates over batches, prepared in the background.
+pub struct Loader {
+    rx: Option<Receiver<(usize, Result<Batch>)>>,
+    pending: BTreeMap<usize, Result<Batch>>,
+    next: usize,
+    total: Option<usize>,
+    shared: Arc<Shared>,
+    workers: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Loader {
+    /// Starts the workers. `root` is the scene folder the pairs' image paths are relative to.
+    pub fn start(root: PathBuf, pairs: Vec<PairRecord>, mean: MeanImage, cfg: LoaderConfig) -> Result<Loader> {
+        if pairs.is_empty() {
+            return Err(input_err(&root, None, "no pairs to load"));
+        }
+        if cfg.batch_pairs == 0 {
+            return Err(Error::Shape { op: "loader", detail: "batch of 0 pairs".into() });
+        }
+        let n = pairs.len();
+        let batches_per_epoch = if cfg.drop_last { n / cfg.batch_pairs } else { n.div_ceil(cfg.batch_pairs) };
+        if batches_per_epoch == 0 {
+            return Err(Error::Shape { op: "loader", detail: format!("{n} pairs do not fill one batch of {}", cfg.batch_pairs) });
+        }
+        let total = cfg.epochs.map(|e| e * batches_per_epoch);
+        let shared = Arc::new(Shared { root, pairs, mean, cfg: cfg.clone(), cache: Mutex::new((HashMap::new(), 0)), stop: AtomicBool::new(false) });
+        // Workers claim batch numbers in order; the bounded channel holds them back when the
+        // consumer is slow.
+        let (tx, rx) = sync_channel(cfg.queue_depth.max(1));
+        let counter = Arc::new(AtomicUsize::new(0));
+        let order_cache: Arc<Mutex<HashMap<usize, Vec<usize>>>> = Arc::new(Mutex::new(HashMap::new()));
+        let workers = (0..cfg.workers.max(1))
+            .map(|_| {
+                let (shared, tx, counter, order_cache) = (shared.clone(), tx.clone(), counter.clone(), order_cache.clone());
+                std::thread::spawn(move || loop {
+                    if shared.stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let index = counter.fetch_add(1, Ordering::Relaxed);
+                    if total.is_some_and(|t| index >= t) {
+                        return;
+                    }
+                    let epoch = index / batches_per_epoch;
+                    let within = index % batches_per_epoch;
+                    let order = order_cache
+                        .lock()
+                        .unwrap()
+                        .entry(epoch)
+                        .or_insert_with(|| {
+                            let mut order: Vec<usize> = (0..shared.pairs.len()).collect();
+                            if shared.cfg.train {
+                                Rng::new(shared.cfg.seed.wrapping_add(epoch as u64 * 0x1000193)).shuffle(&mut order);
+                            }
+                            order
+                        })
+                        .clone();
+                    let start = within * shared.cfg.batch_pairs;
+                    let end = (start + shared.cfg.batch_pairs).min(order.len());
+                    let job = Job { index, epoch, pairs: order[start..end].to_vec(), seed: shared.cfg.seed ^ (index as u64).wrapping_mul(0x9E3779B97F4A7C15) };
+                    let result = shared.build(&job);
+                    if tx.send((index, result)).is_err() {
+                        return;
+                    }
+                })
+            })
+            .collect();
+        Ok(Loader { rx: Some(rx), pending: BTreeMap::new(), next: 0, total, shared, workers })
+    }
+
+    /// Batches per pass over the pairs.
+    pub fn batches_per_epoch(&self) -> usize {
+        let (n, b) = (self.shared.pairs.len(), self.shared.cfg.batch_pairs);
+        if self.shared.cfg.drop_last {
+            n / b
+        } else {
+            n.div_ceil(b)
+        }
+    }
+}
+
+impl Iterator for Loader {
+    type Item = Result<Batch>;
+
+    fn next(&mut self) -> Option<Result<Batch>> {
+        if self.total.is_some_and(|t| self.next >= t) {
+            return None;
+        }
+        loop {
+            if let Some(b) = self.pending.remove(&self.next) {
+                self.next += 1;
+                return Some(b);
+            }
+            match self.rx.as_ref()?.recv() {
+                Ok((i, b)) => {
+                    self.pending.insert(i, b);
+                }
+                Err(_) => return None,
+            }
+        }
+    }
+}
+
+impl Drop for Loader {
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        // Closing the queue makes a worker's next send fail, so none stays blocked on it.
+        drop(self.rx.take());
+        for w in self.workers.drain(..) {
+            let _ = w.join();
+        }
+    }
+}

@@ -106,11 +106,13 @@ pub struct PairRecord {
     pub pose_a: Pose,
     pub image_b: String,
     pub pose_b: Pose,
+    /// Where the pair was listed (pair list and 1-based line), for error messages.
+    pub source: Option<(std::path::PathBuf, usize)>,
 }
 
 impl PairRecord {
     pub fn from_frames(a: &Frame, b: &Frame) -> PairRecord {
-        PairRecord { image_a: a.image.clone(), pose_a: a.pose, image_b: b.image.clone(), pose_b: b.pose }
+        PairRecord { image_a: a.image.clone(), pose_a: a.pose, image_b: b.image.clone(), pose_b: b.pose, source: None }
     }
 
     /// (T12, q12): camera b's pose relative to camera a, in b's frame.
@@ -177,6 +179,7 @@ pub fn read_pair_list(path: &Path) -> Result<Vec<PairRecord>> {
             pose_a: parse_pose(&f[1..8], path, line)?,
             image_b: image(f[8])?,
             pose_b: parse_pose(&f[9..16], path, line)?,
+            source: Some((path.to_path_buf(), line)),
         });
     }
     if lines < 3 {

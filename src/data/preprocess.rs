@@ -1,1 +1,211 @@
-//! placeholder
+//! Image preprocessing as in the paper and the authors' code: resize so the smaller side is
+//! 256 (1920x1080 -> 455x256) with a triangle (bilinear) filter whose support widens with
+//! the scale factor, so downscaling averages instead of aliasing; subtract the per-pixel
+//! mean image of the training split (computed once and cached beside the scene); crop
+//! 224x224 at random for training (the same window for both images of a pair by default)
+//! and at the centre for testing.
+//!
+//! Network input is CHW f32 in BGR order on the 0-255 scale, minus the mean: the layout
+//! of Caffe's GoogLeNet, whose ImageNet weights PoseNet and RPNet start from.
+
+use super::cambridge::Frame;
+use super::pairs::Rng;
+use crate::error::{input_err, Result};
+use image::RgbImage;
+use std::path::{Path, PathBuf};
+
+pub const SHORT_SIDE: u32 = 256;
+pub const CROP: u32 = 224;
+
+/// Decodes an image file (PNG or JPEG), naming the file (and where it was listed) on error.
+pub fn decode(path: &Path, listed_at: &str) -> Result<RgbImage> {
+    let reader = image::ImageReader::open(path).map_err(|e| input_err(path, None, format!("cannot open image: {e}{listed_at}")))?;
+    let reader = reader.with_guessed_format().map_err(|e| input_err(path, None, format!("cannot read image: {e}{listed_at}")))?;
+    let img = reader.decode().map_err(|e| input_err(path, None, format!("cannot decode image: {e}{listed_at}")))?;
+    Ok(img.to_rgb8())
+}
+
+/// The size after resizing the smaller side to `short` (aspect kept, rounded).
+pub fn resized_size(width: u32, height: u32, short: u32) -> (u32, u32) {
+    if width <= height {
+        (short, ((height as f64 * short as f64 / width as f64).round() as u32).max(1))
+    } else {
+        (((width as f64 * short as f64 / height as f64).round() as u32).max(1), short)
+    }
+}
+
+pub fn resize_short_side(img: &RgbImage, short: u32) -> RgbImage {
+    let (w, h) = resized_size(img.width(), img.height(), short);
+    if (w, h) == img.dimensions() {
+        return img.clone();
+    }
+    image::imageops::resize(img, w, h, image::imageops::FilterType::Triangle)
+}
+
+/// Decodes and resizes one frame of a scene.
+pub fn load_resized(scene_root: &Path, frame_image: &str, listed_at: &str) -> Result<RgbImage> {
+    let path = scene_root.join(frame_image);
+    let img = decode(&path, listed_at)?;
+    if img.width() < CROP || img.height() < CROP {
+        // Smaller frames are upscaled to 256 like any other; only absurd sizes are refused.
+        if img.width() < 8 || img.height() < 8 {
+            return Err(input_err(&path, None, format!("image is {}x{}, too small{listed_at}", img.width(), img.height())));
+        }
+    }
+    Ok(resize_short_side(&img, SHORT_SIDE))
+}
+
+/// The per-pixel mean of the resized training frames, HWC f32 on the 0-255 scale.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeanImage {
+    pub width: u32,
+    pub height: u32,
+    pub images: usize,
+    pub data: Vec<f32>,
+}
+
+const MEAN_MAGIC: &[u8; 8] = b"RPNMEAN1";
+
+/// FNV-1a of the training pose file: the cache is stale when the split changes.
+fn fingerprint(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf29ce484222325u64, |h, b| (h ^ *b as u64).wrapping_mul(0x100000001b3))
+}
+
+impl MeanImage {
+    /// Where the cache of a scene's mean image lives.
+    pub fn cache_path(scene_root: &Path) -> PathBuf {
+        scene_root.join("mean_image_256.bin")
+    }
+
+    /// Computes the mean over `frames` (decoding on `workers` threads).
+    pub fn compute(scene_root: &Path, frames: &[Frame], workers: usize) -> Result<MeanImage> {
+        if frames.is_empty() {
+            return Err(input_err(scene_root, None, "no training frames to average"));
+        }
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let partials: Vec<Result<Option<(u32, u32, Vec<f64>)>>> = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..workers.max(1))
+                .map(|_| {
+                    s.spawn(|| -> Result<Option<(u32, u32, Vec<f64>)>> {
+                        let mut acc: Option<(u32, u32, Vec<f64>)> = None;
+                        loop {
+                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            let Some(frame) = frames.get(i) else { return Ok(acc) };
+                            let img = load_resized(scene_root, &frame.image, &frame.listed_at())?;
+                            let sum = acc.get_or_insert_with(|| (img.width(), img.height(), vec![0.0; img.as_raw().len()]));
+                            if (sum.0, sum.1) != img.dimensions() {
+                                return Err(input_err(
+                                    &scene_root.join(&frame.image),
+                                    None,
+                                    format!("resized to {}x{} but other frames are {}x{}{}", img.width(), img.height(), sum.0, sum.1, frame.listed_at()),
+                                ));
+                            }
+                            for (s, p) in sum.2.iter_mut().zip(img.as_raw()) {
+                                *s += *p as f64;
+                            }
+                        }
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().expect("mean image worker panicked")).collect()
+        });
+        let mut total: Option<(u32, u32, Vec<f64>)> = None;
+        for part in partials {
+            let Some(part) = part? else { continue };
+            match &mut total {
+                None => total = Some(part),
+                Some(t) if (t.0, t.1) == (part.0, part.1) => t.2.iter_mut().zip(&part.2).for_each(|(a, b)| *a += b),
+                Some(t) => return Err(input_err(scene_root, None, format!("training frames resize to both {}x{} and {}x{}", t.0, t.1, part.0, part.1))),
+            }
+        }
+        let (width, height, sum) = total.expect("at least one frame");
+        let n = frames.len() as f64;
+        Ok(MeanImage { width, height, images: frames.len(), data: sum.into_iter().map(|v| (v / n) as f32).collect() })
+    }
+
+    /// The cached mean of the scene's training split, computing and caching it when missing
+    /// or stale (the cache records a fingerprint of dataset_train.txt).
+    pub fn for_scene(scene_root: &Path, train: &[Frame], workers: usize) -> Result<MeanImage> {
+        let pose_file = scene_root.join("dataset_train.txt");
+        let fp = fingerprint(&std::fs::read(&pose_file).map_err(|e| input_err(&pose_file, None, format!("cannot read: {e}")))?);
+        let cache = MeanImage::cache_path(scene_root);
+        if let Ok(bytes) = std::fs::read(&cache) {
+            if let Some(mean) = MeanImage::decode_cache(&bytes, fp) {
+                return Ok(mean);
+            }
+        }
+        let mean = MeanImage::compute(scene_root, train, workers)?;
+        crate::fsutil::write_atomic(&cache, &mean.encode_cache(fp))?;
+        Ok(mean)
+    }
+
+    fn encode_cache(&self, fingerprint: u64) -> Vec<u8> {
+        let mut out = Vec::with_capacity(32 + self.data.len() * 4);
+        out.extend_from_slice(MEAN_MAGIC);
+        out.extend_from_slice(&fingerprint.to_le_bytes());
+        out.extend_from_slice(&self.width.to_le_bytes());
+        out.extend_from_slice(&self.height.to_le_bytes());
+        out.extend_from_slice(&(self.images as u64).to_le_bytes());
+        out.extend_from_slice(bytemuck::cast_slice(&self.data));
+        out
+    }
+
+    fn decode_cache(bytes: &[u8], fingerprint: u64) -> Option<MeanImage> {
+        let rest = bytes.strip_prefix(MEAN_MAGIC)?;
+        let word = |at: usize, n: usize| rest.get(at..at + n);
+        if u64::from_le_bytes(word(0, 8)?.try_into().ok()?) != fingerprint {
+            return None;
+        }
+        let width = u32::from_le_bytes(word(8, 4)?.try_into().ok()?);
+        let height = u32::from_le_bytes(word(12, 4)?.try_into().ok()?);
+        let images = u64::from_le_bytes(word(16, 8)?.try_into().ok()?) as usize;
+        let data = rest.get(24..)?;
+        if data.len() != width as usize * height as usize * 3 * 4 {
+            return None;
+        }
+        Some(MeanImage { width, height, images, data: bytemuck::pod_collect_to_vec(data) })
+    }
+}
+
+/// The top-left corner of a crop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Window {
+    pub x: u32,
+    pub y: u32,
+}
+
+pub fn centre_window(width: u32, height: u32, crop: u32) -> Window {
+    Window { x: width.saturating_sub(crop) / 2, y: height.saturating_sub(crop) / 2 }
+}
+
+pub fn random_window(width: u32, height: u32, crop: u32, rng: &mut Rng) -> Window {
+    Window { x: rng.below((width.saturating_sub(crop) + 1) as usize) as u32, y: rng.below((height.saturating_sub(crop) + 1) as usize) as u32 }
+}
+
+/// Crops `img` at `w`, subtracts the mean, and writes CHW BGR f32 into `out` (3 * crop^2).
+pub fn to_network_input(img: &RgbImage, mean: &MeanImage, w: Window, crop: u32, out: &mut [f32]) -> Result<()> {
+    if (img.width(), img.height()) != (mean.width, mean.height) {
+        return Err(crate::Error::Shape {
+            op: "preprocess",
+            detail: format!("image {}x{} but the mean image is {}x{}", img.width(), img.height(), mean.width, mean.height),
+        });
+    }
+    if w.x + crop > img.width() || w.y + crop > img.height() || out.len() != (3 * crop * crop) as usize {
+        return Err(crate::Error::Shape { op: "preprocess", detail: format!("crop {crop} at {w:?} of {}x{}", img.width(), img.height()) });
+    }
+    let plane = (crop * crop) as usize;
+    let raw = img.as_raw();
+    let row_len = img.width() as usize * 3;
+    for y in 0..crop as usize {
+        let src_row = (w.y as usize + y) * row_len;
+        for x in 0..crop as usize {
+            let s = src_row + (w.x as usize + x) * 3;
+            let o = y * crop as usize + x;
+            // RGB in the file, BGR for the network.
+            for (c, ch) in [2usize, 1, 0].into_iter().enumerate() {
+                out[c * plane + o] = raw[s + ch] as f32 - mean.data[s + ch];
+            }
+        }
+    }
+    Ok(())
+}
