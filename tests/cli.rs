@@ -39,3 +39,62 @@ fn bad_arguments_give_one_line_and_exit_2() {
     assert_eq!(code, 2);
     assert!(err.contains("--device needs a value"), "{err}");
 }
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("rpnet-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[test]
+fn synth_then_pairs_on_the_rendered_scene() {
+    let dir = scratch("synth");
+    let d = dir.to_str().unwrap();
+    let (code, out, err) = run(&["synth", "--out", d, "--frames", "25", "--train-seqs", "2", "--test-seqs", "1", "--width", "64", "--height", "48", "--points", "50"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("50 train and 25 test frames (64x48)"), "{out}");
+    assert!(err.contains("rendering 75/75 frames"), "progress is shown: {err}");
+    assert!(dir.join("seq3/frame00025.png").exists() && dir.join("reconstruction.nvm").exists());
+
+    let (code, out, err) = run(&["pairs", "--scene", d]);
+    assert_eq!(code, 0, "{out}{err}");
+    for want in ["train", "validation", "test", "median |T|", "pairs_test.txt"] {
+        assert!(out.contains(want), "{want} missing from {out}");
+    }
+    let (code, out, _) = run(&["pairs", "--scene", d, "--json", "--seed", "3"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).expect("valid JSON");
+    assert_eq!(v["seed"], 3);
+    assert_eq!(v["splits"].as_array().unwrap().len(), 3);
+    assert!(v["splits"][2]["stats"]["pairs"].as_u64().unwrap() > 0);
+    assert!(v["splits"][0]["stats"]["x"]["std"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn pairs_works_on_a_scene_with_only_pose_files() {
+    let shop = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/cambridge/ShopFacade");
+    let out = scratch("shop");
+    let (code, stdout, err) = run(&["pairs", "--scene", shop.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["scene"], "ShopFacade");
+    assert_eq!(v["splits"][0]["images"], 185);
+    assert!(out.join("pairs_train.txt").exists());
+}
+
+#[test]
+fn data_commands_fail_in_one_line() {
+    let (code, _, err) = run(&["pairs", "--scene", "/no/such/scene"]);
+    assert_eq!(code, 2);
+    assert!(err.starts_with("error: /no/such/scene: not a scene folder"), "{err}");
+    let (code, _, err) = run(&["pairs"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("pairs needs --scene"), "{err}");
+    let (code, _, err) = run(&["synth", "--out", "/tmp/x", "--frames", "many"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--frames expects a number, got \"many\""), "{err}");
+    let (code, _, err) = run(&["synth", "--out", "/tmp/x", "--colour", "red"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("unexpected argument \"--colour\""), "{err}");
+    assert!(err.lines().next().unwrap().starts_with("error: "));
+}
