@@ -155,3 +155,37 @@ fn broadcast_scalar(gpu: &crate::Gpu, shape: &[usize], g: &Tensor, alpha: f32) -
     crate::ops::gemm::gemm(&gm, g, View::row_major(1), &ones, View::row_major(n), &out, View::row_major(n), None, None)?;
     Ok(out)
 }
+
+impl Tape {
+    /// The relative pose of camera 2 w.r.t. camera 1 from predicted absolute poses:
+    /// (T12 [n,3], q12 [n,4]). Two outputs, recorded as two nodes whose backward steps add
+    /// up (the module's backward is linear in the two output gradients).
+    pub fn relative_pose(&mut self, c1: &Var, q1: &Var, c2: &Var, q2: &Var) -> Result<(Var, Var)> {
+        let (t, q) = crate::ops::pose::relative_forward(&c1.value, &q1.value, &c2.value, &q2.value)?;
+        let saved = [c1.value.clone(), q1.value.clone(), c2.value.clone(), q2.value.clone()];
+        let saved2 = saved.clone();
+        let t_var = self.record("relative_pose.t", &[c1, q1, c2, q2], t, move |dt, _| {
+            let dq = Tensor::zeros(dt.gpu(), &[dt.shape()[0], 4])?;
+            let [a, b, c, d] = crate::ops::pose::relative_backward(&saved[0], &saved[1], &saved[2], &saved[3], dt, &dq)?;
+            Ok(vec![Some(a), Some(b), Some(c), Some(d)])
+        });
+        let q_var = self.record("relative_pose.q", &[c1, q1, c2, q2], q, move |dq, _| {
+            let dt = Tensor::zeros(dq.gpu(), &[dq.shape()[0], 3])?;
+            let [a, b, c, d] = crate::ops::pose::relative_backward(&saved2[0], &saved2[1], &saved2[2], &saved2[3], &dt, dq)?;
+            Ok(vec![Some(a), Some(b), Some(c), Some(d)])
+        });
+        Ok((t_var, q_var))
+    }
+
+    /// weight * sum over pairs of (||t_hat - t|| + beta ||q_hat - q||), and the two summed
+    /// terms [translation, rotation] for logging (not differentiable).
+    pub fn pose_loss(&mut self, t_hat: &Var, q_hat: &Var, t: &Tensor, q: &Tensor, beta: f32, weight: f32) -> Result<(Var, Tensor)> {
+        let (loss, terms) = crate::ops::pose::loss(&t_hat.value, &q_hat.value, t, q, beta, weight)?;
+        let (th, qh, tt, qt) = (t_hat.value.clone(), q_hat.value.clone(), t.clone(), q.clone());
+        let var = self.record("pose_loss", &[t_hat, q_hat], loss, move |g, _| {
+            let (dt, dq) = crate::ops::pose::loss_backward(&th, &qh, &tt, &qt, beta, weight, g)?;
+            Ok(vec![Some(dt), Some(dq)])
+        });
+        Ok((var, terms))
+    }
+}

@@ -10,6 +10,7 @@ pub mod gemm;
 pub mod linear;
 pub mod lrn;
 pub mod pool;
+pub mod pose;
 pub mod reduce;
 
 use crate::gpu::Shader;
@@ -21,6 +22,7 @@ pub(crate) static CONV2D: Shader = Shader { name: "conv2d", source: include_str!
 pub(crate) static POOL: Shader = Shader { name: "pool", source: include_str!("../../shaders/pool.wgsl") };
 pub(crate) static LRN: Shader = Shader { name: "lrn", source: include_str!("../../shaders/lrn.wgsl") };
 pub(crate) static CONCAT: Shader = Shader { name: "concat", source: include_str!("../../shaders/concat.wgsl") };
+pub(crate) static POSE: Shader = Shader { name: "pose", source: include_str!("../../shaders/pose.wgsl") };
 pub(crate) static REDUCE: Shader = Shader { name: "reduce", source: include_str!("../../shaders/reduce.wgsl") };
 
 /// Elementwise kernels' workgroup size (one lane group of 8 on lavapipe runs 32 times).

@@ -7,6 +7,7 @@ pub mod elementwise;
 pub mod linear;
 pub mod lrn;
 pub mod pool;
+pub mod pose;
 
 /// Central-difference gradient of a scalar function at `x`, one coordinate at a time.
 pub fn numeric_gradient(x: &[f64], eps: f64, mut f: impl FnMut(&[f64]) -> f64) -> Vec<f64> {

@@ -5,4 +5,5 @@ mod common;
 mod errors;
 mod gradients;
 mod kernels;
+mod pose;
 mod tape;
