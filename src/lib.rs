@@ -10,6 +10,7 @@ pub mod error;
 pub mod fsutil;
 pub mod geometry;
 pub mod gpu;
+pub mod nn;
 pub mod ops;
 pub mod reference;
 pub mod selfcheck;

@@ -23,6 +23,7 @@ pub(crate) static POOL: Shader = Shader { name: "pool", source: include_str!("..
 pub(crate) static LRN: Shader = Shader { name: "lrn", source: include_str!("../../shaders/lrn.wgsl") };
 pub(crate) static CONCAT: Shader = Shader { name: "concat", source: include_str!("../../shaders/concat.wgsl") };
 pub(crate) static POSE: Shader = Shader { name: "pose", source: include_str!("../../shaders/pose.wgsl") };
+pub(crate) static OPTIM: Shader = Shader { name: "optim", source: include_str!("../../shaders/optim.wgsl") };
 pub(crate) static REDUCE: Shader = Shader { name: "reduce", source: include_str!("../../shaders/reduce.wgsl") };
 
 /// Elementwise kernels' workgroup size (one lane group of 8 on lavapipe runs 32 times).

@@ -5,5 +5,6 @@ mod common;
 mod errors;
 mod gradients;
 mod kernels;
+mod optim;
 mod pose;
 mod tape;

@@ -1,0 +1,3 @@
+//! The network side: optimisers, parameters, GoogLeNet and the RPNet variants.
+
+pub mod optim;
