@@ -1,3 +1,6 @@
 //! The network side: optimisers, parameters, GoogLeNet and the RPNet variants.
 
 pub mod optim;
+pub mod backend;
+pub mod googlenet;
+pub mod model;

@@ -5,6 +5,7 @@ mod common;
 mod errors;
 mod gradients;
 mod kernels;
+mod model;
 mod optim;
 mod pose;
 mod tape;

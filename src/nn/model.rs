@@ -1,0 +1,151 @@
+//! A model on the device: its config, parameters (initialised, imported or loaded), one
+//! training step (forward, backward, optimiser update), and inference.
+
+use super::backend::{self, ParamSpec};
+use super::googlenet::{self, ModelConfig, Targets};
+use super::optim::Optimizer;
+use crate::autograd::Tape;
+use crate::data::pairs::Rng;
+use crate::error::{shape_err, Result};
+use crate::gpu::Gpu;
+use crate::tensor::Tensor;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Init {
+    /// Uniform in +-sqrt(6 / (fan_in + fan_out)) (Caffe's "xavier", GoogLeNet's filler).
+    Xavier,
+    /// Uniform in +-sqrt(6 / fan_in), for ReLU layers.
+    He,
+}
+
+pub struct Model {
+    pub config: ModelConfig,
+    pub specs: Vec<ParamSpec>,
+    pub params: Vec<Tensor>,
+}
+
+/// Host-side values of the initial parameters, by spec.
+pub fn initial_values(specs: &[ParamSpec], init: Init, seed: u64) -> Vec<Vec<f32>> {
+    let mut rng = Rng::new(seed);
+    specs
+        .iter()
+        .map(|s| {
+            let n: usize = s.shape.iter().product();
+            if !s.decays {
+                // Biases start at 0, except the quaternion heads', which start at the
+                // identity rotation so that the relative-pose module sees unit-scale rotations.
+                let mut b = vec![0.0f32; n];
+                if s.name.ends_with("_wpqr.bias") {
+                    b[0] = 1.0;
+                }
+                return b;
+            }
+            let receptive: usize = s.shape[2..].iter().product();
+            let (fan_in, fan_out) = (s.shape[1] * receptive, s.shape[0] * receptive);
+            let limit = match init {
+                Init::Xavier => (6.0 / (fan_in + fan_out) as f64).sqrt(),
+                Init::He => (6.0 / fan_in as f64).sqrt(),
+            };
+            (0..n).map(|_| ((rng.unit() * 2.0 - 1.0) * limit) as f32).collect()
+        })
+        .collect()
+}
+
+/// The losses of one step, read back.
+#[derive(Debug, Clone)]
+pub struct StepLosses {
+    pub total: f32,
+    pub terms: Vec<(String, f32)>,
+}
+
+impl Model {
+    pub fn new(gpu: &Gpu, config: ModelConfig, init: Init, seed: u64) -> Result<Model> {
+        let specs = googlenet::parameter_specs(&config)?;
+        let params = initial_values(&specs, init, seed)
+            .iter()
+            .zip(&specs)
+            .map(|(v, s)| Tensor::from_slice(gpu, &s.shape, v))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Model { config, specs, params })
+    }
+
+    /// Total number of scalar parameters.
+    pub fn parameter_count(&self) -> usize {
+        self.specs.iter().map(|s| s.shape.iter().product::<usize>()).sum()
+    }
+
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.specs.iter().position(|s| s.name == name)
+    }
+
+    /// Forward and backward of the loss on one batch, recorded on a fresh tape; returns the
+    /// loss variables' values (on the device) and the gradients in spec order.
+    pub fn gradients(&self, images: &Tensor, targets: &Targets<Tensor>, seed: u32) -> Result<(Tensor, Vec<(String, Tensor)>, Vec<Tensor>)> {
+        let mut tape = Tape::new();
+        let vars = backend::tape_params(&mut tape, &self.specs, &self.params);
+        let images_v = tape.constant(images.clone());
+        let t = Targets {
+            abs_c: tape.constant(targets.abs_c.clone()),
+            abs_q: tape.constant(targets.abs_q.clone()),
+            rel_t: tape.constant(targets.rel_t.clone()),
+            rel_q: tape.constant(targets.rel_q.clone()),
+        };
+        let (total, terms) = {
+            let mut gpu_backend = backend::Gpu { tape: &mut tape, params: &vars };
+            googlenet::loss(&mut gpu_backend, &self.config, &images_v, &t, seed)?
+        };
+        let total_t = total.value().clone();
+        let terms_t: Vec<(String, Tensor)> = terms.into_iter().map(|(n, v)| (n, v.value().clone())).collect();
+        let grads = tape.backward(&total)?;
+        let mut out = Vec::with_capacity(self.specs.len());
+        for s in &self.specs {
+            let v = &vars[&s.name];
+            out.push(match grads.get(v) {
+                Some(g) => g.clone(),
+                None => Tensor::zeros(images.gpu(), &s.shape)?,
+            });
+        }
+        Ok((total_t, terms_t, out))
+    }
+
+    /// One training step: gradients, then the optimiser's update of every parameter.
+    /// Reads back only the loss values.
+    pub fn train_step(&mut self, opt: &mut Optimizer, images: &Tensor, targets: &Targets<Tensor>, seed: u32) -> Result<StepLosses> {
+        let (total, terms, grads) = self.gradients(images, targets, seed)?;
+        let updates: Vec<(usize, &Tensor, &Tensor, bool)> =
+            self.params.iter().zip(&grads).zip(&self.specs).enumerate().map(|(i, ((p, g), s))| (i, p, g, s.decays)).collect();
+        opt.update(&updates)?;
+        let total = total.scalar()?;
+        let terms = terms.into_iter().map(|(n, t)| Ok((n, t.scalar()?))).collect::<Result<Vec<_>>>()?;
+        Ok(StepLosses { total, terms })
+    }
+
+    /// Inference on an inference tape (nothing recorded): every head's (xyz, wpqr) read back,
+    /// [N,3] and [N,4] each.
+    pub fn predict(&self, images: &Tensor) -> Result<Vec<(String, Vec<f32>, Vec<f32>)>> {
+        let mut tape = Tape::inference();
+        let vars = backend::tape_params(&mut tape, &self.specs, &self.params);
+        let images_v = tape.constant(images.clone());
+        let mut cfg = self.config;
+        cfg.dropout = false;
+        let heads = {
+            let mut b = backend::Gpu { tape: &mut tape, params: &vars };
+            googlenet::heads(&mut b, &cfg, &images_v, 0)?
+        };
+        heads.into_iter().map(|h| Ok((h.name.to_string(), h.xyz.value().to_vec()?, h.wpqr.value().to_vec()?))).collect()
+    }
+
+    /// Replaces the parameters with host values (checked by name order and shape).
+    pub fn set_parameters(&mut self, gpu: &Gpu, values: &[Vec<f32>]) -> Result<()> {
+        if values.len() != self.specs.len() {
+            return shape_err("parameters", format!("{} tensors for {} parameters", values.len(), self.specs.len()));
+        }
+        for (i, (s, v)) in self.specs.iter().zip(values).enumerate() {
+            self.params[i] = Tensor::from_slice(gpu, &s.shape, v).map_err(|_| crate::Error::Shape {
+                op: "parameters",
+                detail: format!("{} needs {} values, got {}", s.name, s.shape.iter().product::<usize>(), v.len()),
+            })?;
+        }
+        Ok(())
+    }
+}
