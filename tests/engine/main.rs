@@ -9,3 +9,4 @@ mod model;
 mod optim;
 mod pose;
 mod tape;
+mod training;
