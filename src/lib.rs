@@ -5,6 +5,7 @@
 //! oracle and depends on nothing else.
 
 pub mod autograd;
+pub mod checkpoint;
 pub mod data;
 pub mod error;
 pub mod fsutil;
