@@ -4,3 +4,4 @@ pub mod optim;
 pub mod backend;
 pub mod googlenet;
 pub mod model;
+pub mod onnx;

@@ -5,6 +5,7 @@ mod checkpoint;
 mod common;
 mod errors;
 mod gradients;
+mod import;
 mod kernels;
 mod model;
 mod optim;
