@@ -17,7 +17,7 @@ pub mod reference;
 pub mod selfcheck;
 pub mod tensor;
 
-pub use autograd::{Grads, Tape, Var};
+pub use autograd::{Grads, Profile, Tape, Var};
 pub use error::{Error, Result};
 pub use gpu::Gpu;
 pub use tensor::Tensor;

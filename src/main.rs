@@ -3,6 +3,7 @@
 mod commands;
 
 use rpnet_gpu::data::synth::SynthConfig;
+use rpnet_gpu::nn::googlenet::{ModelConfig, Variant};
 use rpnet_gpu::gpu::{list_adapters, Gpu};
 use std::process::ExitCode;
 
@@ -15,6 +16,8 @@ USAGE:
     rpnet-gpu pairs --scene DIR [--out DIR] [--seed N] [--json]
                                    write the train / validation / test pair lists of a
                                    scene (pairs_*.txt) and print relative-pose statistics
+    rpnet-gpu params [--variant V] [--input N] [--width W]
+                                   list the network's parameters (Caffe names, shapes)
     rpnet-gpu synth --out DIR [--seed N] [--frames N] [--train-seqs N] [--test-seqs N]
                     [--width W] [--height H] [--points N] [--poses SCENE_DIR]
                                    render a synthetic scene in the Cambridge layout
@@ -120,6 +123,21 @@ fn run(args: &[String]) -> Result<ExitCode, String> {
             } else {
                 print!("{}", commands::pairs_table(&report));
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Some("params") => {
+            let opts = Options::new("params", &args[1..], &["--variant", "--input", "--width"], &[])?;
+            let name = opts.value("--variant").unwrap_or("rpnet");
+            let variant = Variant::parse(name).ok_or_else(|| format!("--variant: unknown variant {name:?} (posenet, rpnet, rpnet+, rpnetfc)"))?;
+            let cfg = ModelConfig::quick(variant, opts.number("--input", 224usize)?, opts.number("--width", 1.0f64)?);
+            let specs = rpnet_gpu::nn::googlenet::parameter_specs(&cfg).map_err(|e| e.to_string())?;
+            let mut total = 0;
+            for s in &specs {
+                let n: usize = s.shape.iter().product();
+                total += n;
+                println!("{:<36} {:<20} {:>10}", s.name, format!("{:?}", s.shape), n);
+            }
+            println!("{} tensors, {total} parameters", specs.len());
             Ok(ExitCode::SUCCESS)
         }
         Some("synth") => {

@@ -39,6 +39,7 @@ type BackwardFn = Box<dyn FnOnce(&Tensor, &[bool]) -> Result<Vec<Option<Tensor>>
 
 struct Node {
     op: &'static str,
+    kind: String,
     inputs: Vec<VarId>,
     output: VarId,
     backward: BackwardFn,
@@ -49,6 +50,36 @@ pub struct Tape {
     nodes: Vec<Node>,
     needs_grad: HashSet<VarId>,
     recording: bool,
+    profile: Option<Profiler>,
+}
+
+/// Where a step's time goes, by op kind and pass ("fwd" / "bwd"): seconds and calls.
+/// Profiling waits for the device after every op, so it slows the step a little; it is for
+/// attribution, not for the headline figure.
+#[derive(Debug, Clone, Default)]
+pub struct Profile {
+    pub entries: std::collections::BTreeMap<(String, &'static str), (f64, usize)>,
+}
+
+impl Profile {
+    fn add(&mut self, kind: String, pass: &'static str, seconds: f64) {
+        let e = self.entries.entry((kind, pass)).or_insert((0.0, 0));
+        e.0 += seconds;
+        e.1 += 1;
+    }
+
+    pub fn merge(&mut self, other: &Profile) {
+        for ((k, p), (s, n)) in &other.entries {
+            let e = self.entries.entry((k.clone(), p)).or_insert((0.0, 0));
+            e.0 += s;
+            e.1 += n;
+        }
+    }
+}
+
+struct Profiler {
+    last: std::time::Instant,
+    profile: Profile,
 }
 
 /// Gradients by variable, as left by `Tape::backward`.
@@ -68,6 +99,14 @@ impl Grads {
     }
 }
 
+/// The profile label of an op: convolutions by kernel size, everything else by name.
+fn op_kind(op: &'static str, inputs: &[&Var]) -> String {
+    match (op, inputs.get(1)) {
+        ("conv2d", Some(w)) if w.shape().len() == 4 => format!("conv {}x{}", w.shape()[2], w.shape()[3]),
+        _ => op.to_string(),
+    }
+}
+
 impl Default for Tape {
     fn default() -> Self {
         Tape::new()
@@ -77,12 +116,22 @@ impl Default for Tape {
 impl Tape {
     /// A tape that records for training.
     pub fn new() -> Tape {
-        Tape { next_id: 0, nodes: Vec::new(), needs_grad: HashSet::new(), recording: true }
+        Tape { next_id: 0, nodes: Vec::new(), needs_grad: HashSet::new(), recording: true, profile: None }
     }
 
     /// A tape that records nothing: forward only.
     pub fn inference() -> Tape {
         Tape { recording: false, ..Tape::new() }
+    }
+
+    /// Times every op from now on (see `Profile`).
+    pub fn enable_profile(&mut self) {
+        self.profile = Some(Profiler { last: std::time::Instant::now(), profile: Profile::default() });
+    }
+
+    /// The profile gathered so far (forward ops; backward ones once `backward` ran).
+    pub fn profile(&self) -> Option<&Profile> {
+        self.profile.as_ref().map(|p| &p.profile)
     }
 
     pub fn is_recording(&self) -> bool {
@@ -126,16 +175,30 @@ impl Tape {
         value: Tensor,
         backward: impl FnOnce(&Tensor, &[bool]) -> Result<Vec<Option<Tensor>>> + 'static,
     ) -> Var {
+        let kind = op_kind(op, inputs);
+        if let Some(p) = &mut self.profile {
+            // The op's forward kernels were recorded since the last op: wait for them.
+            let _ = value.gpu().sync();
+            let now = std::time::Instant::now();
+            p.profile.add(kind.clone(), "fwd", (now - p.last).as_secs_f64());
+            p.last = now;
+        }
         let out = self.fresh(value);
         if self.recording && inputs.iter().any(|v| self.needs_grad.contains(&v.id)) {
             self.needs_grad.insert(out.id);
-            self.nodes.push(Node { op, inputs: inputs.iter().map(|v| v.id).collect(), output: out.id, backward: Box::new(backward) });
+            self.nodes.push(Node { op, kind, inputs: inputs.iter().map(|v| v.id).collect(), output: out.id, backward: Box::new(backward) });
         }
         out
     }
 
     /// Runs backward from a one-element `loss`, consuming the tape.
     pub fn backward(self, loss: &Var) -> Result<Grads> {
+        self.backward_profiled(loss).map(|(g, _)| g)
+    }
+
+    /// As `backward`, also returning the profile when profiling was enabled.
+    pub fn backward_profiled(mut self, loss: &Var) -> Result<(Grads, Option<Profile>)> {
+        let mut profiler = self.profile.take();
         if !self.recording {
             return Err(Error::Tape("backward on an inference tape (it recorded nothing)".into()));
         }
@@ -144,12 +207,14 @@ impl Tape {
         }
         let mut grads: HashMap<VarId, Tensor> = HashMap::new();
         if !self.needs_grad.contains(&loss.id) {
-            return Ok(Grads { grads });
+            return Ok((Grads { grads }, profiler.map(|p| p.profile)));
         }
+        let gpu = loss.value.gpu().clone();
         grads.insert(loss.id, elementwise::full(loss.value.gpu(), loss.shape(), 1.0)?);
         let needs_grad = self.needs_grad;
         for node in self.nodes.into_iter().rev() {
             let Some(g) = grads.get(&node.output).cloned() else { continue };
+            let started = std::time::Instant::now();
             let wanted: Vec<bool> = node.inputs.iter().map(|id| needs_grad.contains(id)).collect();
             let input_grads = (node.backward)(&g, &wanted)?;
             if input_grads.len() != node.inputs.len() {
@@ -165,7 +230,11 @@ impl Tape {
             }
             // Intermediate gradients are dropped as soon as their node has run.
             grads.remove(&node.output);
+            if let Some(p) = &mut profiler {
+                let _ = gpu.sync();
+                p.profile.add(node.kind, "bwd", started.elapsed().as_secs_f64());
+            }
         }
-        Ok(Grads { grads })
+        Ok((Grads { grads }, profiler.map(|p| p.profile)))
     }
 }

@@ -81,7 +81,22 @@ impl Model {
     /// Forward and backward of the loss on one batch, recorded on a fresh tape; returns the
     /// loss variables' values (on the device) and the gradients in spec order.
     pub fn gradients(&self, images: &Tensor, targets: &Targets<Tensor>, seed: u32) -> Result<(Tensor, Vec<(String, Tensor)>, Vec<Tensor>)> {
+        self.gradients_profiled(images, targets, seed, false).map(|(a, b, c, _)| (a, b, c))
+    }
+
+    /// As `gradients`; with `profile`, also where the time went (see `autograd::Profile`).
+    #[allow(clippy::type_complexity)]
+    pub fn gradients_profiled(
+        &self,
+        images: &Tensor,
+        targets: &Targets<Tensor>,
+        seed: u32,
+        profile: bool,
+    ) -> Result<(Tensor, Vec<(String, Tensor)>, Vec<Tensor>, Option<crate::autograd::Profile>)> {
         let mut tape = Tape::new();
+        if profile {
+            tape.enable_profile();
+        }
         let vars = backend::tape_params(&mut tape, &self.specs, &self.params);
         let images_v = tape.constant(images.clone());
         let t = Targets {
@@ -96,7 +111,7 @@ impl Model {
         };
         let total_t = total.value().clone();
         let terms_t: Vec<(String, Tensor)> = terms.into_iter().map(|(n, v)| (n, v.value().clone())).collect();
-        let grads = tape.backward(&total)?;
+        let (grads, profile) = tape.backward_profiled(&total)?;
         let mut out = Vec::with_capacity(self.specs.len());
         for s in &self.specs {
             let v = &vars[&s.name];
@@ -105,7 +120,7 @@ impl Model {
                 None => Tensor::zeros(images.gpu(), &s.shape)?,
             });
         }
-        Ok((total_t, terms_t, out))
+        Ok((total_t, terms_t, out, profile))
     }
 
     /// One training step: gradients, then the optimiser's update of every parameter.

@@ -1,0 +1,94 @@
+//! Training-step and inference throughput of RPNet on the chosen adapter: the full network
+//! at 224 with 4 and 8 pairs (8 and 16 images) and the quick config, then where the time of
+//! one full step goes, by op kind.
+//!
+//!     cargo bench --bench train_step [-- quick]
+//!
+//! One line per case:
+//!     model=<full|quick> size=<224> pairs=<4> train_pairs_s=<v> infer_pairs_s=<v> peak_mib=<v>
+//! then `profile kind=<op> pass=<fwd|bwd> ms=<per step> calls=<n>` lines.
+
+use rpnet_gpu::nn::googlenet::{ModelConfig, Targets, Variant};
+use rpnet_gpu::nn::model::{Init, Model};
+use rpnet_gpu::nn::optim::{Optimizer, OptimizerConfig, OptimizerKind, StepSchedule};
+use rpnet_gpu::{Gpu, Tensor};
+use std::time::Instant;
+
+fn random(gpu: &Gpu, shape: &[usize], scale: f32, seed: u32) -> Tensor {
+    let n: usize = shape.iter().product();
+    let mut s = seed.wrapping_mul(2654435761) | 1;
+    let v: Vec<f32> = (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            ((s as f32 / u32::MAX as f32) * 2.0 - 1.0) * scale
+        })
+        .collect();
+    Tensor::from_slice(gpu, shape, &v).unwrap()
+}
+
+fn targets(gpu: &Gpu, pairs: usize) -> Targets<Tensor> {
+    Targets {
+        abs_c: random(gpu, &[2 * pairs, 3], 5.0, 1),
+        abs_q: random(gpu, &[2 * pairs, 4], 1.0, 2),
+        rel_t: random(gpu, &[pairs, 3], 5.0, 3),
+        rel_q: random(gpu, &[pairs, 4], 1.0, 4),
+    }
+}
+
+fn case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, steps: usize) -> Model {
+    let mut model = Model::new(gpu, cfg, Init::Xavier, 1).unwrap();
+    let mut opt = Optimizer::new(
+        OptimizerConfig { kind: OptimizerKind::Sgd { momentum: 0.9, nesterov: true }, schedule: StepSchedule::constant(1e-5), weight_decay: 0.01 },
+        model.specs.len(),
+    );
+    let x = random(gpu, &[2 * pairs, 3, cfg.input, cfg.input], 100.0, 5);
+    let t = targets(gpu, pairs);
+    model.train_step(&mut opt, &x, &t, 0).unwrap(); // warm-up: pipelines, pool
+    gpu.reset_peak_memory();
+    let start = Instant::now();
+    for s in 0..steps {
+        model.train_step(&mut opt, &x, &t, s as u32 + 1).unwrap();
+    }
+    let train = (steps * pairs) as f64 / start.elapsed().as_secs_f64();
+    let peak = gpu.memory_in_use().1 as f64 / 1048576.0;
+    model.predict(&x).unwrap();
+    let start = Instant::now();
+    for _ in 0..steps {
+        model.predict(&x).unwrap();
+    }
+    let infer = (steps * pairs) as f64 / start.elapsed().as_secs_f64();
+    println!("model={label} size={} pairs={pairs} train_pairs_s={train:.3} infer_pairs_s={infer:.3} peak_mib={peak:.0}", cfg.input);
+    model
+}
+
+fn main() {
+    let quick_only = std::env::args().skip(1).any(|a| a == "quick");
+    let gpu = Gpu::new(None).expect("a GPU adapter");
+    let a = gpu.adapter();
+    println!("# adapter: {} ({}, {}), kernels: {:?}", a.name, a.backend, a.device_type, gpu.profile());
+    let mut quick = ModelConfig::quick(Variant::RpNet, 112, 0.25);
+    quick.dropout = true;
+    case(&gpu, "quick", quick, 4, 3);
+    if quick_only {
+        return;
+    }
+    let full = ModelConfig::full(Variant::RpNet);
+    let model = case(&gpu, "full", full, 4, 2);
+    case(&gpu, "full", full, 8, 1);
+
+    // Where the time of one full step (4 pairs) goes.
+    let x = random(&gpu, &[8, 3, 224, 224], 100.0, 5);
+    let t = targets(&gpu, 4);
+    let start = Instant::now();
+    let (_, _, _, profile) = model.gradients_profiled(&x, &t, 0, true).unwrap();
+    let total = start.elapsed().as_secs_f64();
+    let profile = profile.expect("profiling was on");
+    let mut rows: Vec<_> = profile.entries.iter().collect();
+    rows.sort_by(|a, b| b.1 .0.total_cmp(&a.1 .0));
+    for ((kind, pass), (s, n)) in rows {
+        println!("profile kind={} pass={pass} ms={:.1} calls={n}", kind.replace(' ', "_"), s * 1e3);
+    }
+    println!("profile total_ms={:.0} (forward and backward with a wait after every op)", total * 1e3);
+}
