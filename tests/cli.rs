@@ -98,3 +98,15 @@ fn data_commands_fail_in_one_line() {
     assert!(err.contains("unexpected argument \"--colour\""), "{err}");
     assert!(err.lines().next().unwrap().starts_with("error: "));
 }
+
+#[test]
+fn params_lists_caffe_names_and_shapes() {
+    let (code, out, err) = run(&["params", "--variant", "rpnetfc"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("conv1/7x7_s2.weight") && out.contains("[64, 3, 7, 7]"), "{out}");
+    assert!(out.contains("rpnet_fc2.weight") && out.contains("[128, 128]"), "{out}");
+    assert!(out.trim_end().ends_with("124 tensors, 6319031 parameters"), "{out}");
+    let (code, _, err) = run(&["params", "--variant", "resnet"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("unknown variant \"resnet\""), "{err}");
+}
