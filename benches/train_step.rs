@@ -90,5 +90,8 @@ fn main() {
     for ((kind, pass), (s, n)) in rows {
         println!("profile kind={} pass={pass} ms={:.1} calls={n}", kind.replace(' ', "_"), s * 1e3);
     }
+    for (layer, fwd, bwd) in &profile.layers {
+        println!("layer name={} fwd_ms={:.1} bwd_ms={:.1}", layer.replace(' ', "_"), fwd * 1e3, bwd * 1e3);
+    }
     println!("profile total_ms={:.0} (forward and backward with a wait after every op)", total * 1e3);
 }

@@ -7,11 +7,14 @@
 override WG: u32 = 256u;
 
 struct Params {
-    n: u32,
+    n: u32,         // unused (the grid is 3-D); kept so the layout matches pool.rs
     H: u32, W: u32,
     OH: u32, OW: u32,
     K: u32, stride: u32, pad: u32,
 }
+
+// Grid: x over the pixels of one plane, y over channels, z over images, so each
+// invocation divides once (integer division is scalarised on CPU Vulkan).
 
 @group(0) @binding(0) var<uniform> P: Params;
 @group(0) @binding(1) var<storage, read> src: array<f32>;
@@ -19,18 +22,18 @@ struct Params {
 @group(0) @binding(3) var<storage, read_write> argmax_out: array<u32>;
 @group(0) @binding(4) var<storage, read> argmax_in: array<u32>;
 
-fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * WG;
+fn plane_of(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return gid.z * nwg.y + gid.y;
 }
 
 // src = x, dst = y, argmax_out = saved indices; one invocation per output.
 @compute @workgroup_size(WG)
 fn max_forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = linear(gid, nwg);
-    if (i >= P.n) { return; }
-    let ow = i % P.OW;
-    let oh = (i / P.OW) % P.OH;
-    let plane = i / (P.OW * P.OH);
+    if (gid.x >= P.OH * P.OW) { return; }
+    let oh = gid.x / P.OW;
+    let ow = gid.x - oh * P.OW;
+    let plane = plane_of(gid, nwg);
+    let i = plane * P.OH * P.OW + gid.x;
     let hs = max(i32(oh * P.stride) - i32(P.pad), 0);
     let ws = max(i32(ow * P.stride) - i32(P.pad), 0);
     let he = min(i32(oh * P.stride + P.K) - i32(P.pad), i32(P.H));
@@ -59,11 +62,11 @@ fn first_window(x: u32) -> u32 {
 // src = dy, argmax_in = saved indices, dst = dx; one invocation per input.
 @compute @workgroup_size(WG)
 fn max_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = linear(gid, nwg);
-    if (i >= P.n) { return; }
-    let w = i % P.W;
-    let h = (i / P.W) % P.H;
-    let plane = i / (P.W * P.H);
+    if (gid.x >= P.H * P.W) { return; }
+    let h = gid.x / P.W;
+    let w = gid.x - h * P.W;
+    let plane = plane_of(gid, nwg);
+    let i = plane * P.H * P.W + gid.x;
     let me = h * P.W + w;
     let oh0 = first_window(h);
     let ow0 = first_window(w);
@@ -91,11 +94,11 @@ fn window_size(oh: u32, ow: u32) -> f32 {
 // src = x, dst = y
 @compute @workgroup_size(WG)
 fn avg_forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = linear(gid, nwg);
-    if (i >= P.n) { return; }
-    let ow = i % P.OW;
-    let oh = (i / P.OW) % P.OH;
-    let plane = i / (P.OW * P.OH);
+    if (gid.x >= P.OH * P.OW) { return; }
+    let oh = gid.x / P.OW;
+    let ow = gid.x - oh * P.OW;
+    let plane = plane_of(gid, nwg);
+    let i = plane * P.OH * P.OW + gid.x;
     let hs = max(i32(oh * P.stride) - i32(P.pad), 0);
     let ws = max(i32(ow * P.stride) - i32(P.pad), 0);
     let he = min(i32(oh * P.stride + P.K) - i32(P.pad), i32(P.H));
@@ -113,11 +116,11 @@ fn avg_forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
 // src = dy, dst = dx
 @compute @workgroup_size(WG)
 fn avg_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = linear(gid, nwg);
-    if (i >= P.n) { return; }
-    let w = i % P.W;
-    let h = (i / P.W) % P.H;
-    let plane = i / (P.W * P.H);
+    if (gid.x >= P.H * P.W) { return; }
+    let h = gid.x / P.W;
+    let w = gid.x - h * P.W;
+    let plane = plane_of(gid, nwg);
+    let i = plane * P.H * P.W + gid.x;
     let oh0 = first_window(h);
     let ow0 = first_window(w);
     let oh1 = min((h + P.pad) / P.stride + 1u, P.OH);

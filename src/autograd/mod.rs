@@ -40,6 +40,7 @@ type BackwardFn = Box<dyn FnOnce(&Tensor, &[bool]) -> Result<Vec<Option<Tensor>>
 struct Node {
     op: &'static str,
     kind: String,
+    scope: String,
     inputs: Vec<VarId>,
     output: VarId,
     backward: BackwardFn,
@@ -51,6 +52,7 @@ pub struct Tape {
     needs_grad: HashSet<VarId>,
     recording: bool,
     profile: Option<Profiler>,
+    scope: String,
 }
 
 /// Where a step's time goes, by op kind and pass ("fwd" / "bwd"): seconds and calls.
@@ -58,7 +60,10 @@ pub struct Tape {
 /// attribution, not for the headline figure.
 #[derive(Debug, Clone, Default)]
 pub struct Profile {
+    /// By op kind (convolutions by kernel size).
     pub entries: std::collections::BTreeMap<(String, &'static str), (f64, usize)>,
+    /// By the layer (scope) the model was in when the op ran, in first-seen order.
+    pub layers: Vec<(String, f64, f64)>,
 }
 
 impl Profile {
@@ -68,13 +73,21 @@ impl Profile {
         e.1 += 1;
     }
 
-    pub fn merge(&mut self, other: &Profile) {
-        for ((k, p), (s, n)) in &other.entries {
-            let e = self.entries.entry((k.clone(), p)).or_insert((0.0, 0));
-            e.0 += s;
-            e.1 += n;
+    fn add_layer(&mut self, layer: &str, pass: &'static str, seconds: f64) {
+        let i = match self.layers.iter().position(|(l, _, _)| l == layer) {
+            Some(i) => i,
+            None => {
+                self.layers.push((layer.to_string(), 0.0, 0.0));
+                self.layers.len() - 1
+            }
+        };
+        if pass == "fwd" {
+            self.layers[i].1 += seconds;
+        } else {
+            self.layers[i].2 += seconds;
         }
     }
+
 }
 
 struct Profiler {
@@ -116,7 +129,7 @@ impl Default for Tape {
 impl Tape {
     /// A tape that records for training.
     pub fn new() -> Tape {
-        Tape { next_id: 0, nodes: Vec::new(), needs_grad: HashSet::new(), recording: true, profile: None }
+        Tape { next_id: 0, nodes: Vec::new(), needs_grad: HashSet::new(), recording: true, profile: None, scope: String::new() }
     }
 
     /// A tape that records nothing: forward only.
@@ -127,6 +140,13 @@ impl Tape {
     /// Times every op from now on (see `Profile`).
     pub fn enable_profile(&mut self) {
         self.profile = Some(Profiler { last: std::time::Instant::now(), profile: Profile::default() });
+    }
+
+    /// Names the layer the following ops belong to (for the profile's per-layer view).
+    pub fn set_scope(&mut self, scope: &str) {
+        if self.profile.is_some() && self.scope != scope {
+            self.scope = scope.to_string();
+        }
     }
 
     /// The profile gathered so far (forward ops; backward ones once `backward` ran).
@@ -180,13 +200,15 @@ impl Tape {
             // The op's forward kernels were recorded since the last op: wait for them.
             let _ = value.gpu().sync();
             let now = std::time::Instant::now();
-            p.profile.add(kind.clone(), "fwd", (now - p.last).as_secs_f64());
+            let seconds = (now - p.last).as_secs_f64();
+            p.profile.add(kind.clone(), "fwd", seconds);
+            p.profile.add_layer(&self.scope, "fwd", seconds);
             p.last = now;
         }
         let out = self.fresh(value);
         if self.recording && inputs.iter().any(|v| self.needs_grad.contains(&v.id)) {
             self.needs_grad.insert(out.id);
-            self.nodes.push(Node { op, kind, inputs: inputs.iter().map(|v| v.id).collect(), output: out.id, backward: Box::new(backward) });
+            self.nodes.push(Node { op, kind, scope: self.scope.clone(), inputs: inputs.iter().map(|v| v.id).collect(), output: out.id, backward: Box::new(backward) });
         }
         out
     }
@@ -232,7 +254,9 @@ impl Tape {
             grads.remove(&node.output);
             if let Some(p) = &mut profiler {
                 let _ = gpu.sync();
-                p.profile.add(node.kind, "bwd", started.elapsed().as_secs_f64());
+                let seconds = started.elapsed().as_secs_f64();
+                p.profile.add(node.kind, "bwd", seconds);
+                p.profile.add_layer(&node.scope, "bwd", seconds);
             }
         }
         Ok((Grads { grads }, profiler.map(|p| p.profile)))

@@ -38,6 +38,8 @@ pub trait Backend {
     /// weight * sum (||t_hat - t|| + beta ||q_hat - q||), a one-element value.
     fn pose_loss(&mut self, t_hat: &Self::T, q_hat: &Self::T, t: &Self::T, q: &Self::T, beta: f32, weight: f32) -> Result<Self::T>;
     fn add(&mut self, a: &Self::T, b: &Self::T) -> Result<Self::T>;
+    /// The layer the following ops belong to (profiling only; most backends ignore it).
+    fn scope(&mut self, _layer: &str) {}
 }
 
 /// Follows shapes and records every parameter the definition asks for.
@@ -158,6 +160,9 @@ impl Backend for Gpu<'_> {
     }
     fn add(&mut self, a: &Var, b: &Var) -> Result<Var> {
         self.tape.add(a, b)
+    }
+    fn scope(&mut self, layer: &str) {
+        self.tape.set_scope(layer);
     }
 }
 

@@ -123,7 +123,15 @@ struct Net<'a, B: Backend> {
 }
 
 impl<B: Backend> Net<'_, B> {
+    /// Profile scope: the block a layer belongs to (`inception_4b`, `cls1`, `conv2`, ...).
+    fn scope(&mut self, name: &str) {
+        let block = name.split(['/', '_']).next().unwrap_or(name);
+        let block = if block == "inception" { name.split('/').next().unwrap_or(name) } else { block };
+        self.b.scope(block);
+    }
+
     fn conv_relu(&mut self, name: &str, x: &B::T, out: usize, k: usize, stride: usize, pad: usize) -> Result<B::T> {
+        self.scope(name);
         let c = self.b.shape(x)[1];
         let w = self.b.param(&format!("{name}.weight"), &[out, c, k, k], true)?;
         let bias = self.b.param(&format!("{name}.bias"), &[out], false)?;
@@ -132,6 +140,7 @@ impl<B: Backend> Net<'_, B> {
     }
 
     fn fc(&mut self, name: &str, x: &B::T, out: usize, relu: bool) -> Result<B::T> {
+        self.scope(name);
         let s = self.b.shape(x);
         let inputs: usize = s[1..].iter().product();
         let w = self.b.param(&format!("{name}.weight"), &[out, inputs], true)?;
@@ -160,6 +169,7 @@ impl<B: Backend> Net<'_, B> {
         let b2 = self.conv_relu(&format!("{name}/3x3"), &r3, c[2], 3, 1, 1)?;
         let r5 = self.conv_relu(&format!("{name}/5x5_reduce"), x, c[3], 1, 1, 0)?;
         let b3 = self.conv_relu(&format!("{name}/5x5"), &r5, c[4], 5, 1, 2)?;
+        self.scope(name);
         let pooled = self.b.max_pool(x, Pool2d::new(3, 1, 1))?;
         let b4 = self.conv_relu(&format!("{name}/pool_proj"), &pooled, c[5], 1, 1, 0)?;
         self.b.concat(&[&b1, &b2, &b3, &b4])
@@ -168,6 +178,7 @@ impl<B: Backend> Net<'_, B> {
     /// An auxiliary pose head (at 4a and 4d): average pool 5x5/3 (global on small maps),
     /// 1x1 conv 128, FC 1024, dropout 0.7, then xyz and wpqr.
     fn aux_head(&mut self, name: &'static str, x: &B::T) -> Result<Head<B::T>> {
+        self.b.scope(name);
         let h = self.b.shape(x)[2];
         let pool = if h >= 5 { Pool2d::new(5, 3, 0) } else { Pool2d::new(h, 1, 0) };
         let p = self.b.avg_pool(x, pool)?;
@@ -184,14 +195,17 @@ impl<B: Backend> Net<'_, B> {
         let cfg = *self.cfg;
         let mut heads = Vec::new();
         let x = self.conv_relu("conv1/7x7_s2", images, cfg.ch(64), 7, 2, 3)?;
+        self.b.scope("pool1+norm1");
         let x = self.b.max_pool(&x, Pool2d::new(3, 2, 0))?;
         let x = self.b.lrn(&x, Lrn::default())?;
         let x = self.conv_relu("conv2/3x3_reduce", &x, cfg.ch(64), 1, 1, 0)?;
         let x = self.conv_relu("conv2/3x3", &x, cfg.ch(192), 3, 1, 1)?;
+        self.b.scope("norm2+pool2");
         let x = self.b.lrn(&x, Lrn::default())?;
         let x = self.b.max_pool(&x, Pool2d::new(3, 2, 0))?;
         let x = self.inception("inception_3a", &x, [64, 96, 128, 16, 32, 32])?;
         let x = self.inception("inception_3b", &x, [128, 128, 192, 32, 96, 64])?;
+        self.b.scope("pool3");
         let x = self.b.max_pool(&x, Pool2d::new(3, 2, 0))?;
         let x = self.inception("inception_4a", &x, [192, 96, 208, 16, 48, 64])?;
         if cfg.aux_heads {
@@ -204,10 +218,12 @@ impl<B: Backend> Net<'_, B> {
             heads.push(self.aux_head("cls2", &x)?);
         }
         let x = self.inception("inception_4e", &x, [256, 160, 320, 32, 128, 128])?;
+        self.b.scope("pool4");
         let x = self.b.max_pool(&x, Pool2d::new(3, 2, 0))?;
         let x = self.inception("inception_5a", &x, [256, 160, 320, 32, 128, 128])?;
         let x = self.inception("inception_5b", &x, [384, 192, 384, 48, 128, 128])?;
         let h = self.b.shape(&x)[2];
+        self.b.scope("pool5");
         let x = self.b.avg_pool(&x, Pool2d::new(h, 1, 0))?; // 7x7 at 224: global
         let x = self.dropout(&x, 0.4)?;
         Ok((x, heads))
@@ -262,6 +278,7 @@ pub fn heads<B: Backend>(b: &mut B, cfg: &ModelConfig, images: &B::T, seed: u32)
 /// The training loss and its named terms (one per head and kind).
 pub fn loss<B: Backend>(b: &mut B, cfg: &ModelConfig, images: &B::T, t: &Targets<B::T>, seed: u32) -> Result<(B::T, Vec<(String, B::T)>)> {
     let hs = heads(b, cfg, images, seed)?;
+    b.scope("relative pose + loss");
     let w = cfg.weights;
     let n = b.shape(images)[0];
     let mut terms = Vec::new();
