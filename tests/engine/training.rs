@@ -5,15 +5,20 @@ use rpnet_gpu::nn::googlenet::{ModelConfig, Targets, Variant};
 use rpnet_gpu::nn::model::{Init, Model};
 use rpnet_gpu::nn::optim::{Optimizer, OptimizerConfig, OptimizerKind, StepSchedule};
 
+/// Adam from `lr`, halved every 100 steps: the loss is a sum of norms (not squared), whose
+/// gradient does not shrink near the optimum, so a constant rate circles it.
+/// A small input keeps the 200 steps cheap; the net is the same GoogLeNet (48 -> 1x1 at 5b).
+const INPUT: usize = 48;
+
 fn overfit(variant: Variant, steps: usize, lr: f32) -> (f32, f32) {
     let g = gpu();
-    let mut cfg = ModelConfig::quick(variant, 64, 0.125);
+    let mut cfg = ModelConfig::quick(variant, INPUT, 0.125);
     cfg.dropout = false;
     let mut model = Model::new(&g, cfg, Init::Xavier, 7).unwrap();
     let pairs = 3;
     let images = if cfg.is_siamese() { 2 * pairs } else { pairs };
     let mut rng = Rng::new(8);
-    let x = upload(&[images, 3, 64, 64], &rng.vec_f32(images * 3 * 64 * 64, 100.0));
+    let x = upload(&[images, 3, INPUT, INPUT], &rng.vec_f32(images * 3 * INPUT * INPUT, 100.0));
     // Unit target quaternions, translations of a few metres.
     let unit = |rng: &mut Rng, n: usize| -> Vec<f64> {
         (0..n).flat_map(|_| {
@@ -29,26 +34,30 @@ fn overfit(variant: Variant, steps: usize, lr: f32) -> (f32, f32) {
         rel_q: upload(&[pairs, 4], &unit(&mut rng, pairs)),
     };
     let mut opt = Optimizer::new(
-        OptimizerConfig { kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 }, schedule: StepSchedule::constant(lr), weight_decay: 0.0 },
+        OptimizerConfig { kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 }, schedule: StepSchedule { base: lr, gamma: 0.5, every: 100 }, weight_decay: 0.0 },
         model.specs.len(),
     );
     let first = model.train_step(&mut opt, &x, &targets, 0).unwrap().total;
     let mut last = first;
     for step in 1..steps {
         last = model.train_step(&mut opt, &x, &targets, step as u32).unwrap().total;
+        if std::env::var("TRACE_LOSS").is_ok() && step % 30 == 0 { eprintln!("{variant:?} {step} {last}"); }
         assert!(last.is_finite(), "{variant:?}: loss {last} at step {step}");
+    }
+    if std::env::var("TRACE_LOSS").is_ok() {
+        eprintln!("{variant:?}: {first} -> {last}");
     }
     (first, last)
 }
 
 #[test]
 fn rpnet_overfits_a_handful_of_pairs() {
-    let (first, last) = overfit(Variant::RpNet, 100, 1e-3);
+    let (first, last) = overfit(Variant::RpNet, 200, 2e-3);
     assert!(last * 10.0 <= first, "RPNet: loss {first} -> {last}");
 }
 
 #[test]
 fn rpnet_fc_overfits_a_handful_of_pairs() {
-    let (first, last) = overfit(Variant::RpNetFc, 100, 3e-3);
+    let (first, last) = overfit(Variant::RpNetFc, 200, 3e-3);
     assert!(last * 10.0 <= first, "RPNetFC: loss {first} -> {last}");
 }
