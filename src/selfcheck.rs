@@ -24,16 +24,10 @@ impl CheckResult {
     }
 }
 
+/// Uniform values in [-1, 1), f32-exact so both sides see the same input.
 fn data(n: usize, seed: u64) -> Vec<f64> {
-    let mut s = seed.wrapping_mul(0x9E3779B97F4A7C15) | 1;
-    (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            ((s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) as f32 as f64
-        })
-        .collect()
+    let mut rng = crate::rng::Rng::new(seed);
+    (0..n).map(|_| (rng.unit() * 2.0 - 1.0) as f32 as f64).collect()
 }
 
 /// Distinct values (max pooling must not see ties), f32-exact.

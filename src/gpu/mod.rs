@@ -22,7 +22,7 @@ pub enum KernelProfile {
     Tiled,
 }
 
-/// Dispatches recorded before the pending encoder is submitted on its own, so that a long
+/// Commands (dispatches and copies) recorded before the pending encoder is submitted on its own, so that a long
 /// graph does not hold every temporary buffer alive until its end.
 const MAX_PENDING_DISPATCHES: usize = 512;
 
@@ -158,13 +158,16 @@ impl Gpu {
         self.inner.pool.lock().unwrap().trim();
     }
 
-    /// Runs `f` with the pending encoder, creating it when needed.
-    pub(crate) fn record<R>(&self, f: impl FnOnce(&mut wgpu::CommandEncoder) -> R) -> R {
+    /// Runs `f` with the pending encoder, creating it when needed; returns how many
+    /// commands the encoder now holds.
+    pub(crate) fn record(&self, f: impl FnOnce(&mut wgpu::CommandEncoder)) -> usize {
         let mut pending = self.inner.pending.lock().unwrap();
         let encoder = pending.encoder.get_or_insert_with(|| {
             self.inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ops") })
         });
-        f(encoder)
+        f(encoder);
+        pending.dispatches += 1;
+        pending.dispatches
     }
 
     /// Records one compute dispatch. `params` go to binding 0 as a uniform; `buffers` are
@@ -202,21 +205,13 @@ impl Gpu {
             layout: &pipeline.get_bind_group_layout(0),
             entries: &entries,
         });
-        let flush_now = {
-            let mut pending = self.inner.pending.lock().unwrap();
-            let encoder = pending.encoder.get_or_insert_with(|| {
-                device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ops") })
-            });
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.entry), timestamp_writes: None });
-                pass.set_pipeline(&pipeline);
-                pass.set_bind_group(0, &bind_group, &[]);
-                pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
-            }
-            pending.dispatches += 1;
-            pending.dispatches >= MAX_PENDING_DISPATCHES
-        };
-        if flush_now {
+        let pending_dispatches = self.record(|encoder| {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.entry), timestamp_writes: None });
+            pass.set_pipeline(&pipeline);
+            pass.set_bind_group(0, &bind_group, &[]);
+            pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
+        });
+        if pending_dispatches >= MAX_PENDING_DISPATCHES {
             self.flush();
         }
     }
