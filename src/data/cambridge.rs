@@ -23,8 +23,13 @@ pub struct Frame {
 impl Frame {
     /// " (listed at FILE:LINE)" when known, to append to an error about this frame.
     pub fn listed_at(&self) -> String {
-        self.source.as_ref().map(|(f, l)| format!(" (listed at {}:{l})", f.display())).unwrap_or_default()
+        listed_at(&self.source)
     }
+}
+
+/// " (listed at FILE:LINE)" for a (file, line) source, empty when unknown.
+pub(crate) fn listed_at(source: &Option<(PathBuf, usize)>) -> String {
+    source.as_ref().map(|(f, l)| format!(" (listed at {}:{l})", f.display())).unwrap_or_default()
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

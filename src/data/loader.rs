@@ -101,7 +101,7 @@ impl Shared {
         let mut records = Vec::with_capacity(b);
         for (slot, &pi) in job.pairs.iter().enumerate() {
             let pair = &self.pairs[pi];
-            let listed_at = pair.source.as_ref().map(|(f, l)| format!(" (listed at {}:{l})", f.display())).unwrap_or_default();
+            let listed_at = pair.listed_at();
             let (ia, ib) = (self.frame(&pair.image_a, &listed_at)?, self.frame(&pair.image_b, &listed_at)?);
             let window = |img: &RgbImage, rng: &mut Rng| -> Window {
                 if self.cfg.train {
@@ -135,6 +135,7 @@ pub struct Loader {
     pending: BTreeMap<usize, Result<Batch>>,
     next: usize,
     total: Option<usize>,
+    batches_per_epoch: usize,
     shared: Arc<Shared>,
     workers: Vec<std::thread::JoinHandle<()>>,
 }
@@ -195,17 +196,12 @@ impl Loader {
                 })
             })
             .collect();
-        Ok(Loader { rx: Some(rx), pending: BTreeMap::new(), next: 0, total, shared, workers })
+        Ok(Loader { rx: Some(rx), pending: BTreeMap::new(), next: 0, total, batches_per_epoch, shared, workers })
     }
 
     /// Batches per pass over the pairs.
     pub fn batches_per_epoch(&self) -> usize {
-        let (n, b) = (self.shared.pairs.len(), self.shared.cfg.batch_pairs);
-        if self.shared.cfg.drop_last {
-            n / b
-        } else {
-            n.div_ceil(b)
-        }
+        self.batches_per_epoch
     }
 }
 

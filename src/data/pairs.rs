@@ -87,6 +87,11 @@ impl PairRecord {
         PairRecord { image_a: a.image.clone(), pose_a: a.pose, image_b: b.image.clone(), pose_b: b.pose, source: None }
     }
 
+    /// " (listed at FILE:LINE)" when known, to append to an error about this pair.
+    pub fn listed_at(&self) -> String {
+        super::cambridge::listed_at(&self.source)
+    }
+
     /// (T12, q12): camera b's pose relative to camera a, in b's frame.
     pub fn relative(&self) -> (DVec3, glam::DQuat) {
         relative_pose(&self.pose_a, &self.pose_b)

@@ -46,11 +46,9 @@ pub fn resize_short_side(img: &RgbImage, short: u32) -> RgbImage {
 pub fn load_resized(scene_root: &Path, frame_image: &str, listed_at: &str) -> Result<RgbImage> {
     let path = scene_root.join(frame_image);
     let img = decode(&path, listed_at)?;
-    if img.width() < CROP || img.height() < CROP {
-        // Smaller frames are upscaled to 256 like any other; only absurd sizes are refused.
-        if img.width() < 8 || img.height() < 8 {
-            return Err(input_err(&path, None, format!("image is {}x{}, too small{listed_at}", img.width(), img.height())));
-        }
+    // Frames smaller than the crop are upscaled to 256 like any other; only absurd sizes are refused.
+    if img.width() < 8 || img.height() < 8 {
+        return Err(input_err(&path, None, format!("image is {}x{}, too small{listed_at}", img.width(), img.height())));
     }
     Ok(resize_short_side(&img, SHORT_SIDE))
 }

@@ -5,8 +5,8 @@ use super::reduce;
 use crate::error::{shape_err, Result};
 use crate::tensor::Tensor;
 
-fn dims(x: &Tensor, w: &Tensor) -> Result<(usize, usize, usize)> {
-    let (xs, ws) = (x.shape(), w.shape());
+/// (batch, inputs, outputs) of an FC layer, from the input's and the weight's shapes.
+fn dims(xs: &[usize], ws: &[usize]) -> Result<(usize, usize, usize)> {
     if xs.len() < 2 || ws.len() != 2 {
         return shape_err("linear", format!("input {xs:?} and weight {ws:?}: need input [B, ...] and weight [N, K]"));
     }
@@ -19,7 +19,7 @@ fn dims(x: &Tensor, w: &Tensor) -> Result<(usize, usize, usize)> {
 }
 
 pub fn forward(x: &Tensor, w: &Tensor, b: Option<&Tensor>) -> Result<Tensor> {
-    let (batch, k, n) = dims(x, w)?;
+    let (batch, k, n) = dims(x.shape(), w.shape())?;
     if let Some(b) = b {
         if b.numel() != n {
             return shape_err("linear", format!("bias {:?} for {n} outputs", b.shape()));
@@ -42,8 +42,7 @@ pub fn forward(x: &Tensor, w: &Tensor, b: Option<&Tensor>) -> Result<Tensor> {
 
 /// dx = dy W (shaped like x).
 pub fn backward_input(x_shape: &[usize], w: &Tensor, dy: &Tensor) -> Result<Tensor> {
-    let (n, k) = (w.shape()[0], w.shape()[1]);
-    let batch = dy.shape()[0];
+    let (batch, k, n) = dims(x_shape, w.shape())?;
     if dy.shape() != [batch, n] {
         return shape_err("linear_backward", format!("output gradient {:?} for weight {:?}", dy.shape(), w.shape()));
     }
@@ -54,7 +53,7 @@ pub fn backward_input(x_shape: &[usize], w: &Tensor, dy: &Tensor) -> Result<Tens
 
 /// (dW = dy^T x, db = sum over the batch of dy)
 pub fn backward_params(x: &Tensor, w: &Tensor, dy: &Tensor) -> Result<(Tensor, Tensor)> {
-    let (batch, k, n) = dims(x, w)?;
+    let (batch, k, n) = dims(x.shape(), w.shape())?;
     if dy.shape() != [batch, n] {
         return shape_err("linear_backward", format!("output gradient {:?}, expected [{batch}, {n}]", dy.shape()));
     }
