@@ -9,7 +9,7 @@
 use rpnet_gpu::data::cambridge::Scene;
 use rpnet_gpu::data::loader::{Loader, LoaderConfig};
 use rpnet_gpu::data::pairs::{generate_pairs, PairRecord, Rng};
-use rpnet_gpu::data::preprocess::MeanImage;
+use rpnet_gpu::data::preprocess::{self, MeanImage};
 use rpnet_gpu::data::synth::{self, SynthConfig};
 use std::time::Instant;
 
@@ -22,7 +22,7 @@ fn main() {
         eprintln!("rendered 56 frames of 1920x1080 in {:.1} s", t.elapsed().as_secs_f64());
     }
     let scene = Scene::open(&dir).unwrap();
-    let mean = MeanImage::for_scene(&dir, &scene.train, 2).unwrap();
+    let mean = MeanImage::for_scene(&dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap();
     let all: Vec<usize> = (0..scene.train.len()).collect();
     let pairs: Vec<PairRecord> =
         generate_pairs(&scene.train, &all, &mut Rng::new(1)).into_iter().map(|(a, b)| PairRecord::from_frames(&scene.train[a], &scene.train[b])).collect();

@@ -283,23 +283,23 @@ mod preprocessing_and_loading {
         let cfg = SynthConfig { width: 64, height: 48, train_sequences: 1, test_sequences: 1, frames_per_sequence: 4, points: 5, ..Default::default() };
         synth::generate(&dir, &cfg, |_, _| {}).unwrap();
         let scene = Scene::open(&dir).unwrap();
-        let mean = MeanImage::for_scene(&dir, &scene.train, 2).unwrap();
+        let mean = MeanImage::for_scene(&dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap();
         assert_eq!((mean.width, mean.height, mean.images), (341, 256, 4));
         // Straight from the definition: the average of the resized frames.
-        let frames: Vec<image::RgbImage> = scene.train.iter().map(|f| preprocess::load_resized(&dir, &f.image, "").unwrap()).collect();
+        let frames: Vec<image::RgbImage> = scene.train.iter().map(|f| preprocess::load_resized(&dir, &f.image, "", preprocess::SHORT_SIDE).unwrap()).collect();
         let i = 1000;
         let want: f64 = frames.iter().map(|f| f.as_raw()[i] as f64).sum::<f64>() / 4.0;
         assert!((mean.data[i] as f64 - want).abs() < 1e-4);
-        assert!(MeanImage::cache_path(&dir).exists());
+        assert!(MeanImage::cache_path(&dir, preprocess::SHORT_SIDE).exists());
         // The cache is used: with a frame gone the mean still comes back.
         std::fs::remove_file(dir.join(&scene.train[0].image)).unwrap();
-        assert_eq!(MeanImage::for_scene(&dir, &scene.train, 2).unwrap(), mean);
+        assert_eq!(MeanImage::for_scene(&dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap(), mean);
         // A changed split invalidates it: recomputing now meets the missing frame.
         let listing = dir.join("dataset_train.txt");
         let mut text = std::fs::read_to_string(&listing).unwrap();
         text.push('\n');
         std::fs::write(&listing, text).unwrap();
-        let err = MeanImage::for_scene(&dir, &scene.train, 2).unwrap_err().to_string();
+        let err = MeanImage::for_scene(&dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap_err().to_string();
         assert!(err.contains(&scene.train[0].image) && err.contains("cannot open image") && err.contains("dataset_train.txt:4"), "{err}");
     }
 
@@ -307,7 +307,7 @@ mod preprocessing_and_loading {
     fn loader_batches_are_ordered_shaped_and_reproducible() {
         let dir = tiny_scene();
         let scene = Scene::open(dir).unwrap();
-        let mean = MeanImage::for_scene(dir, &scene.train, 2).unwrap();
+        let mean = MeanImage::for_scene(dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap();
         let pairs = pairs_of(&scene, 10);
         let cfg = LoaderConfig { batch_pairs: 4, workers: 3, crop: 224, seed: 9, epochs: Some(2), ..Default::default() };
         let run = |cfg: LoaderConfig| -> Vec<rpnet_gpu::data::loader::Batch> {
@@ -339,7 +339,7 @@ mod preprocessing_and_loading {
     fn the_same_window_crops_both_images_alike_unless_asked_otherwise() {
         let dir = tiny_scene();
         let scene = Scene::open(dir).unwrap();
-        let mean = MeanImage::for_scene(dir, &scene.train, 2).unwrap();
+        let mean = MeanImage::for_scene(dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap();
         // A pair of one frame with itself: identical halves exactly when the windows agree.
         let f = &scene.train[0];
         let pairs = vec![PairRecord::from_frames(f, f); 6];
@@ -359,7 +359,7 @@ mod preprocessing_and_loading {
         let cfg = SynthConfig { width: 64, height: 48, train_sequences: 1, test_sequences: 1, frames_per_sequence: 3, points: 5, ..Default::default() };
         synth::generate(&dir, &cfg, |_, _| {}).unwrap();
         let scene = Scene::open(&dir).unwrap();
-        let mean = MeanImage::for_scene(&dir, &scene.train, 1).unwrap();
+        let mean = MeanImage::for_scene(&dir, &scene.train, 1, preprocess::SHORT_SIDE).unwrap();
         let list = dir.join("pairs.txt");
         write_pair_list(&list, &[PairRecord::from_frames(&scene.train[0], &scene.train[1])]).unwrap();
         let pairs = read_pair_list(&list).unwrap();

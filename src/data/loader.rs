@@ -4,7 +4,7 @@
 //! finish out of order; the loader puts them back in order).
 
 use super::pairs::{PairRecord, Rng};
-use super::preprocess::{centre_window, load_resized, random_window, to_network_input, MeanImage, Window, CROP};
+use super::preprocess::{centre_window, load_resized, random_window, to_network_input, MeanImage, Window, CROP, SHORT_SIDE};
 use crate::error::{input_err, Error, Result};
 use image::RgbImage;
 use std::collections::{BTreeMap, HashMap};
@@ -20,8 +20,12 @@ pub struct LoaderConfig {
     /// Batches prepared ahead of the consumer.
     pub queue_depth: usize,
     pub crop: u32,
+    /// Frames are resized so their smaller side is this (the mean image must match).
+    pub short_side: u32,
     /// Training: shuffled pairs and random crops; otherwise the list's order and centre crops.
     pub train: bool,
+    /// Random crop windows when training (else centre crops, shuffled all the same).
+    pub random_crops: bool,
     /// The same crop window for both images of a pair (the authors' choice).
     pub same_window: bool,
     pub seed: u64,
@@ -31,6 +35,9 @@ pub struct LoaderConfig {
     pub cache_bytes: usize,
     /// Drop the last batch when it would be short (training wants equal batches).
     pub drop_last: bool,
+    /// The first batch to produce: a resumed run skips the batches it already trained on
+    /// and then sees exactly the batches an uninterrupted run would have.
+    pub start_batch: usize,
 }
 
 impl Default for LoaderConfig {
@@ -40,12 +47,15 @@ impl Default for LoaderConfig {
             workers: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2),
             queue_depth: 4,
             crop: CROP,
+            short_side: SHORT_SIDE,
             train: true,
+            random_crops: true,
             same_window: true,
             seed: 1,
             epochs: Some(1),
             cache_bytes: 2 << 30,
             drop_last: false,
+            start_batch: 0,
         }
     }
 }
@@ -82,7 +92,7 @@ impl Shared {
         if let Some(img) = self.cache.lock().unwrap().0.get(image) {
             return Ok(img.clone());
         }
-        let img = Arc::new(load_resized(&self.root, image, listed_at)?);
+        let img = Arc::new(load_resized(&self.root, image, listed_at, self.cfg.short_side)?);
         let mut cache = self.cache.lock().unwrap();
         let bytes = img.as_raw().len();
         if cache.1 + bytes <= self.cfg.cache_bytes {
@@ -104,7 +114,7 @@ impl Shared {
             let listed_at = pair.listed_at();
             let (ia, ib) = (self.frame(&pair.image_a, &listed_at)?, self.frame(&pair.image_b, &listed_at)?);
             let window = |img: &RgbImage, rng: &mut Rng| -> Window {
-                if self.cfg.train {
+                if self.cfg.train && self.cfg.random_crops {
                     random_window(img.width(), img.height(), crop, rng)
                 } else {
                     centre_window(img.width(), img.height(), crop)
@@ -159,7 +169,7 @@ impl Loader {
         // Workers claim batch numbers in order; the bounded channel holds them back when the
         // consumer is slow.
         let (tx, rx) = sync_channel(cfg.queue_depth.max(1));
-        let counter = Arc::new(AtomicUsize::new(0));
+        let counter = Arc::new(AtomicUsize::new(cfg.start_batch));
         let order_cache: Arc<Mutex<HashMap<usize, Vec<usize>>>> = Arc::new(Mutex::new(HashMap::new()));
         let workers = (0..cfg.workers.max(1))
             .map(|_| {
@@ -196,7 +206,7 @@ impl Loader {
                 })
             })
             .collect();
-        Ok(Loader { rx: Some(rx), pending: BTreeMap::new(), next: 0, total, batches_per_epoch, shared, workers })
+        Ok(Loader { rx: Some(rx), pending: BTreeMap::new(), next: cfg.start_batch, total, batches_per_epoch, shared, workers })
     }
 
     /// Batches per pass over the pairs.

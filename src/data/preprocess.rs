@@ -42,15 +42,16 @@ pub fn resize_short_side(img: &RgbImage, short: u32) -> RgbImage {
     image::imageops::resize(img, w, h, image::imageops::FilterType::Triangle)
 }
 
-/// Decodes and resizes one frame of a scene.
-pub fn load_resized(scene_root: &Path, frame_image: &str, listed_at: &str) -> Result<RgbImage> {
+/// Decodes one frame of a scene and resizes its smaller side to `short` (SHORT_SIDE for the
+/// paper's network; smaller networks read proportionally smaller frames).
+pub fn load_resized(scene_root: &Path, frame_image: &str, listed_at: &str, short: u32) -> Result<RgbImage> {
     let path = scene_root.join(frame_image);
     let img = decode(&path, listed_at)?;
     // Frames smaller than the crop are upscaled to 256 like any other; only absurd sizes are refused.
     if img.width() < 8 || img.height() < 8 {
         return Err(input_err(&path, None, format!("image is {}x{}, too small{listed_at}", img.width(), img.height())));
     }
-    Ok(resize_short_side(&img, SHORT_SIDE))
+    Ok(resize_short_side(&img, short))
 }
 
 /// The per-pixel mean of the resized training frames, HWC f32 on the 0-255 scale.
@@ -70,13 +71,13 @@ fn fingerprint(bytes: &[u8]) -> u64 {
 }
 
 impl MeanImage {
-    /// Where the cache of a scene's mean image lives.
-    pub fn cache_path(scene_root: &Path) -> PathBuf {
-        scene_root.join("mean_image_256.bin")
+    /// Where the cache of a scene's mean image at a short side lives.
+    pub fn cache_path(scene_root: &Path, short: u32) -> PathBuf {
+        scene_root.join(format!("mean_image_{short}.bin"))
     }
 
     /// Computes the mean over `frames` (decoding on `workers` threads).
-    pub fn compute(scene_root: &Path, frames: &[Frame], workers: usize) -> Result<MeanImage> {
+    pub fn compute(scene_root: &Path, frames: &[Frame], workers: usize, short: u32) -> Result<MeanImage> {
         if frames.is_empty() {
             return Err(input_err(scene_root, None, "no training frames to average"));
         }
@@ -89,7 +90,7 @@ impl MeanImage {
                         loop {
                             let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                             let Some(frame) = frames.get(i) else { return Ok(acc) };
-                            let img = load_resized(scene_root, &frame.image, &frame.listed_at())?;
+                            let img = load_resized(scene_root, &frame.image, &frame.listed_at(), short)?;
                             let sum = acc.get_or_insert_with(|| (img.width(), img.height(), vec![0.0; img.as_raw().len()]));
                             if (sum.0, sum.1) != img.dimensions() {
                                 return Err(input_err(
@@ -123,16 +124,16 @@ impl MeanImage {
 
     /// The cached mean of the scene's training split, computing and caching it when missing
     /// or stale (the cache records a fingerprint of dataset_train.txt).
-    pub fn for_scene(scene_root: &Path, train: &[Frame], workers: usize) -> Result<MeanImage> {
+    pub fn for_scene(scene_root: &Path, train: &[Frame], workers: usize, short: u32) -> Result<MeanImage> {
         let pose_file = scene_root.join("dataset_train.txt");
         let fp = fingerprint(&std::fs::read(&pose_file).map_err(|e| input_err(&pose_file, None, format!("cannot read: {e}")))?);
-        let cache = MeanImage::cache_path(scene_root);
+        let cache = MeanImage::cache_path(scene_root, short);
         if let Ok(bytes) = std::fs::read(&cache) {
             if let Some(mean) = MeanImage::decode_cache(&bytes, fp) {
                 return Ok(mean);
             }
         }
-        let mean = MeanImage::compute(scene_root, train, workers)?;
+        let mean = MeanImage::compute(scene_root, train, workers, short)?;
         crate::fsutil::write_atomic(&cache, &mean.encode_cache(fp))?;
         Ok(mean)
     }

@@ -35,6 +35,15 @@ pub struct SynthConfig {
     pub points: usize,
     /// A scene folder whose pose files give the trajectories instead of generated walks.
     pub poses: Option<PathBuf>,
+    /// Tint each street building with a hue that runs along the street, so that where a
+    /// view is can be read from its colours (a learnable cue for a small network trained
+    /// for minutes); the textures stay for keypoints.
+    pub landmark_hues: bool,
+    /// Amplitude (radians) of the heading's swing along a generated walk.
+    pub yaw_swing: f64,
+    /// Mean distance between consecutive frames of a walk (metres; each walk draws its
+    /// speed within +-23 % of it).
+    pub step_m: f64,
 }
 
 impl Default for SynthConfig {
@@ -49,11 +58,23 @@ impl Default for SynthConfig {
             frames_per_sequence: 60,
             points: 2000,
             poses: None,
+            landmark_hues: false,
+            yaw_swing: 0.4,
+            step_m: 0.65,
         }
     }
 }
 
 impl SynthConfig {
+    /// The scene of the built-in job (`rpnet-gpu train` with no scene): more, shorter walks
+    /// than the default, so the training split sees both sides of the street and the test
+    /// walks pass where training walks went, turning more (+-46 deg), so relative rotations
+    /// are as large as in the Cambridge scenes (identity floors of 11 to 28 deg), with
+    /// shorter steps so that paired frames still share most of their view.
+    pub fn builtin() -> SynthConfig {
+        SynthConfig { train_sequences: 8, test_sequences: 2, frames_per_sequence: 40, landmark_hues: true, yaw_swing: 0.8, step_m: 0.35, ..SynthConfig::default() }
+    }
+
     pub fn focal(&self) -> f64 {
         self.width as f64 / 2.0 / (self.fov_deg.to_radians() / 2.0).tan()
     }
@@ -95,7 +116,27 @@ fn scale(c: [f64; 3], s: f64) -> [f64; 3] {
     [c[0] * s, c[1] * s, c[2] * s]
 }
 
+/// A saturated colour of hue `h` in [0, 1) (HSV with S = 0.8, V = 1).
+fn hue(h: f64) -> [f64; 3] {
+    let k = |n: f64| {
+        let k = (n + h * 6.0) % 6.0;
+        1.0 - 0.8 * (k.min(4.0 - k).clamp(0.0, 1.0))
+    };
+    [k(5.0), k(3.0), k(1.0)]
+}
+
 impl Texture {
+    /// The texture with its colours multiplied by `tint`.
+    fn tinted(self, tint: [f64; 3]) -> Texture {
+        let m = |c: [f64; 3]| [c[0] * tint[0], c[1] * tint[1], c[2] * tint[2]];
+        match self {
+            Texture::Bricks { brick, mortar } => Texture::Bricks { brick: m(brick), mortar },
+            Texture::Windows { wall, glass, spacing } => Texture::Windows { wall: m(wall), glass, spacing },
+            Texture::Plain(c) => Texture::Plain(m(c)),
+            Texture::Plaster(c) => Texture::Plaster(m(c)),
+        }
+    }
+
     /// Colour at facade coordinates (u along the wall, v up), metres.
     fn colour(&self, u: f64, v: f64, seed: u64) -> [f64; 3] {
         match *self {
@@ -167,8 +208,8 @@ fn random_texture(rng: &mut Rng) -> Texture {
 }
 
 impl World {
-    /// A street along x: a row of buildings on each side.
-    pub fn street(seed: u64) -> World {
+    /// A street along x: a row of buildings on each side; with `hues`, tinted by position.
+    pub fn street(seed: u64, hues: bool) -> World {
         let mut rng = Rng::new(seed);
         let mut buildings = Vec::new();
         for side in [1.0f64, -1.0] {
@@ -179,7 +220,13 @@ impl World {
                 let near = 7.0 + 3.0 * rng.unit();
                 let h = 5.0 + 12.0 * rng.unit();
                 let (y0, y1) = if side > 0.0 { (near, near + depth) } else { (-near - depth, -near) };
-                buildings.push(Building { min: DVec3::new(x, y0, 0.0), max: DVec3::new(x + w - 0.5, y1, h), texture: random_texture(&mut rng), seed: rng.next_u64() });
+                let mut texture = random_texture(&mut rng);
+                if hues {
+                    // Opposite sides run through the hues in opposite directions.
+                    let t = (x + 60.0) / 120.0 * 0.85;
+                    texture = texture.tinted(hue(if side > 0.0 { t } else { 0.85 - t + 0.05 }));
+                }
+                buildings.push(Building { min: DVec3::new(x, y0, 0.0), max: DVec3::new(x + w - 0.5, y1, h), texture, seed: rng.next_u64() });
                 x += w;
             }
         }
@@ -304,18 +351,18 @@ pub fn look(centre: DVec3, yaw: f64, pitch: f64) -> Pose {
 
 /// A smooth walk along the street: position drifts sideways, heading swings around the
 /// facade on the chosen side.
-fn walk(seq_seed: u64, frames: usize) -> Vec<Pose> {
+fn walk(seq_seed: u64, frames: usize, swing: f64, step: f64) -> Vec<Pose> {
     let mut rng = Rng::new(seq_seed);
     let side = if rng.unit() < 0.5 { 1.0 } else { -1.0 };
     let start = -30.0 + 20.0 * rng.unit();
-    let speed = 0.5 + 0.3 * rng.unit();
+    let speed = step * (0.77 + 0.46 * rng.unit());
     let (p1, p2, p3) = (rng.unit() * 6.28, rng.unit() * 6.28, rng.unit() * 6.28);
     (0..frames)
         .map(|i| {
             let s = i as f64;
             let c = DVec3::new(start + speed * s, 1.5 * (0.05 * s + p1).sin(), 1.6 + 0.1 * (0.11 * s + p2).sin());
-            // Looking diagonally down the street at one side's facades, swinging +-23 deg.
-            let yaw = side * (std::f64::consts::FRAC_PI_2 - 0.5) + 0.4 * (0.07 * s + p3).sin();
+            // Looking diagonally down the street at one side's facades, swinging by +-swing.
+            let yaw = side * (std::f64::consts::FRAC_PI_2 - 0.5) + swing * (0.07 * s + p3).sin();
             look(c, yaw, 0.05 * (0.09 * s + p1).sin())
         })
         .collect()
@@ -378,7 +425,7 @@ fn trajectories(cfg: &SynthConfig) -> Result<Vec<(String, bool, Vec<Pose>)>> {
     }
     let total = cfg.train_sequences + cfg.test_sequences;
     Ok((0..total)
-        .map(|s| (format!("seq{}", s + 1), s >= cfg.train_sequences, walk(cfg.seed.wrapping_mul(1000).wrapping_add(s as u64 + 1), cfg.frames_per_sequence)))
+        .map(|s| (format!("seq{}", s + 1), s >= cfg.train_sequences, walk(cfg.seed.wrapping_mul(1000).wrapping_add(s as u64 + 1), cfg.frames_per_sequence, cfg.yaw_swing, cfg.step_m)))
         .collect())
 }
 
@@ -390,7 +437,7 @@ pub fn generate(out: &Path, cfg: &SynthConfig, mut progress: impl FnMut(usize, u
     }
     let trajectories = trajectories(cfg)?;
     let all_poses: Vec<Pose> = trajectories.iter().flat_map(|(_, _, p)| p.iter().copied()).collect();
-    let world = if cfg.poses.is_some() { World::around_cameras(&all_poses, cfg.seed) } else { World::street(cfg.seed) };
+    let world = if cfg.poses.is_some() { World::around_cameras(&all_poses, cfg.seed) } else { World::street(cfg.seed, cfg.landmark_hues) };
 
     // Every frame: (sequence, frame number from 1, test?, pose as written, light).
     let mut jobs = Vec::new();
