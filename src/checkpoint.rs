@@ -21,7 +21,16 @@ const FORMAT: &str = "rpnet-gpu checkpoint 1";
 pub type Metadata = BTreeMap<String, String>;
 
 pub fn save(path: &Path, model: &Model, opt: &Optimizer, extra: &Metadata) -> Result<()> {
-    let mut tensors: Vec<(String, Vec<usize>, Vec<f32>)> = Vec::new();
+    save_with_inputs(path, model, opt, extra, &[])
+}
+
+/// A host tensor: name, shape, values.
+pub type HostTensor = (String, Vec<usize>, Vec<f32>);
+
+/// As `save`, with tensors about the input the model needs to be used on new images (the
+/// training mean image), stored as `input/<name>`.
+pub fn save_with_inputs(path: &Path, model: &Model, opt: &Optimizer, extra: &Metadata, inputs: &[HostTensor]) -> Result<()> {
+    let mut tensors: Vec<HostTensor> = inputs.iter().map(|(n, s, v)| (format!("input/{n}"), s.clone(), v.clone())).collect();
     for (i, (spec, t)) in model.specs.iter().zip(&model.params).enumerate() {
         tensors.push((format!("param/{}", spec.name), spec.shape.clone(), t.to_vec()?));
         if let Some(slot) = opt.slot(i) {
@@ -102,6 +111,8 @@ pub struct Loaded {
     pub model: Model,
     pub optimizer: Optimizer,
     pub metadata: Metadata,
+    /// The `input/<name>` tensors, by name without the prefix.
+    pub inputs: BTreeMap<String, (Vec<usize>, Vec<f32>)>,
 }
 
 /// Loads a checkpoint: the model config from its metadata, every parameter checked by name
@@ -139,8 +150,9 @@ pub fn load(path: &Path, gpu: &Gpu) -> Result<Loaded> {
     }
     let known: std::collections::HashSet<String> =
         specs.iter().flat_map(|s| [format!("param/{}", s.name), format!("optim/{}/0", s.name), format!("optim/{}/1", s.name)]).collect();
-    if let Some(extra) = st.tensors.keys().find(|k| !known.contains(*k)) {
+    if let Some(extra) = st.tensors.keys().find(|k| !known.contains(*k) && !k.starts_with("input/")) {
         return Err(bad(format!("tensor {extra} is not part of this model")));
     }
-    Ok(Loaded { model: Model { config, specs, params }, optimizer, metadata: st.metadata })
+    let inputs = st.tensors.into_iter().filter_map(|(k, v)| k.strip_prefix("input/").map(|n| (n.to_string(), v))).collect();
+    Ok(Loaded { model: Model { config, specs, params }, optimizer, metadata: st.metadata, inputs })
 }

@@ -14,6 +14,8 @@ pub enum Error {
     Tape(String),
     /// A file that could not be read or parsed: where, and what was wrong.
     Input { file: String, line: Option<usize>, detail: String },
+    /// A training run that cannot go on (a loss that diverged, a batch that does not fit).
+    Training(String),
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -32,6 +34,7 @@ impl fmt::Display for Error {
             Error::Tape(msg) => write!(f, "autograd tape: {msg}"),
             Error::Input { file, line: Some(line), detail } => write!(f, "{file}:{line}: {detail}"),
             Error::Input { file, line: None, detail } => write!(f, "{file}: {detail}"),
+            Error::Training(msg) => write!(f, "training: {msg}"),
         }
     }
 }

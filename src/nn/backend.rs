@@ -42,10 +42,14 @@ pub trait Backend {
     fn scope(&mut self, _layer: &str) {}
 }
 
-/// Follows shapes and records every parameter the definition asks for.
+/// Follows shapes and records every parameter the definition asks for, and the largest
+/// activation (a convolution's output) with the layer it belongs to: the tensor that first
+/// outgrows a device's binding limit as the batch grows.
 #[derive(Default)]
 pub struct Shapes {
     pub params: Vec<ParamSpec>,
+    pub largest_activation: (usize, String),
+    layer: String,
 }
 
 impl Backend for Shapes {
@@ -63,7 +67,11 @@ impl Backend for Shapes {
     fn conv(&mut self, x: &Vec<usize>, w: &Vec<usize>, _: &Vec<usize>, p: Conv2d) -> Result<Vec<usize>> {
         let (oh, ow) = output_hw(x[2], x[3], w[2], p.stride, p.pad)
             .ok_or_else(|| Error::Shape { op: "conv2d", detail: format!("kernel {w:?} does not fit input {x:?}") })?;
-        Ok(vec![x[0], w[0], oh, ow])
+        let out = vec![x[0], w[0], oh, ow];
+        if numel(&out) > self.largest_activation.0 {
+            self.largest_activation = (numel(&out), self.layer.clone());
+        }
+        Ok(out)
     }
     fn linear(&mut self, x: &Vec<usize>, w: &Vec<usize>, _: &Vec<usize>) -> Result<Vec<usize>> {
         if numel(&x[1..]) != w[1] {
@@ -104,6 +112,9 @@ impl Backend for Shapes {
     }
     fn add(&mut self, a: &Vec<usize>, _: &Vec<usize>) -> Result<Vec<usize>> {
         Ok(a.clone())
+    }
+    fn scope(&mut self, layer: &str) {
+        self.layer = layer.to_string();
     }
 }
 

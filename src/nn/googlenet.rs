@@ -309,6 +309,14 @@ pub fn loss<B: Backend>(b: &mut B, cfg: &ModelConfig, images: &B::T, t: &Targets
     Ok((total, terms))
 }
 
+/// The largest activation of one training batch of `pairs` pairs: (elements, layer).
+pub fn largest_activation(cfg: &ModelConfig, pairs: usize) -> Result<(usize, String)> {
+    let mut shapes = Shapes::default();
+    let n = 2 * pairs; // PoseNet too reads both images of each pair
+    heads(&mut shapes, cfg, &vec![n, 3, cfg.input, cfg.input], 0)?;
+    Ok(shapes.largest_activation)
+}
+
 /// The network's parameters, in definition order.
 pub fn parameter_specs(cfg: &ModelConfig) -> Result<Vec<ParamSpec>> {
     let mut shapes = Shapes::default();

@@ -1,0 +1,152 @@
+//! What a training run is: the scene, the network, the loss weights, the optimiser and the
+//! schedule of validation and checkpoints. Saved as `config.json` in the run folder so a
+//! run can be resumed and reported exactly as it was started.
+
+use crate::data::preprocess::SHORT_SIDE;
+use crate::error::{input_err, Result};
+use crate::nn::googlenet::{ModelConfig, Variant};
+use crate::nn::model::Init;
+use crate::nn::optim::{OptimizerConfig, OptimizerKind, StepSchedule};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrainConfig {
+    /// The scene folder (Cambridge layout).
+    pub scene: PathBuf,
+    pub model: ModelConfig,
+    /// Frames are resized so their smaller side is this before cropping `model.input`.
+    pub short_side: u32,
+    pub optimizer: OptimizerConfig,
+    /// Pairs per step.
+    pub batch: usize,
+    pub steps: u64,
+    pub seed: u64,
+    /// Parameter initialisation when no ONNX file is given.
+    pub init: Init,
+    /// An ONNX GoogLeNet (bvlc_googlenet) whose weights the trunk starts from.
+    pub init_onnx: Option<PathBuf>,
+    /// Random crops for training (the paper's augmentation); else centre crops.
+    pub random_crops: bool,
+    /// Steps between validations (0: none).
+    pub validate_every: u64,
+    /// Validation pairs used each time (0: all).
+    pub validation_pairs: usize,
+    /// Steps between checkpoints (the last step always gets one).
+    pub checkpoint_every: u64,
+    /// Seed of the train / validation / test pair lists.
+    pub pair_seed: u64,
+}
+
+/// The short side the frames are resized to for an input crop: 256 for 224, in proportion
+/// otherwise, so a small network sees the same field of view.
+pub fn short_side_for(input: usize) -> u32 {
+    ((input as f64 * SHORT_SIDE as f64 / 224.0).round() as u32).max(input as u32)
+}
+
+impl TrainConfig {
+    /// The authors' settings for a variant (REFERENCE.md): Nesterov momentum 0.9, weight
+    /// decay 1e-2, lr x0.9 every 80 epochs; lr and batch per variant. `pairs` (the number of
+    /// training pairs) turns epochs into steps; 400 epochs is our choice, the paper gives none.
+    pub fn full(variant: Variant, scene: &Path, pairs: usize) -> TrainConfig {
+        let (lr, batch) = match variant {
+            Variant::RpNetFc => (1e-3, 32),
+            _ => (1e-5, 64),
+        };
+        let steps_per_epoch = (pairs / batch).max(1) as u64;
+        TrainConfig {
+            scene: scene.to_path_buf(),
+            model: ModelConfig::full(variant),
+            short_side: SHORT_SIDE,
+            optimizer: OptimizerConfig {
+                kind: OptimizerKind::Sgd { momentum: 0.9, nesterov: true },
+                schedule: StepSchedule { base: lr, gamma: 0.9, every: 80 * steps_per_epoch },
+                weight_decay: 1e-2,
+            },
+            batch,
+            steps: 400 * steps_per_epoch,
+            seed: 1,
+            init: Init::Xavier,
+            init_onnx: None,
+            random_crops: true,
+            validate_every: 5 * steps_per_epoch,
+            validation_pairs: 0,
+            checkpoint_every: 5 * steps_per_epoch,
+            pair_seed: 1,
+        }
+    }
+
+    /// The built-in demo: a network small enough to train in minutes on the adapter found.
+    /// On a CPU adapter (lavapipe) a 64-pixel input at an eighth of GoogLeNet's width; on a
+    /// GPU the full width at 224. Adam from Xavier's init, since the small net starts from
+    /// scratch; rotation weighted 10x (beta), because at beta 1 a net this small learns the
+    /// translation and leaves the rotation at the identity floor.
+    pub fn quick(variant: Variant, scene: &Path, cpu_adapter: bool) -> TrainConfig {
+        let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 500, 8) } else { (224, 1.0, 3000, 16) };
+        let mut model = ModelConfig::quick(variant, input, width);
+        model.dropout = false;
+        if matches!(variant, Variant::RpNet | Variant::RpNetFc) {
+            model.weights.rel_q = 10.0 * model.weights.rel_t;
+        }
+        TrainConfig {
+            scene: scene.to_path_buf(),
+            model,
+            short_side: short_side_for(input),
+            optimizer: OptimizerConfig {
+                kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 },
+                schedule: StepSchedule { base: 1e-3, gamma: 0.5, every: steps / 3 },
+                weight_decay: 0.0,
+            },
+            batch,
+            steps,
+            seed: 1,
+            init: Init::Xavier,
+            init_onnx: None,
+            // Minutes of training on one small scene: consistent labels matter more than augmentation.
+            random_crops: false,
+            validate_every: steps / 5,
+            validation_pairs: 48,
+            checkpoint_every: 50,
+            pair_seed: 1,
+        }
+    }
+
+    /// Rejects settings that cannot run, naming the option.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        let m = &self.model;
+        if self.batch == 0 {
+            return Err("--batch must be at least 1".into());
+        }
+        if self.steps == 0 {
+            return Err("--steps must be at least 1".into());
+        }
+        if m.input < 32 {
+            return Err(format!("--input {} is too small (32 at least: GoogLeNet downsamples 32x)", m.input));
+        }
+        if !(m.width > 0.0 && m.width <= 4.0) {
+            return Err(format!("--width {} must lie in (0, 4]", m.width));
+        }
+        if (self.short_side as usize) < m.input {
+            return Err(format!("--short-side {} is smaller than the {} crop", self.short_side, m.input));
+        }
+        let lr = self.optimizer.schedule.base;
+        if !(lr.is_finite() && lr > 0.0) {
+            return Err(format!("--lr {lr} must be a positive number"));
+        }
+        for (name, w) in [("--weight-t", m.weights.rel_t), ("--beta", m.weights.rel_q), ("--aux-weight", m.weights.aux)] {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(format!("{name} {w} must be a non-negative number"));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(self).expect("config serialises");
+        crate::fsutil::write_atomic(path, text.as_bytes())
+    }
+
+    pub fn load(path: &Path) -> Result<TrainConfig> {
+        let text = std::fs::read_to_string(path).map_err(|e| input_err(path, None, format!("cannot read the run's config: {e}")))?;
+        serde_json::from_str(&text).map_err(|e| input_err(path, Some(e.line()), format!("not a run config: {e}")))
+    }
+}

@@ -1,0 +1,237 @@
+//! Line plots as PNG, drawn by hand (axes, ticks, grid, legend, a bitmap font): the
+//! cumulative error histograms of the paper's Fig. 3 and the per-metric comparisons of
+//! `report`. Each plot's numbers are also written as CSV beside it by the callers, so a
+//! person can re-plot them with any tool.
+
+use super::font;
+use crate::error::Result;
+use image::{Rgb, RgbImage};
+use std::path::Path;
+
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+pub struct LinePlot {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub x_range: (f64, f64),
+    pub y_range: (f64, f64),
+    pub series: Vec<Series>,
+}
+
+const WIDTH: u32 = 720;
+const HEIGHT: u32 = 480;
+const LEFT: i64 = 64;
+const RIGHT: i64 = 20;
+const TOP: i64 = 40;
+const BOTTOM: i64 = 50;
+
+const PALETTE: [[u8; 3]; 8] = [
+    [31, 119, 180],
+    [214, 39, 40],
+    [44, 160, 44],
+    [255, 127, 14],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [23, 190, 207],
+];
+
+fn put(img: &mut RgbImage, x: i64, y: i64, c: [u8; 3]) {
+    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+        img.put_pixel(x as u32, y as u32, Rgb(c));
+    }
+}
+
+/// Text with its top-left corner at (x, y).
+fn text(img: &mut RgbImage, x: i64, y: i64, s: &str, c: [u8; 3]) {
+    for (i, ch) in s.chars().enumerate() {
+        let code = ch as usize;
+        let glyph = if (32..127).contains(&code) { &font::GLYPHS[code - 32] } else { &font::GLYPHS['?' as usize - 32] };
+        for (row, bits) in glyph.iter().enumerate() {
+            for col in 0..font::WIDTH {
+                if bits >> col & 1 == 1 {
+                    put(img, x + (i * font::WIDTH + col) as i64, y + row as i64, c);
+                }
+            }
+        }
+    }
+}
+
+fn text_width(s: &str) -> i64 {
+    (s.chars().count() * font::WIDTH) as i64
+}
+
+/// A line of `thickness` pixels from (x0, y0) to (x1, y1) (Bresenham, thickened square).
+fn line(img: &mut RgbImage, (x0, y0): (i64, i64), (x1, y1): (i64, i64), c: [u8; 3], thickness: i64) {
+    let (dx, dy) = ((x1 - x0).abs(), -(y1 - y0).abs());
+    let (sx, sy) = (if x0 < x1 { 1 } else { -1 }, if y0 < y1 { 1 } else { -1 });
+    let (mut x, mut y, mut err) = (x0, y0, dx + dy);
+    loop {
+        for oy in 0..thickness {
+            for ox in 0..thickness {
+                put(img, x + ox - thickness / 2, y + oy - thickness / 2, c);
+            }
+        }
+        if x == x1 && y == y1 {
+            break;
+        }
+        let e2 = 2 * err;
+        if e2 >= dy {
+            err += dy;
+            x += sx;
+        }
+        if e2 <= dx {
+            err += dx;
+            y += sy;
+        }
+    }
+}
+
+const GRID: [u8; 3] = [225, 225, 225];
+const AXIS: [u8; 3] = [60, 60, 60];
+const INK: [u8; 3] = [20, 20, 20];
+
+/// The horizontal grid lines and labels at `ticks` (`to_py` places a value), both axes'
+/// lines and the title: what every plot shares.
+fn y_axis_and_title(img: &mut RgbImage, title: &str, ticks: Vec<f64>, to_py: impl Fn(f64) -> i64) {
+    let (pw, ph) = (WIDTH as i64 - LEFT - RIGHT, HEIGHT as i64 - TOP - BOTTOM);
+    for t in ticks {
+        let py = to_py(t);
+        line(img, (LEFT, py), (LEFT + pw, py), GRID, 1);
+        let l = tick_label(t);
+        text(img, LEFT - 6 - text_width(&l), py - font::HEIGHT as i64 / 2, &l, INK);
+    }
+    line(img, (LEFT, TOP + ph), (LEFT + pw, TOP + ph), AXIS, 1);
+    line(img, (LEFT, TOP), (LEFT, TOP + ph), AXIS, 1);
+    text(img, (WIDTH as i64 - text_width(title)) / 2, 10, title, INK);
+}
+
+/// About five round tick values covering [lo, hi].
+pub fn ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let span = (hi - lo).max(1e-12);
+    let raw = span / 5.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+    let first = (lo / step).ceil() as i64;
+    let last = (hi / step + 1e-9).floor() as i64;
+    (first..=last).map(|i| i as f64 * step).collect()
+}
+
+fn tick_label(v: f64) -> String {
+    if v == v.round() && v.abs() < 1e6 {
+        format!("{v:.0}")
+    } else {
+        let s = format!("{v:.2}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+impl LinePlot {
+    pub fn render(&self) -> RgbImage {
+        let mut img = RgbImage::from_pixel(WIDTH, HEIGHT, Rgb([255, 255, 255]));
+        let (pw, ph) = (WIDTH as i64 - LEFT - RIGHT, HEIGHT as i64 - TOP - BOTTOM);
+        let (x0, x1) = self.x_range;
+        let (y0, y1) = self.y_range;
+        let to_px = |x: f64, y: f64| -> (i64, i64) {
+            let fx = ((x - x0) / (x1 - x0)).clamp(0.0, 1.0);
+            let fy = ((y - y0) / (y1 - y0)).clamp(0.0, 1.0);
+            (LEFT + (fx * pw as f64).round() as i64, TOP + ph - (fy * ph as f64).round() as i64)
+        };
+        let (grid, ink) = (GRID, INK);
+        for t in ticks(x0, x1) {
+            let (px, _) = to_px(t, y0);
+            line(&mut img, (px, TOP), (px, TOP + ph), grid, 1);
+            let l = tick_label(t);
+            text(&mut img, px - text_width(&l) / 2, TOP + ph + 6, &l, ink);
+        }
+        y_axis_and_title(&mut img, &self.title, ticks(y0, y1), |t| to_px(x0, t).1);
+        text(&mut img, LEFT + (pw - text_width(&self.x_label)) / 2, TOP + ph + 26, &self.x_label, ink);
+        text(&mut img, 8, TOP - 16, &self.y_label, ink);
+        for (i, s) in self.series.iter().enumerate() {
+            let c = PALETTE[i % PALETTE.len()];
+            for w in s.points.windows(2) {
+                if w.iter().all(|p| p.0.is_finite() && p.1.is_finite()) {
+                    line(&mut img, to_px(w[0].0, w[0].1), to_px(w[1].0, w[1].1), c, 2);
+                }
+            }
+            // Legend, bottom right inside the plot area.
+            let ly = TOP + ph - 16 - 16 * (self.series.len() - 1 - i) as i64;
+            let lx = LEFT + pw - 12 - text_width(&s.label) - 28;
+            line(&mut img, (lx, ly + 5), (lx + 20, ly + 5), c, 3);
+            text(&mut img, lx + 26, ly, &s.label, ink);
+        }
+        img
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        save_png(&self.render(), path)
+    }
+}
+
+/// One bar per method (a median error each), coloured as in the line plots, the values
+/// written above the bars and the names in a legend.
+pub struct BarPlot {
+    pub title: String,
+    pub bars: Vec<(String, f64)>,
+}
+
+impl BarPlot {
+    pub fn render(&self) -> RgbImage {
+        let mut img = RgbImage::from_pixel(WIDTH, HEIGHT, Rgb([255, 255, 255]));
+        let (pw, ph) = (WIDTH as i64 - LEFT - RIGHT, HEIGHT as i64 - TOP - BOTTOM);
+        let finite = self.bars.iter().map(|b| b.1).filter(|v| v.is_finite());
+        let top = finite.fold(0.0f64, f64::max).max(1e-9) * 1.15;
+        let ink = INK;
+        let y_px = |v: f64| TOP + ph - ((v / top).clamp(0.0, 1.0) * ph as f64).round() as i64;
+        y_axis_and_title(&mut img, &self.title, ticks(0.0, top), y_px);
+        let n = self.bars.len().max(1) as i64;
+        let slot = pw / n;
+        for (i, (label, v)) in self.bars.iter().enumerate() {
+            let c = PALETTE[i % PALETTE.len()];
+            let x0 = LEFT + i as i64 * slot + slot / 6;
+            let x1 = LEFT + (i as i64 + 1) * slot - slot / 6;
+            if v.is_finite() {
+                for y in y_px(*v)..TOP + ph {
+                    line(&mut img, (x0, y), (x1, y), c, 1);
+                }
+                let value = tick_label((v * 100.0).round() / 100.0);
+                text(&mut img, (x0 + x1) / 2 - text_width(&value) / 2, y_px(*v) - font::HEIGHT as i64 - 2, &value, ink);
+            }
+            // Legend under the axis, one entry per bar.
+            let lx = LEFT + (i as i64 % 3) * (pw / 3);
+            let ly = TOP + ph + 8 + (i as i64 / 3) * 14;
+            line(&mut img, (lx, ly + 5), (lx + 14, ly + 5), c, 5);
+            text(&mut img, lx + 20, ly, label, ink);
+        }
+        img
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        save_png(&self.render(), path)
+    }
+}
+
+fn save_png(img: &RgbImage, path: &Path) -> Result<()> {
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .map_err(|e| crate::error::input_err(path, None, format!("cannot encode PNG: {e}")))?;
+    crate::fsutil::write_atomic(path, &bytes)
+}
+
+/// The cumulative histogram of `errors` at `steps` + 1 evenly spaced thresholds in [0, max]:
+/// (threshold, share of errors at most it).
+pub fn cumulative(errors: &[f64], max: f64, steps: usize) -> Vec<(f64, f64)> {
+    let mut sorted: Vec<f64> = errors.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let n = sorted.len().max(1) as f64;
+    (0..=steps)
+        .map(|i| {
+            let x = max * i as f64 / steps as f64;
+            (x, sorted.partition_point(|&e| e <= x) as f64 / n)
+        })
+        .collect()
+}

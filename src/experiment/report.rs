@@ -1,0 +1,167 @@
+//! Results on disk and the plots made from them. An evaluation (of a checkpoint or of the
+//! classical baseline) is one JSON file: the method, scene and split, the summary, and
+//! every pair's errors; `write_evaluation` also writes the cumulative histograms (the
+//! paper's Fig. 3) as PNG and CSV. `compare` puts several evaluations in one table and one
+//! plot per metric (the paper's Fig. 2 and 3).
+
+use super::evaluate::{table_header, table_row, thresholds_table, PairErrors, Summary};
+use super::plot::{cumulative, BarPlot, LinePlot, Series};
+use crate::data::pairs::PairRecord;
+use crate::error::{input_err, Result};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct PairResult {
+    pub image_a: String,
+    pub image_b: String,
+    pub errors: PairErrors,
+}
+
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Evaluation {
+    pub method: String,
+    pub scene: String,
+    pub split: String,
+    /// What was evaluated (a checkpoint, a baseline's settings).
+    pub source: String,
+    pub summary: Summary,
+    /// The no-image predictors on the same pairs.
+    pub floor: Summary,
+    pub pairs: Vec<PairResult>,
+    /// Wall-clock seconds per pair, when measured.
+    pub seconds_per_pair: Option<f64>,
+}
+
+impl Evaluation {
+    pub fn new(method: &str, scene: &str, split: &str, source: &str, pairs: &[PairRecord], errors: &[PairErrors]) -> Evaluation {
+        Evaluation {
+            method: method.to_string(),
+            scene: scene.to_string(),
+            split: split.to_string(),
+            source: source.to_string(),
+            summary: Summary::of(method, errors),
+            floor: super::evaluate::floor_summary(pairs),
+            pairs: pairs
+                .iter()
+                .zip(errors)
+                .map(|(p, e)| PairResult { image_a: p.image_a.clone(), image_b: p.image_b.clone(), errors: *e })
+                .collect(),
+            seconds_per_pair: None,
+        }
+    }
+
+    pub fn errors(&self) -> Vec<PairErrors> {
+        self.pairs.iter().map(|p| p.errors).collect()
+    }
+
+    pub fn load(path: &Path) -> Result<Evaluation> {
+        let text = std::fs::read_to_string(path).map_err(|e| input_err(path, None, format!("cannot read results: {e}")))?;
+        serde_json::from_str(&text).map_err(|e| input_err(path, Some(e.line()), format!("not an rpnet-gpu results file: {e}")))
+    }
+
+    /// The table of this evaluation beside its floor, and the shares under thresholds.
+    pub fn table(&self) -> String {
+        let mut out = format!("{} {} pairs of {} ({})\n{}\n", self.summary.pairs, self.split, self.scene, self.source, table_header());
+        let _ = writeln!(out, "{}", table_row(&self.summary));
+        let _ = writeln!(out, "{}", table_row(&self.floor));
+        out.push('\n');
+        out += &thresholds_table(&[&self.summary]);
+        out
+    }
+}
+
+/// The range a cumulative plot of `values` spans: to the 95th percentile, rounded up, so a
+/// few huge errors do not squash the curve.
+fn plot_max(values: impl Iterator<Item = f64>, floor: f64) -> f64 {
+    let mut v: Vec<f64> = values.filter(|x| x.is_finite()).collect();
+    v.sort_by(f64::total_cmp);
+    let p95 = v.get(((v.len() as f64 * 0.95) as usize).min(v.len().saturating_sub(1))).copied().unwrap_or(1.0);
+    let m = p95.max(floor);
+    let mag = 10f64.powf(m.log10().floor());
+    (m / mag).ceil() * mag
+}
+
+/// The metrics plotted: (file stem, axis label, value of a pair, smallest range).
+type Metric = (&'static str, &'static str, fn(&PairErrors) -> f64, f64);
+const METRICS: [Metric; 3] = [
+    ("rotation", "rotation error (deg)", |e| e.rotation_deg, 5.0),
+    ("translation", "translation error (m)", |e| e.translation_m, 1.0),
+    ("direction", "translation direction error (deg)", |e| e.direction_deg, 10.0),
+];
+
+/// Cumulative histograms of several evaluations, one PNG (and CSV) per metric, in `dir`
+/// with names `<prefix>cdf_<metric>.png`. Returns the files written.
+pub fn cumulative_plots(dir: &Path, prefix: &str, evals: &[&Evaluation]) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    for (stem, label, value, min_range) in METRICS {
+        let max = plot_max(evals.iter().flat_map(|e| e.pairs.iter().map(|p| value(&p.errors))), min_range);
+        let series: Vec<Series> = evals
+            .iter()
+            .map(|e| Series { label: e.method.clone(), points: cumulative(&e.pairs.iter().map(|p| value(&p.errors)).collect::<Vec<_>>(), max, 200) })
+            .collect();
+        let mut csv = String::from("threshold");
+        for s in &series {
+            let _ = write!(csv, ",{}", s.label.replace(',', " "));
+        }
+        csv.push('\n');
+        for i in 0..=200 {
+            let _ = write!(csv, "{}", series[0].points[i].0);
+            for s in &series {
+                let _ = write!(csv, ",{:.6}", s.points[i].1);
+            }
+            csv.push('\n');
+        }
+        let title = format!("cumulative {stem} error, {} {} pairs", evals[0].scene, evals[0].split);
+        let plot = LinePlot { title, x_label: label.into(), y_label: "share of pairs".into(), x_range: (0.0, max), y_range: (0.0, 1.0), series };
+        let png = dir.join(format!("{prefix}cdf_{stem}.png"));
+        plot.save(&png)?;
+        crate::fsutil::write_atomic(&dir.join(format!("{prefix}cdf_{stem}.csv")), csv.as_bytes())?;
+        written.push(png);
+    }
+    Ok(written)
+}
+
+/// Writes `<prefix>results.json`, `<prefix>results.txt` and the cumulative plots of one
+/// evaluation into `dir`; returns the paths of the JSON file and the plots.
+pub fn write_evaluation(dir: &Path, prefix: &str, eval: &Evaluation) -> Result<(PathBuf, Vec<PathBuf>)> {
+    let json = dir.join(format!("{prefix}results.json"));
+    crate::fsutil::write_atomic(&json, serde_json::to_string_pretty(eval).expect("results serialise").as_bytes())?;
+    crate::fsutil::write_atomic(&dir.join(format!("{prefix}results.txt")), eval.table().as_bytes())?;
+    let plots = cumulative_plots(dir, prefix, &[eval])?;
+    Ok((json, plots))
+}
+
+/// Several evaluations side by side: the table (medians, then shares under thresholds) and,
+/// in `out`, a bar plot of the medians per metric (Fig. 2) and the cumulative plots (Fig. 3).
+pub fn compare(evals: &[Evaluation], out: &Path) -> Result<(String, Vec<PathBuf>)> {
+    let mut table = format!("{}\n", table_header());
+    for e in evals {
+        let _ = writeln!(table, "{}", table_row(&e.summary));
+    }
+    if let Some(e) = evals.first() {
+        let _ = writeln!(table, "{}", table_row(&e.floor));
+    }
+    table.push('\n');
+    table += &thresholds_table(&evals.iter().map(|e| &e.summary).collect::<Vec<_>>());
+    let mut files = Vec::new();
+    let medians: [(&str, &str, fn(&Summary) -> f64); 3] = [
+        ("rotation", "median rotation error (deg)", |s| s.median_rotation_deg),
+        ("translation", "median translation error (m)", |s| s.median_translation_m),
+        ("direction", "median direction error (deg)", |s| s.median_direction_deg),
+    ];
+    for (stem, label, value) in medians {
+        let mut bars: Vec<(String, f64)> = evals.iter().map(|e| (e.method.clone(), value(&e.summary))).collect();
+        if let Some(e) = evals.first() {
+            bars.push(("floor (no image)".into(), value(&e.floor)));
+        }
+        let png = out.join(format!("median_{stem}.png"));
+        BarPlot { title: label.into(), bars }.save(&png)?;
+        files.push(png);
+    }
+    if !evals.is_empty() {
+        files.extend(cumulative_plots(out, "", &evals.iter().collect::<Vec<_>>())?);
+    }
+    crate::fsutil::write_atomic(&out.join("report.txt"), table.as_bytes())?;
+    Ok((table, files))
+}

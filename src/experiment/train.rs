@@ -1,0 +1,367 @@
+//! A training run in its folder: `config.json`, `metrics.jsonl` (one line per step: the
+//! loss and its terms, the learning rate, pairs/s), `validation.jsonl`, `last.safetensors`
+//! (every `checkpoint_every` steps and at the end) and `best.safetensors` (the best on
+//! validation). Checkpoints are written atomically, so a run killed at any moment resumes
+//! from its last checkpoint and, because batches and dropout depend only on the seed and
+//! the step, goes on exactly as the uninterrupted run would have.
+
+use super::config::TrainConfig;
+use super::evaluate::{evaluate, floor_summary, Summary};
+use super::progress::Progress;
+use crate::checkpoint::{self, Metadata};
+use crate::data::cambridge::Scene;
+use crate::data::loader::{Loader, LoaderConfig};
+use crate::data::pairs::{generate_pairs, read_pair_list, split_validation, PairRecord, Rng};
+use crate::data::preprocess::MeanImage;
+use crate::error::{input_err, Error, Result};
+use crate::geometry::wxyz;
+use crate::gpu::Gpu;
+use crate::nn::googlenet::{self, ModelConfig, Targets};
+use crate::nn::model::Model;
+use crate::nn::optim::Optimizer;
+use crate::tensor::Tensor;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The files of a run folder.
+#[derive(Debug, Clone)]
+pub struct RunDir(pub PathBuf);
+
+impl RunDir {
+    pub fn config(&self) -> PathBuf {
+        self.0.join("config.json")
+    }
+    pub fn metrics(&self) -> PathBuf {
+        self.0.join("metrics.jsonl")
+    }
+    pub fn validation(&self) -> PathBuf {
+        self.0.join("validation.jsonl")
+    }
+    pub fn last(&self) -> PathBuf {
+        self.0.join("last.safetensors")
+    }
+    pub fn best(&self) -> PathBuf {
+        self.0.join("best.safetensors")
+    }
+    /// The checkpoint to evaluate: the best on validation when there is one.
+    pub fn final_checkpoint(&self) -> PathBuf {
+        if self.best().exists() {
+            self.best()
+        } else {
+            self.last()
+        }
+    }
+}
+
+/// A scene's train / validation / test pairs: the lists in the scene folder
+/// (`pairs_<split>.txt`, from `rpnet-gpu pairs` or the authors') when all three are there,
+/// else generated with `seed` by the same rule.
+pub struct ScenePairs {
+    pub scene: Scene,
+    pub train: Vec<PairRecord>,
+    pub validation: Vec<PairRecord>,
+    pub test: Vec<PairRecord>,
+    /// Where the pairs came from, for the log.
+    pub source: String,
+}
+
+impl ScenePairs {
+    pub fn load(scene_root: &Path, seed: u64) -> Result<ScenePairs> {
+        let scene = Scene::open(scene_root)?;
+        let files: Vec<PathBuf> = ["train", "validation", "test"].iter().map(|s| scene_root.join(format!("pairs_{s}.txt"))).collect();
+        if files.iter().all(|f| f.exists()) {
+            return Ok(ScenePairs {
+                train: read_pair_list(&files[0])?,
+                validation: read_pair_list(&files[1])?,
+                test: read_pair_list(&files[2])?,
+                scene,
+                source: format!("pair lists pairs_*.txt in {}", scene_root.display()),
+            });
+        }
+        let split = generate_splits(&scene, seed);
+        let [train, validation, test] = split;
+        Ok(ScenePairs { scene, train, validation, test, source: format!("pairs generated with seed {seed}") })
+    }
+
+    pub fn split(&self, name: &str) -> Option<&[PairRecord]> {
+        match name {
+            "train" => Some(&self.train),
+            "validation" | "val" => Some(&self.validation),
+            "test" => Some(&self.test),
+            _ => None,
+        }
+    }
+}
+
+/// The validation hold-out of the training images, then the authors' pair rule inside each
+/// split: [train, validation, test].
+pub fn generate_splits(scene: &Scene, seed: u64) -> [Vec<PairRecord>; 3] {
+    let mut rng = Rng::new(seed);
+    let (train_idx, val_idx) = split_validation(&scene.train, &mut rng);
+    let test_idx: Vec<usize> = (0..scene.test.len()).collect();
+    [(&scene.train, train_idx), (&scene.train, val_idx), (&scene.test, test_idx)].map(|(frames, subset)| {
+        generate_pairs(frames, &subset, &mut rng).into_iter().map(|(a, b)| PairRecord::from_frames(&frames[a], &frames[b])).collect()
+    })
+}
+
+/// The loss targets of a batch: absolute poses of the first images then the second ones, and
+/// the relative poses. Quaternions are put on the w >= 0 hemisphere (q and -q are the same
+/// rotation; the loss compares components).
+pub fn targets(gpu: &Gpu, pairs: &[PairRecord]) -> Result<Targets<Tensor>> {
+    let hemi = |q: glam::DQuat| -> [f32; 4] {
+        let v = wxyz(q);
+        let s = if v[0] < 0.0 { -1.0 } else { 1.0 };
+        v.map(|x| (x * s) as f32)
+    };
+    let (mut abs_c, mut abs_q, mut rel_t, mut rel_q) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for pose in pairs.iter().map(|p| &p.pose_a).chain(pairs.iter().map(|p| &p.pose_b)) {
+        abs_c.extend(pose.centre.to_array().map(|v| v as f32));
+        abs_q.extend(hemi(pose.rotation));
+    }
+    for p in pairs {
+        let (t, q) = p.relative();
+        rel_t.extend(t.to_array().map(|v| v as f32));
+        rel_q.extend(hemi(q));
+    }
+    let (n, b) = (2 * pairs.len(), pairs.len());
+    Ok(Targets {
+        abs_c: Tensor::from_slice(gpu, &[n, 3], &abs_c)?,
+        abs_q: Tensor::from_slice(gpu, &[n, 4], &abs_q)?,
+        rel_t: Tensor::from_slice(gpu, &[b, 3], &rel_t)?,
+        rel_q: Tensor::from_slice(gpu, &[b, 4], &rel_q)?,
+    })
+}
+
+/// Fails, with the numbers, when a batch's largest tensor exceeds what the device binds,
+/// and names the largest batch that fits.
+pub fn check_batch_fits(gpu: &Gpu, model: &ModelConfig, batch: usize) -> Result<()> {
+    let limit = gpu.max_binding_bytes();
+    let (per_pair, layer) = googlenet::largest_activation(model, 1)?;
+    let per_pair_bytes = per_pair as u64 * 4;
+    let needed = per_pair_bytes * batch as u64;
+    if needed <= limit {
+        return Ok(());
+    }
+    let fits = limit / per_pair_bytes;
+    Err(Error::Training(format!(
+        "a batch of {batch} pairs needs a {:.1} MiB tensor at {layer} ({:.2} MiB per pair) but {} binds at most {:.1} MiB \
+         (max_storage_buffer_binding_size); the largest batch that fits is {fits} pairs (--batch {fits})",
+        needed as f64 / 1048576.0,
+        per_pair_bytes as f64 / 1048576.0,
+        gpu.adapter().name,
+        limit as f64 / 1048576.0
+    )))
+}
+
+/// How a run ended.
+#[derive(Debug, Clone)]
+pub struct TrainOutcome {
+    /// Steps completed in total (a resumed run counts the earlier ones).
+    pub steps: u64,
+    /// The step this invocation started from (0 unless resumed).
+    pub resumed_from: u64,
+    pub seconds: f64,
+    pub pairs_per_second: f64,
+    pub final_loss: f32,
+    /// The best validation score and the step it was reached at.
+    pub best: Option<(f64, u64)>,
+}
+
+/// The validation score a run keeps its best checkpoint by: each median error over the
+/// no-image floor's, summed (unitless; 2 is the floor, 0 is perfect).
+pub fn validation_score(s: &Summary, floor: &Summary) -> f64 {
+    s.median_translation_m / floor.median_translation_m.max(1e-9) + s.median_rotation_deg / floor.median_rotation_deg.max(1e-9)
+}
+
+fn append_line(path: &Path, value: &serde_json::Value) -> Result<()> {
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| input_err(path, None, format!("cannot open for appending: {e}")))?;
+    writeln!(f, "{value}").map_err(|e| input_err(path, None, format!("cannot write: {e}")))
+}
+
+/// Keeps the lines of a JSON-lines log whose "step" is below `step` (the steps a resumed
+/// run will redo are dropped, so the log reads as one uninterrupted run).
+fn truncate_log(path: &Path, step: u64) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
+    let kept: String = text
+        .lines()
+        .filter(|l| serde_json::from_str::<serde_json::Value>(l).ok().and_then(|v| v["step"].as_u64()).is_some_and(|s| s < step))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    crate::fsutil::write_atomic(path, kept.as_bytes())
+}
+
+/// The training mean image as a checkpoint input tensor [H, W, 3], so a checkpoint alone can
+/// preprocess new images exactly as in training.
+pub fn mean_tensor(mean: &MeanImage) -> Vec<checkpoint::HostTensor> {
+    vec![("mean_image".into(), vec![mean.height as usize, mean.width as usize, 3], mean.data.clone())]
+}
+
+/// The mean image stored in a checkpoint.
+pub fn mean_from_checkpoint(loaded: &checkpoint::Loaded, path: &Path) -> Result<MeanImage> {
+    let (shape, data) = loaded.inputs.get("mean_image").ok_or_else(|| input_err(path, None, "the checkpoint holds no mean image (input/mean_image)"))?;
+    if shape.len() != 3 || shape[2] != 3 {
+        return Err(input_err(path, None, format!("input/mean_image is {shape:?}, expected [H, W, 3]")));
+    }
+    Ok(MeanImage { width: shape[1] as u32, height: shape[0] as u32, images: 0, data: data.clone() })
+}
+
+fn checkpoint_metadata(cfg: &TrainConfig, best: Option<(f64, u64)>) -> Metadata {
+    let mut m = Metadata::new();
+    m.insert("short_side".into(), cfg.short_side.to_string());
+    m.insert("scene".into(), cfg.scene.display().to_string());
+    m.insert("pair_seed".into(), cfg.pair_seed.to_string());
+    if let Some((score, step)) = best {
+        m.insert("best_score".into(), score.to_string());
+        m.insert("best_step".into(), step.to_string());
+    }
+    m
+}
+
+pub struct TrainOptions {
+    /// Continue the run in the folder from its last checkpoint.
+    pub resume: bool,
+    /// No progress output (tests).
+    pub quiet: bool,
+}
+
+/// Starts (or resumes) the run in `run`. A new run writes `cfg` as its config; a resumed
+/// run reads its own and takes only `cfg.steps` from the caller (to train longer).
+pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
+    let mut cfg = cfg.clone();
+    let (mut model, mut opt, mut best) = if opts.resume {
+        let saved = TrainConfig::load(&run.config())?;
+        cfg = TrainConfig { steps: cfg.steps, ..saved };
+        if run.last().exists() {
+            let loaded = checkpoint::load(&run.last(), gpu)?;
+            if loaded.model.config != cfg.model {
+                return Err(input_err(&run.last(), None, "the checkpoint's model differs from the run's config.json"));
+            }
+            let best = loaded.metadata.get("best_score").zip(loaded.metadata.get("best_step")).and_then(|(s, t)| Some((s.parse().ok()?, t.parse().ok()?)));
+            (loaded.model, loaded.optimizer, best)
+        } else {
+            fresh_model(gpu, &cfg)?
+        }
+    } else {
+        if run.config().exists() {
+            return Err(input_err(&run.0, None, "already holds a run (config.json); resume it with --resume or choose another --run"));
+        }
+        std::fs::create_dir_all(&run.0).map_err(|e| input_err(&run.0, None, format!("cannot create the run folder: {e}")))?;
+        cfg.save(&run.config())?;
+        fresh_model(gpu, &cfg)?
+    };
+    let start = opt.step;
+    truncate_log(&run.metrics(), start)?;
+    truncate_log(&run.validation(), start)?;
+    check_batch_fits(gpu, &cfg.model, cfg.batch)?;
+
+    let pairs = ScenePairs::load(&cfg.scene, cfg.pair_seed)?;
+    let mean = MeanImage::for_scene(&cfg.scene, &pairs.scene.train, LoaderConfig::default().workers, cfg.short_side)?;
+    let validation: Vec<PairRecord> = match cfg.validation_pairs {
+        0 => pairs.validation.clone(),
+        n => pairs.validation.iter().step_by((pairs.validation.len() / n).max(1)).take(n).cloned().collect(),
+    };
+    let floor = (!validation.is_empty()).then(|| floor_summary(&validation));
+    let loader_cfg = LoaderConfig {
+        batch_pairs: cfg.batch,
+        crop: cfg.model.input as u32,
+        short_side: cfg.short_side,
+        train: true,
+        random_crops: cfg.random_crops,
+        seed: cfg.seed,
+        epochs: None,
+        drop_last: true,
+        start_batch: start as usize,
+        ..LoaderConfig::default()
+    };
+    if pairs.train.len() < cfg.batch {
+        return Err(Error::Training(format!("{} training pairs do not fill one batch of {}", pairs.train.len(), cfg.batch)));
+    }
+    let mut progress = Progress::new("train", start, cfg.steps, opts.quiet);
+    if start > 0 {
+        progress.println(&format!("resuming {} at step {start}", run.0.display()));
+    }
+    let mut loader = Loader::start(cfg.scene.clone(), pairs.train.clone(), mean.clone(), loader_cfg)?;
+    let started = Instant::now();
+    let mut recent = std::collections::VecDeque::new();
+    let mut last_loss = f32::NAN;
+    let mut last_saved = start;
+    for step in start..cfg.steps {
+        let t0 = Instant::now();
+        let batch = loader.next().ok_or_else(|| Error::Training("the loader stopped early".into()))??;
+        let images = Tensor::from_slice(gpu, &[2 * cfg.batch, 3, cfg.model.input, cfg.model.input], &batch.images)?;
+        let t = targets(gpu, &batch.pairs)?;
+        let lr = opt.learning_rate();
+        let losses = model.train_step(&mut opt, &images, &t, step as u32).map_err(|e| match e {
+            Error::TooLarge { .. } => Error::Training(format!("{e}; try a smaller --batch")),
+            e => e,
+        })?;
+        if let Some((term, v)) = std::iter::once(("total".to_string(), losses.total)).chain(losses.terms.iter().cloned()).find(|(_, v)| !v.is_finite()) {
+            progress.finish();
+            let kept = if last_saved > 0 { format!("{} (step {last_saved})", run.last().display()) } else { "none (no checkpoint was written yet)".into() };
+            return Err(Error::Training(format!("the loss term {term} is {v} at step {step}; the run stopped; the last good checkpoint is {kept}")));
+        }
+        last_loss = losses.total;
+        let dt = t0.elapsed().as_secs_f64();
+        recent.push_back(dt);
+        if recent.len() > 20 {
+            recent.pop_front();
+        }
+        let pairs_per_s = cfg.batch as f64 * recent.len() as f64 / recent.iter().sum::<f64>();
+        let terms: serde_json::Map<String, serde_json::Value> = losses.terms.iter().map(|(n, v)| (n.clone(), serde_json::json!(v))).collect();
+        append_line(&run.metrics(), &serde_json::json!({ "step": step, "loss": losses.total, "terms": terms, "lr": lr, "pairs_per_s": pairs_per_s, "seconds": dt }))?;
+        let done = step + 1;
+        progress.update(done, &format!("loss {:.3}  {pairs_per_s:.1} pairs/s", losses.total));
+
+        if cfg.validate_every > 0 && done % cfg.validate_every == 0 || done == cfg.steps {
+            if let Some(floor) = &floor {
+                let errors = evaluate(&model, &cfg.scene, &validation, &mean, cfg.short_side, |_, _| {})?;
+                let s = Summary::of("validation", &errors);
+                let score = validation_score(&s, floor);
+                let improved = best.is_none_or(|(b, _)| score < b);
+                append_line(&run.validation(), &serde_json::json!({ "step": done - 1, "steps": done, "score": score, "summary": s }))?;
+                progress.println(&format!(
+                    "validation at step {done}: T {:.2} m, R {:.2} deg (floors {:.2} m, {:.2} deg), score {score:.3}{}",
+                    s.median_translation_m,
+                    s.median_rotation_deg,
+                    floor.median_translation_m,
+                    floor.median_rotation_deg,
+                    if improved { " (best so far)" } else { "" }
+                ));
+                if improved {
+                    best = Some((score, done));
+                    checkpoint::save_with_inputs(&run.best(), &model, &opt, &checkpoint_metadata(&cfg, best), &mean_tensor(&mean))?;
+                }
+            }
+        }
+        if done % cfg.checkpoint_every.max(1) == 0 || done == cfg.steps {
+            checkpoint::save_with_inputs(&run.last(), &model, &opt, &checkpoint_metadata(&cfg, best), &mean_tensor(&mean))?;
+            last_saved = done;
+        }
+    }
+    progress.finish();
+    let seconds = started.elapsed().as_secs_f64();
+    let trained = cfg.steps.saturating_sub(start);
+    Ok(TrainOutcome {
+        steps: cfg.steps.max(start),
+        resumed_from: start,
+        seconds,
+        pairs_per_second: if seconds > 0.0 { (trained as usize * cfg.batch) as f64 / seconds } else { 0.0 },
+        final_loss: last_loss,
+        best,
+    })
+}
+
+fn fresh_model(gpu: &Gpu, cfg: &TrainConfig) -> Result<(Model, Optimizer, Option<(f64, u64)>)> {
+    cfg.check().map_err(Error::Training)?;
+    let mut model = Model::new(gpu, cfg.model, cfg.init, cfg.seed)?;
+    if let Some(onnx) = &cfg.init_onnx {
+        crate::nn::onnx::import(&mut model, gpu, onnx)?;
+    }
+    let opt = Optimizer::new(cfg.optimizer, model.specs.len());
+    Ok((model, opt, None))
+}
