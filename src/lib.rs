@@ -5,9 +5,11 @@
 //! oracle and depends on nothing else.
 
 pub mod autograd;
+pub mod baseline;
 pub mod checkpoint;
 pub mod data;
 pub mod error;
+pub mod experiment;
 pub mod fsutil;
 pub mod geometry;
 pub mod gpu;

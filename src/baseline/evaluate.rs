@@ -1,0 +1,122 @@
+//! The baseline on a scene's pairs: features of every frame once (frames recur in many
+//! pairs), then every pair's estimate, both in parallel. The translation comes up to
+//! scale: the metre figure scales the unit vector by the true |T|; the direction error
+//! stands on its own. A pair without an estimate counts as a failure with the worst-case
+//! errors (`PairErrors::failure`), never dropped.
+
+use super::{estimate, scenario_image, surf_features, BaselineConfig, Features, Intrinsics};
+use crate::data::cambridge::{focal_of, read_nvm_focals};
+use crate::data::pairs::PairRecord;
+use crate::data::preprocess::decode;
+use crate::error::{Error, Result};
+use crate::experiment::evaluate::PairErrors;
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// The keypoint method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum FeatureKind {
+    Surf,
+    Sift,
+}
+
+impl FeatureKind {
+    pub fn parse(s: &str) -> Option<FeatureKind> {
+        match s.to_ascii_lowercase().as_str() {
+            "surf" => Some(FeatureKind::Surf),
+            "sift" => Some(FeatureKind::Sift),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            FeatureKind::Surf => "SURF",
+            FeatureKind::Sift => "SIFT",
+        }
+    }
+}
+
+/// Runs `f(i)` for i in 0..n on `workers` threads, in any order, stopping at the first error.
+fn parallel<T: Send>(n: usize, workers: usize, f: impl Fn(usize) -> Result<T> + Sync) -> Result<Vec<T>> {
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<T>>> = Mutex::new((0..n).map(|_| None).collect());
+    let failure: Mutex<Option<Error>> = Mutex::new(None);
+    std::thread::scope(|s| {
+        for _ in 0..workers.max(1) {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= n || failure.lock().unwrap().is_some() {
+                    return;
+                }
+                match f(i) {
+                    Ok(v) => results.lock().unwrap()[i] = Some(v),
+                    Err(e) => *failure.lock().unwrap() = Some(e),
+                }
+            });
+        }
+    });
+    if let Some(e) = failure.into_inner().unwrap() {
+        return Err(e);
+    }
+    Ok(results.into_inner().unwrap().into_iter().map(|v| v.expect("every index ran")).collect())
+}
+
+/// One pair's outcome: its errors and, for a failure, why.
+pub struct PairOutcome {
+    pub errors: PairErrors,
+    pub failure: Option<String>,
+    pub inliers: usize,
+}
+
+/// Evaluates the baseline on `pairs` of the scene at `root` (focals from its
+/// reconstruction.nvm). `progress(done, total)` counts frames, then pairs.
+pub fn evaluate_pairs(
+    root: &Path,
+    pairs: &[PairRecord],
+    kind: FeatureKind,
+    cfg: &BaselineConfig,
+    workers: usize,
+    progress: &(dyn Fn(&str, usize, usize) + Sync),
+) -> Result<Vec<PairOutcome>> {
+    let nvm = root.join("reconstruction.nvm");
+    let focals = read_nvm_focals(&nvm)?;
+    let mut frames: Vec<(&str, String)> = Vec::new();
+    let mut index: HashMap<&str, usize> = HashMap::new();
+    for p in pairs {
+        for image in [&p.image_a, &p.image_b] {
+            if !index.contains_key(image.as_str()) {
+                index.insert(image, frames.len());
+                frames.push((image, p.listed_at()));
+            }
+        }
+    }
+    let done = AtomicUsize::new(0);
+    let features: Vec<(Features, Intrinsics)> = parallel(frames.len(), workers, |i| {
+        let (image, listed_at) = &frames[i];
+        let frame = decode(&root.join(image), listed_at)?;
+        let focal = focal_of(&focals, &nvm, image)?;
+        let (img, k) = scenario_image(&frame, focal, cfg.mode);
+        let f = match kind {
+            FeatureKind::Surf => surf_features(&img),
+            FeatureKind::Sift => super::sift_features(&img),
+        };
+        progress("features", done.fetch_add(1, Ordering::Relaxed) + 1, frames.len());
+        Ok((f, k))
+    })?;
+    let done = AtomicUsize::new(0);
+    parallel(pairs.len(), workers, |i| {
+        let p = &pairs[i];
+        let (t, q) = p.relative();
+        let (fa, ka) = &features[index[p.image_a.as_str()]];
+        let (fb, kb) = &features[index[p.image_b.as_str()]];
+        let out = match estimate(fa, ka, fb, kb, cfg) {
+            Ok(e) => PairOutcome { errors: PairErrors::of(e.direction * t.length(), e.rotation, t, q), failure: None, inliers: e.inliers },
+            Err(why) => PairOutcome { errors: PairErrors::failure(t), failure: Some(why.to_string()), inliers: 0 },
+        };
+        progress("pairs", done.fetch_add(1, Ordering::Relaxed) + 1, pairs.len());
+        Ok(out)
+    })
+}
