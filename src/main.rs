@@ -1,6 +1,11 @@
 //! The `rpnet-gpu` command line: parses arguments and calls the library.
 
+mod baseline_commands;
 mod commands;
+mod experiment_commands;
+mod options;
+
+use options::Options;
 
 use rpnet_gpu::data::synth::SynthConfig;
 use rpnet_gpu::nn::googlenet::{ModelConfig, Variant};
@@ -21,64 +26,43 @@ USAGE:
     rpnet-gpu synth --out DIR [--seed N] [--frames N] [--train-seqs N] [--test-seqs N]
                     [--width W] [--height H] [--points N] [--poses SCENE_DIR]
                                    render a synthetic scene in the Cambridge layout
+    rpnet-gpu train [--scene DIR] [--variant V] [--quick] [--run DIR] [--resume RUN]
+                    [--steps N | --epochs N] [--batch N] [--lr X] [--lr-gamma X]
+                    [--lr-every N] [--optimizer sgd|nesterov|adam] [--momentum X]
+                    [--weight-decay X] [--beta X] [--rel-t X] [--rel-q X] [--abs-t X]
+                    [--abs-q X] [--aux-weight X] [--seed N] [--pair-seed N] [--input N]
+                    [--width W] [--short-side N] [--random-crops on|off] [--dropout on|off]
+                    [--init FILE.onnx] [--init-scheme xavier|he] [--validate-every N]
+                    [--validation-pairs N] [--checkpoint-every N] [--no-eval] [--quiet]
+                                   train a network (no --scene: the built-in job on a
+                                   synthetic scene), then evaluate it on the test pairs
+    rpnet-gpu eval --checkpoint FILE [--scene DIR] [--split test] [--out DIR] [--json]
+                                   medians, shares under thresholds, cumulative plots
+    rpnet-gpu predict --checkpoint FILE A.png B.png [--json]
+                                   the relative pose of two photos
+    rpnet-gpu report RUN|RESULTS.json... [--baseline RESULTS.json] [--out DIR]
+                                   runs and baselines in one table and plots
+    rpnet-gpu baseline --scene DIR [--split test] [--features surf|sift] [--mode small|full]
+                       [--threshold X] [--matches N] [--ratio X] [--refine] [--workers N]
+                       [--out DIR] [--json]
+                                   the classical keypoint + 5-point RANSAC baseline
 
 The device is picked by --device (an index from `devices`, or part of the name), else by
 the RPNET_DEVICE environment variable, else the most capable adapter. RPNET_KERNELS=
 registers|tiled forces a GEMM schedule.";
 
 fn main() -> ExitCode {
+    // Mesa's Vulkan drivers print an error on every start when XDG_RUNTIME_DIR is unset
+    // (containers, CI); compute needs no display, so point it at the temp folder.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
     let args: Vec<String> = std::env::args().skip(1).collect();
     match run(&args) {
         Ok(code) => code,
         Err(msg) => {
             eprintln!("error: {msg}");
             ExitCode::from(2)
-        }
-    }
-}
-
-/// Command options: `--name value` pairs and `--flag`s, each known to the command.
-struct Options<'a> {
-    command: &'a str,
-    args: &'a [String],
-}
-
-impl<'a> Options<'a> {
-    /// Fails on any option the command does not know.
-    fn new(command: &'a str, args: &'a [String], valued: &[&str], flags: &[&str]) -> Result<Options<'a>, String> {
-        let mut i = 0;
-        while i < args.len() {
-            let a = args[i].as_str();
-            if valued.contains(&a) {
-                if i + 1 >= args.len() {
-                    return Err(format!("{a} needs a value"));
-                }
-                i += 2;
-            } else if flags.contains(&a) {
-                i += 1;
-            } else {
-                return Err(format!("{command}: unexpected argument {a:?}\n\n{USAGE}"));
-            }
-        }
-        Ok(Options { command, args })
-    }
-
-    fn value(&self, name: &str) -> Option<&'a str> {
-        self.args.iter().position(|a| a == name).and_then(|i| self.args.get(i + 1)).map(String::as_str)
-    }
-
-    fn flag(&self, name: &str) -> bool {
-        self.args.iter().any(|a| a == name)
-    }
-
-    fn required(&self, name: &str) -> Result<&'a str, String> {
-        self.value(name).ok_or_else(|| format!("{} needs {name}", self.command))
-    }
-
-    fn number<T: std::str::FromStr>(&self, name: &str, default: T) -> Result<T, String> {
-        match self.value(name) {
-            None => Ok(default),
-            Some(v) => v.parse().map_err(|_| format!("{name} expects a number, got {v:?}")),
         }
     }
 }
@@ -182,6 +166,11 @@ fn run(args: &[String]) -> Result<ExitCode, String> {
             );
             Ok(ExitCode::SUCCESS)
         }
+        Some("train") => experiment_commands::train(&args[1..]),
+        Some("eval") => experiment_commands::eval(&args[1..]),
+        Some("predict") => experiment_commands::predict(&args[1..]),
+        Some("baseline") => baseline_commands::baseline(&args[1..]),
+        Some("report") => experiment_commands::report_command(&args[1..]),
         Some(other) => Err(format!("unknown command {other:?}\n\n{USAGE}")),
     }
 }
