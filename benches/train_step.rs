@@ -2,7 +2,9 @@
 //! at 224 with 4 and 8 pairs (8 and 16 images) and the quick config, then where the time of
 //! one full step goes, by op kind.
 //!
-//!     cargo bench --bench train_step [-- quick]
+//!     cargo bench --bench train_step [-- quick | demo]
+//!
+//! `demo` measures and profiles only the built-in job's network (input 64, width 1/8).
 //!
 //! One line per case:
 //!     model=<full|quick> size=<224> pairs=<4> train_pairs_s=<v> infer_pairs_s=<v> peak_mib=<v>
@@ -63,8 +65,34 @@ fn case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, steps: usize) ->
     model
 }
 
+fn print_profile(model: &Model, x: &Tensor, t: &Targets<Tensor>) {
+    let start = Instant::now();
+    let (_, _, _, profile) = model.gradients_profiled(x, t, 0, true).unwrap();
+    let total = start.elapsed().as_secs_f64();
+    let profile = profile.expect("profiling was on");
+    let mut rows: Vec<_> = profile.entries.iter().collect();
+    rows.sort_by(|a, b| b.1 .0.total_cmp(&a.1 .0));
+    for ((kind, pass), (s, n)) in rows {
+        println!("profile kind={} pass={pass} ms={:.1} calls={n}", kind.replace(' ', "_"), s * 1e3);
+    }
+    for (layer, fwd, bwd) in &profile.layers {
+        println!("layer name={} fwd_ms={:.1} bwd_ms={:.1}", layer.replace(' ', "_"), fwd * 1e3, bwd * 1e3);
+    }
+    println!("profile total_ms={:.0} (forward and backward with a wait after every op)", total * 1e3);
+}
+
 fn main() {
-    let quick_only = std::env::args().skip(1).any(|a| a == "quick");
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let quick_only = args.iter().any(|a| a == "quick");
+    if args.iter().any(|a| a == "demo") {
+        // The built-in job's network: input 64, width 1/8, 8 pairs.
+        let gpu = Gpu::new(None).expect("a GPU adapter");
+        let mut demo = ModelConfig::quick(Variant::RpNet, 64, 0.125);
+        demo.dropout = false;
+        let model = case(&gpu, "demo", demo, 8, 5);
+        print_profile(&model, &random(&gpu, &[16, 3, 64, 64], 100.0, 5), &targets(&gpu, 8));
+        return;
+    }
     let gpu = Gpu::new(None).expect("a GPU adapter");
     let a = gpu.adapter();
     println!("# adapter: {} ({}, {}), kernels: {:?}", a.name, a.backend, a.device_type, gpu.profile());
@@ -79,19 +107,5 @@ fn main() {
     case(&gpu, "full", full, 8, 1);
 
     // Where the time of one full step (4 pairs) goes.
-    let x = random(&gpu, &[8, 3, 224, 224], 100.0, 5);
-    let t = targets(&gpu, 4);
-    let start = Instant::now();
-    let (_, _, _, profile) = model.gradients_profiled(&x, &t, 0, true).unwrap();
-    let total = start.elapsed().as_secs_f64();
-    let profile = profile.expect("profiling was on");
-    let mut rows: Vec<_> = profile.entries.iter().collect();
-    rows.sort_by(|a, b| b.1 .0.total_cmp(&a.1 .0));
-    for ((kind, pass), (s, n)) in rows {
-        println!("profile kind={} pass={pass} ms={:.1} calls={n}", kind.replace(' ', "_"), s * 1e3);
-    }
-    for (layer, fwd, bwd) in &profile.layers {
-        println!("layer name={} fwd_ms={:.1} bwd_ms={:.1}", layer.replace(' ', "_"), fwd * 1e3, bwd * 1e3);
-    }
-    println!("profile total_ms={:.0} (forward and backward with a wait after every op)", total * 1e3);
+    print_profile(&model, &random(&gpu, &[8, 3, 224, 224], 100.0, 5), &targets(&gpu, 4));
 }

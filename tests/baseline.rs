@@ -112,10 +112,12 @@ fn ransac_with_half_outliers_recovers_the_pose() {
     }
     rot_errors.sort_by(f64::total_cmp);
     dir_errors.sort_by(f64::total_cmp);
-    // Bounds measured: median 0.06 deg rotation, 0.6 deg direction; stated with margin.
-    assert!(rot_errors[20] < 0.5, "median rotation error {} deg", rot_errors[20]);
-    assert!(dir_errors[20] < 3.0, "median direction error {} deg", dir_errors[20]);
-    assert!(rot_errors[39] < 5.0, "worst rotation error {} deg", rot_errors[39]);
+    eprintln!("median rotation {:.3} deg, direction {:.3} deg; worst rotation {:.3} deg", rot_errors[20], dir_errors[20], rot_errors[39]);
+    // Measured: median rotation 0.41 deg, direction 1.05 deg, worst rotation 1.33 deg (no
+    // refit on the inliers, as OpenCV); bounds about twice that.
+    assert!(rot_errors[20] < 0.8, "median rotation error {} deg", rot_errors[20]);
+    assert!(dir_errors[20] < 2.5, "median direction error {} deg", dir_errors[20]);
+    assert!(rot_errors[39] < 3.0, "worst rotation error {} deg", rot_errors[39]);
 }
 
 mod features {
@@ -299,4 +301,31 @@ mod against_opencv {
             assert!(right as f64 >= 0.9 * cv_right as f64, "case {case}: {right} right matches against OpenCV's {cv_right}");
         }
     }
+}
+
+/// The whole pipeline on a rendered scene: SIFT in full mode on the test pairs.
+#[test]
+fn sift_baseline_on_a_synthetic_scene_stays_under_its_measured_bound() {
+    use rpnet_gpu::baseline::evaluate::{evaluate_pairs, FeatureKind};
+    use rpnet_gpu::baseline::{BaselineConfig, Mode};
+    use rpnet_gpu::data::synth::{generate, SynthConfig};
+    use rpnet_gpu::experiment::evaluate::Summary;
+    use rpnet_gpu::experiment::train::ScenePairs;
+    let dir = std::env::temp_dir().join(format!("rpnet-baseline-scene-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = SynthConfig { width: 320, height: 180, train_sequences: 1, test_sequences: 1, frames_per_sequence: 30, points: 20, ..SynthConfig::builtin() };
+    generate(&dir, &cfg, |_, _| {}).unwrap();
+    let pairs = ScenePairs::load(&dir, 1).unwrap();
+    let cfg = BaselineConfig { mode: Mode::Full, ..BaselineConfig::default() };
+    let out = evaluate_pairs(&dir, &pairs.test, FeatureKind::Sift, &cfg, 2, &|_, _, _| {}).unwrap();
+    let s = Summary::of("SIFT", &out.iter().map(|o| o.errors).collect::<Vec<_>>());
+    let floor = rpnet_gpu::experiment::evaluate::floor_summary(&pairs.test);
+    eprintln!("{} pairs: median R {:.2} deg, dir {:.1} deg, {} failures (identity floor {:.2} deg)", s.pairs, s.median_rotation_deg, s.median_direction_deg, s.failures, floor.median_rotation_deg);
+    assert_eq!(out.len(), pairs.test.len(), "every pair is counted");
+    // Measured here: 27.7 deg over 132 pairs with 16 failures (the identity floor is 24.2:
+    // headings swing +-46 deg and walls are often bare, hard for keypoints); a broken
+    // pipeline lands near 100 deg.
+    const BOUND_DEG: f64 = 35.0;
+    assert!(s.median_rotation_deg < BOUND_DEG, "median rotation error {} deg", s.median_rotation_deg);
+    let _ = std::fs::remove_dir_all(&dir);
 }

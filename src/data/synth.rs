@@ -44,6 +44,8 @@ pub struct SynthConfig {
     /// Mean distance between consecutive frames of a walk (metres; each walk draws its
     /// speed within +-23 % of it).
     pub step_m: f64,
+    /// The range a walk's start is drawn from, along the street (metres).
+    pub start_x: (f64, f64),
 }
 
 impl Default for SynthConfig {
@@ -61,18 +63,20 @@ impl Default for SynthConfig {
             landmark_hues: false,
             yaw_swing: 0.4,
             step_m: 0.65,
+            start_x: (-30.0, -10.0),
         }
     }
 }
 
 impl SynthConfig {
-    /// The scene of the built-in job (`rpnet-gpu train` with no scene): more, shorter walks
+    /// The scene of the built-in job (`rpnet-gpu train` with no scene): many short walks
     /// than the default, so the training split sees both sides of the street and the test
     /// walks pass where training walks went, turning more (+-46 deg), so relative rotations
     /// are as large as in the Cambridge scenes (identity floors of 11 to 28 deg), with
-    /// shorter steps so that paired frames still share most of their view.
+    /// shorter steps so that paired frames still share most of their view, all walks over
+    /// the same stretch of street (as a landmark's sequences cover one place).
     pub fn builtin() -> SynthConfig {
-        SynthConfig { train_sequences: 8, test_sequences: 2, frames_per_sequence: 40, landmark_hues: true, yaw_swing: 0.8, step_m: 0.35, ..SynthConfig::default() }
+        SynthConfig { train_sequences: 16, test_sequences: 2, frames_per_sequence: 30, landmark_hues: true, yaw_swing: 0.8, step_m: 0.35, start_x: (-22.0, -18.0), ..SynthConfig::default() }
     }
 
     pub fn focal(&self) -> f64 {
@@ -351,10 +355,11 @@ pub fn look(centre: DVec3, yaw: f64, pitch: f64) -> Pose {
 
 /// A smooth walk along the street: position drifts sideways, heading swings around the
 /// facade on the chosen side.
-fn walk(seq_seed: u64, frames: usize, swing: f64, step: f64) -> Vec<Pose> {
+fn walk(seq_seed: u64, frames: usize, cfg: &SynthConfig) -> Vec<Pose> {
+    let (swing, step, (x0, x1)) = (cfg.yaw_swing, cfg.step_m, cfg.start_x);
     let mut rng = Rng::new(seq_seed);
     let side = if rng.unit() < 0.5 { 1.0 } else { -1.0 };
-    let start = -30.0 + 20.0 * rng.unit();
+    let start = x0 + (x1 - x0) * rng.unit();
     let speed = step * (0.77 + 0.46 * rng.unit());
     let (p1, p2, p3) = (rng.unit() * 6.28, rng.unit() * 6.28, rng.unit() * 6.28);
     (0..frames)
@@ -425,7 +430,7 @@ fn trajectories(cfg: &SynthConfig) -> Result<Vec<(String, bool, Vec<Pose>)>> {
     }
     let total = cfg.train_sequences + cfg.test_sequences;
     Ok((0..total)
-        .map(|s| (format!("seq{}", s + 1), s >= cfg.train_sequences, walk(cfg.seed.wrapping_mul(1000).wrapping_add(s as u64 + 1), cfg.frames_per_sequence, cfg.yaw_swing, cfg.step_m)))
+        .map(|s| (format!("seq{}", s + 1), s >= cfg.train_sequences, walk(cfg.seed.wrapping_mul(1000).wrapping_add(s as u64 + 1), cfg.frames_per_sequence, cfg)))
         .collect())
 }
 

@@ -78,14 +78,14 @@ impl TrainConfig {
     /// The built-in demo: a network small enough to train in minutes on the adapter found.
     /// On a CPU adapter (lavapipe) a 64-pixel input at an eighth of GoogLeNet's width; on a
     /// GPU the full width at 224. Adam from Xavier's init, since the small net starts from
-    /// scratch; rotation weighted 10x (beta), because at beta 1 a net this small learns the
+    /// scratch; rotation weighted 30x (beta), because at beta 1 a net this small learns the
     /// translation and leaves the rotation at the identity floor.
     pub fn quick(variant: Variant, scene: &Path, cpu_adapter: bool) -> TrainConfig {
         let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 500, 8) } else { (224, 1.0, 3000, 16) };
         let mut model = ModelConfig::quick(variant, input, width);
         model.dropout = false;
         if matches!(variant, Variant::RpNet | Variant::RpNetFc) {
-            model.weights.rel_q = 10.0 * model.weights.rel_t;
+            model.weights.rel_q = 30.0 * model.weights.rel_t;
         }
         TrainConfig {
             scene: scene.to_path_buf(),
@@ -119,8 +119,8 @@ impl TrainConfig {
         if self.steps == 0 {
             return Err("--steps must be at least 1".into());
         }
-        if m.input < 32 {
-            return Err(format!("--input {} is too small (32 at least: GoogLeNet downsamples 32x)", m.input));
+        if crate::nn::googlenet::parameter_specs(m).is_err() {
+            return Err(format!("--input {} is too small for GoogLeNet's five poolings (48 works)", m.input));
         }
         if !(m.width > 0.0 && m.width <= 4.0) {
             return Err(format!("--width {} must lie in (0, 4]", m.width));

@@ -16,6 +16,9 @@ pub struct PairResult {
     pub image_a: String,
     pub image_b: String,
     pub errors: PairErrors,
+    /// Why a method gave no estimate (the baseline's failures).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<String>,
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -45,7 +48,7 @@ impl Evaluation {
             pairs: pairs
                 .iter()
                 .zip(errors)
-                .map(|(p, e)| PairResult { image_a: p.image_a.clone(), image_b: p.image_b.clone(), errors: *e })
+                .map(|(p, e)| PairResult { image_a: p.image_a.clone(), image_b: p.image_b.clone(), errors: *e, failure: None })
                 .collect(),
             seconds_per_pair: None,
         }

@@ -300,7 +300,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
             Error::TooLarge { .. } => Error::Training(format!("{e}; try a smaller --batch")),
             e => e,
         })?;
-        if let Some((term, v)) = std::iter::once(("total".to_string(), losses.total)).chain(losses.terms.iter().cloned()).find(|(_, v)| !v.is_finite()) {
+        if let Some((term, v)) = losses.terms.iter().cloned().chain(std::iter::once(("total".to_string(), losses.total))).find(|(_, v)| !v.is_finite()) {
             progress.finish();
             let kept = if last_saved > 0 { format!("{} (step {last_saved})", run.last().display()) } else { "none (no checkpoint was written yet)".into() };
             return Err(Error::Training(format!("the loss term {term} is {v} at step {step}; the run stopped; the last good checkpoint is {kept}")));
