@@ -92,6 +92,7 @@ fn ransac_with_half_outliers_recovers_the_pose() {
     let focal = 500.0;
     let mut rot_errors = Vec::new();
     let mut dir_errors = Vec::new();
+    let (mut refined_rot, mut refined_dir) = (Vec::new(), Vec::new());
     for _ in 0..40 {
         let (r, t, mut x1, mut x2) = scene(&mut rng, 200);
         let noise = |rng: &mut Rng| (rng.unit() - 0.5) * 2.0 * 0.5 / focal;
@@ -109,10 +110,20 @@ fn ransac_with_half_outliers_recovers_the_pose() {
         let (rh, th, _) = recover_pose(&fit.e, &x1, &x2, &fit.inliers, 50.0);
         rot_errors.push(rotation_angle_deg(&rh, &r));
         dir_errors.push(th.dot(t).clamp(-1.0, 1.0).acos().to_degrees());
+        let refined = find_essential(&x1, &x2, &RansacConfig { refine: true, ..RansacConfig::opencv(1.0, focal) }).expect("a model");
+        let (rr, tr, _) = recover_pose(&refined.e, &x1, &x2, &refined.inliers, 50.0);
+        refined_rot.push(rotation_angle_deg(&rr, &r));
+        refined_dir.push(tr.dot(t).clamp(-1.0, 1.0).acos().to_degrees());
     }
+    refined_rot.sort_by(f64::total_cmp);
+    refined_dir.sort_by(f64::total_cmp);
     rot_errors.sort_by(f64::total_cmp);
     dir_errors.sort_by(f64::total_cmp);
     eprintln!("median rotation {:.3} deg, direction {:.3} deg; worst rotation {:.3} deg", rot_errors[20], dir_errors[20], rot_errors[39]);
+    eprintln!("refined on the inliers: median rotation {:.3} deg, direction {:.3} deg; worst rotation {:.3} deg", refined_rot[20], refined_dir[20], refined_rot[39]);
+    // The refinement fits all inliers instead of the best five. Measured: median rotation
+    // 0.077 deg and direction 0.20 deg, about 5x better; asserted: at least 2x.
+    assert!(refined_rot[20] <= 0.5 * rot_errors[20] && refined_dir[20] <= 0.5 * dir_errors[20], "refinement gained too little");
     // Measured: median rotation 0.41 deg, direction 1.05 deg, worst rotation 1.33 deg (no
     // refit on the inliers, as OpenCV); bounds about twice that.
     assert!(rot_errors[20] < 0.8, "median rotation error {} deg", rot_errors[20]);
@@ -322,10 +333,10 @@ fn sift_baseline_on_a_synthetic_scene_stays_under_its_measured_bound() {
     let floor = rpnet_gpu::experiment::evaluate::floor_summary(&pairs.test);
     eprintln!("{} pairs: median R {:.2} deg, dir {:.1} deg, {} failures (identity floor {:.2} deg)", s.pairs, s.median_rotation_deg, s.median_direction_deg, s.failures, floor.median_rotation_deg);
     assert_eq!(out.len(), pairs.test.len(), "every pair is counted");
-    // Measured here: 27.7 deg over 132 pairs with 16 failures (the identity floor is 24.2:
-    // headings swing +-46 deg and walls are often bare, hard for keypoints); a broken
-    // pipeline lands near 100 deg.
-    const BOUND_DEG: f64 = 35.0;
+    // Measured here: 32.8 deg over 132 pairs with 16 failures (the identity floor is 24.2:
+    // headings swing +-46 deg and brick and window grids repeat, hard for matching; OpenCV
+    // does no better on such scenes, see README); a broken pipeline lands near 100 deg.
+    const BOUND_DEG: f64 = 40.0;
     assert!(s.median_rotation_deg < BOUND_DEG, "median rotation error {} deg", s.median_rotation_deg);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -37,7 +37,7 @@ pub struct SynthConfig {
     pub poses: Option<PathBuf>,
     /// Tint each street building with a hue that runs along the street, so that where a
     /// view is can be read from its colours (a learnable cue for a small network trained
-    /// for minutes); the textures stay for keypoints.
+    /// for minutes); the textures stay for keypoints, and bare walls become brick.
     pub landmark_hues: bool,
     /// Amplitude (radians) of the heading's swing along a generated walk.
     pub yaw_swing: f64,
@@ -226,6 +226,10 @@ impl World {
                 let (y0, y1) = if side > 0.0 { (near, near + depth) } else { (-near - depth, -near) };
                 let mut texture = random_texture(&mut rng);
                 if hues {
+                    // The built-in scene has no bare walls: keypoints need texture everywhere.
+                    if let Texture::Plain(c) = texture {
+                        texture = Texture::Bricks { brick: c, mortar: [0.75, 0.73, 0.7] };
+                    }
                     // Opposite sides run through the hues in opposite directions.
                     let t = (x + 60.0) / 120.0 * 0.85;
                     texture = texture.tinted(hue(if side > 0.0 { t } else { 0.85 - t + 0.05 }));

@@ -99,6 +99,8 @@ pub fn cumulative_plots(dir: &Path, prefix: &str, evals: &[&Evaluation]) -> Resu
     let mut written = Vec::new();
     for (stem, label, value, min_range) in METRICS {
         let max = plot_max(evals.iter().flat_map(|e| e.pairs.iter().map(|p| value(&p.errors))), min_range);
+        // Angles end at 180 degrees.
+        let max = if stem == "translation" { max } else { max.min(180.0) };
         let series: Vec<Series> = evals
             .iter()
             .map(|e| Series { label: e.method.clone(), points: cumulative(&e.pairs.iter().map(|p| value(&p.errors)).collect::<Vec<_>>(), max, 200) })
