@@ -2,7 +2,7 @@
 //! main only parses and dispatches.
 
 use rpnet_gpu::data::cambridge::Scene;
-use rpnet_gpu::data::pairs::{generate_pairs, pair_stats, split_validation, write_pair_list, PairRecord, PairStats, Rng};
+use rpnet_gpu::data::pairs::{pair_stats, scene_splits, write_pair_list, PairStats};
 use rpnet_gpu::Result;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -26,16 +26,11 @@ pub struct PairsReport {
 /// images, then the authors' pair rule inside each split.
 pub fn pairs(scene_dir: &Path, out: &Path, seed: u64) -> Result<PairsReport> {
     let scene = Scene::open(scene_dir)?;
-    let mut rng = Rng::new(seed);
-    let (train_idx, val_idx) = split_validation(&scene.train, &mut rng);
-    let test_idx: Vec<usize> = (0..scene.test.len()).collect();
     let mut splits = Vec::new();
-    for (name, frames, subset) in [("train", &scene.train, train_idx), ("validation", &scene.train, val_idx), ("test", &scene.test, test_idx)] {
-        let records: Vec<PairRecord> =
-            generate_pairs(frames, &subset, &mut rng).into_iter().map(|(a, b)| PairRecord::from_frames(&frames[a], &frames[b])).collect();
+    for (name, split) in ["train", "validation", "test"].into_iter().zip(scene_splits(&scene, seed)) {
         let file = out.join(format!("pairs_{name}.txt"));
-        write_pair_list(&file, &records)?;
-        splits.push(SplitReport { split: name, file: file.display().to_string(), images: subset.len(), stats: pair_stats(&records) });
+        write_pair_list(&file, &split.pairs)?;
+        splits.push(SplitReport { split: name, file: file.display().to_string(), images: split.images, stats: pair_stats(&split.pairs) });
     }
     Ok(PairsReport { scene: scene.name(), seed, splits })
 }

@@ -71,6 +71,24 @@ pub fn split_validation(frames: &[Frame], rng: &mut Rng) -> (Vec<usize>, Vec<usi
     (train, val)
 }
 
+/// One split of a scene: how many images it draws from, and its pairs.
+pub struct SplitPairs {
+    pub images: usize,
+    pub pairs: Vec<PairRecord>,
+}
+
+/// A scene's splits, [train, validation, test]: the validation hold-out of the training
+/// images, then the authors' pair rule inside each split, all from one seeded generator.
+pub fn scene_splits(scene: &super::cambridge::Scene, seed: u64) -> [SplitPairs; 3] {
+    let mut rng = Rng::new(seed);
+    let (train_idx, val_idx) = split_validation(&scene.train, &mut rng);
+    let test_idx: Vec<usize> = (0..scene.test.len()).collect();
+    [(&scene.train, train_idx), (&scene.train, val_idx), (&scene.test, test_idx)].map(|(frames, subset)| SplitPairs {
+        images: subset.len(),
+        pairs: generate_pairs(frames, &subset, &mut rng).into_iter().map(|(a, b)| PairRecord::from_frames(&frames[a], &frames[b])).collect(),
+    })
+}
+
 /// One line of a pair list: two images with their absolute poses.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PairRecord {

@@ -11,7 +11,7 @@ use super::progress::Progress;
 use crate::checkpoint::{self, Metadata};
 use crate::data::cambridge::Scene;
 use crate::data::loader::{Loader, LoaderConfig};
-use crate::data::pairs::{generate_pairs, read_pair_list, split_validation, PairRecord, Rng};
+use crate::data::pairs::{read_pair_list, scene_splits, PairRecord};
 use crate::data::preprocess::MeanImage;
 use crate::error::{input_err, Error, Result};
 use crate::geometry::wxyz;
@@ -79,8 +79,7 @@ impl ScenePairs {
                 source: format!("pair lists pairs_*.txt in {}", scene_root.display()),
             });
         }
-        let split = generate_splits(&scene, seed);
-        let [train, validation, test] = split;
+        let [train, validation, test] = scene_splits(&scene, seed).map(|s| s.pairs);
         Ok(ScenePairs { scene, train, validation, test, source: format!("pairs generated with seed {seed}") })
     }
 
@@ -92,17 +91,6 @@ impl ScenePairs {
             _ => None,
         }
     }
-}
-
-/// The validation hold-out of the training images, then the authors' pair rule inside each
-/// split: [train, validation, test].
-pub fn generate_splits(scene: &Scene, seed: u64) -> [Vec<PairRecord>; 3] {
-    let mut rng = Rng::new(seed);
-    let (train_idx, val_idx) = split_validation(&scene.train, &mut rng);
-    let test_idx: Vec<usize> = (0..scene.test.len()).collect();
-    [(&scene.train, train_idx), (&scene.train, val_idx), (&scene.test, test_idx)].map(|(frames, subset)| {
-        generate_pairs(frames, &subset, &mut rng).into_iter().map(|(a, b)| PairRecord::from_frames(&frames[a], &frames[b])).collect()
-    })
 }
 
 /// The loss targets of a batch: absolute poses of the first images then the second ones, and
