@@ -9,7 +9,7 @@ use rpnet_gpu::experiment::config::{short_side_for, TrainConfig};
 use rpnet_gpu::experiment::evaluate::{evaluate, predict_relative, table_header, table_row, Summary};
 use rpnet_gpu::experiment::progress::{duration, Progress};
 use rpnet_gpu::experiment::report::{self, Evaluation};
-use rpnet_gpu::experiment::train::{self, mean_from_checkpoint, RunDir, ScenePairs, TrainOptions};
+use rpnet_gpu::experiment::train::{self, mean_from_checkpoint, short_side_from_checkpoint, RunDir, ScenePairs, TrainOptions};
 use rpnet_gpu::geometry::{rotation_angle_deg, wxyz};
 use rpnet_gpu::gpu::Gpu;
 use rpnet_gpu::nn::googlenet::Variant;
@@ -54,11 +54,10 @@ fn ensure_default_scene(dir: &Path, quiet: bool) -> Result<(), String> {
         return Ok(());
     }
     let cfg = SynthConfig::builtin();
-    let mut progress = Progress::new("rendering the built-in synthetic scene", 0, 1, quiet);
-    let summary = synth::generate(dir, &cfg, |done, total| {
-        progress = Progress::new("rendering the built-in synthetic scene", 0, total as u64, quiet);
-        progress.update(done as u64, "frames");
-    })
+    // Generated walks: the frame count is known before rendering.
+    let frames = (cfg.train_sequences + cfg.test_sequences) * cfg.frames_per_sequence;
+    let mut progress = Progress::new("rendering the built-in synthetic scene", 0, frames as u64, quiet);
+    let summary = synth::generate(dir, &cfg, |done, _| progress.update(done as u64, "frames"))
     .map_err(|e| e.to_string())?;
     progress.finish();
     if !quiet {
@@ -244,7 +243,7 @@ pub fn train(args: &[String]) -> Result<ExitCode, String> {
         } else if !scene.is_dir() {
             return Err(format!("--scene {}: no such folder", scene.display()));
         }
-        let pairs = ScenePairs::load(&scene, 1).map_err(|e| e.to_string())?;
+        let pairs = ScenePairs::load(&scene, opts.maybe("--pair-seed")?.unwrap_or(1)).map_err(|e| e.to_string())?;
         let mut cfg = if builtin || opts.flag("--quick") { TrainConfig::quick(variant, &scene, cpu) } else { TrainConfig::full(variant, &scene, pairs.train.len()) };
         apply_overrides(&mut cfg, &opts, pairs.train.len())?;
         let run = RunDir(opts.value("--run").map(PathBuf::from).unwrap_or_else(|| next_run_dir(variant)));
@@ -308,7 +307,7 @@ fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: &str
         return Err(format!("{}: the {split} split has no pairs", scene.display()));
     }
     let mean = mean_from_checkpoint(&loaded, path).map_err(|e| e.to_string())?;
-    let short_side = loaded.metadata.get("short_side").and_then(|s| s.parse().ok()).unwrap_or(preprocess::SHORT_SIDE);
+    let short_side = short_side_from_checkpoint(&loaded);
     let mut progress = Progress::new(&format!("evaluating {split} pairs"), 0, list.len() as u64, quiet);
     let started = std::time::Instant::now();
     let errors = evaluate(&loaded.model, &scene, list, &mean, short_side, |done, _| progress.update(done as u64, "")).map_err(|e| e.to_string())?;
@@ -351,7 +350,7 @@ pub fn predict(args: &[String]) -> Result<ExitCode, String> {
     let gpu = Gpu::new(opts.value("--device")).map_err(|e| e.to_string())?;
     let loaded = checkpoint::load(&checkpoint, &gpu).map_err(|e| e.to_string())?;
     let mean = mean_from_checkpoint(&loaded, &checkpoint).map_err(|e| e.to_string())?;
-    let short = loaded.metadata.get("short_side").and_then(|s| s.parse().ok()).unwrap_or(preprocess::SHORT_SIDE);
+    let short = short_side_from_checkpoint(&loaded);
     let crop = loaded.model.config.input;
     let mut input = vec![0.0f32; 2 * 3 * crop * crop];
     for (i, path) in [a, b].iter().enumerate() {

@@ -198,6 +198,12 @@ pub fn mean_from_checkpoint(loaded: &checkpoint::Loaded, path: &Path) -> Result<
     Ok(MeanImage { width: shape[1] as u32, height: shape[0] as u32, images: 0, data: data.clone() })
 }
 
+/// The short side a checkpoint's network was trained with (the paper's 256 when the
+/// checkpoint does not say).
+pub fn short_side_from_checkpoint(loaded: &checkpoint::Loaded) -> u32 {
+    loaded.metadata.get("short_side").and_then(|s| s.parse().ok()).unwrap_or(crate::data::preprocess::SHORT_SIDE)
+}
+
 fn checkpoint_metadata(cfg: &TrainConfig, best: Option<(f64, u64)>) -> Metadata {
     let mut m = Metadata::new();
     m.insert("short_side".into(), cfg.short_side.to_string());
@@ -273,6 +279,8 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     if start > 0 {
         progress.println(&format!("resuming {} at step {start}", run.0.display()));
     }
+    // What every checkpoint stores beside the parameters, built once.
+    let inputs = mean_tensor(&mean);
     let mut loader = Loader::start(cfg.scene.clone(), pairs.train.clone(), mean.clone(), loader_cfg)?;
     let started = Instant::now();
     let mut recent = std::collections::VecDeque::new();
@@ -322,12 +330,12 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
                 ));
                 if improved {
                     best = Some((score, done));
-                    checkpoint::save_with_inputs(&run.best(), &model, &opt, &checkpoint_metadata(&cfg, best), &mean_tensor(&mean))?;
+                    checkpoint::save_with_inputs(&run.best(), &model, &opt, &checkpoint_metadata(&cfg, best), &inputs)?;
                 }
             }
         }
         if done % cfg.checkpoint_every.max(1) == 0 || done == cfg.steps {
-            checkpoint::save_with_inputs(&run.last(), &model, &opt, &checkpoint_metadata(&cfg, best), &mean_tensor(&mean))?;
+            checkpoint::save_with_inputs(&run.last(), &model, &opt, &checkpoint_metadata(&cfg, best), &inputs)?;
             last_saved = done;
         }
     }
