@@ -144,14 +144,11 @@ pub fn refine(r0: DMat3, t0: DVec3, x1: &[DVec3], x2: &[DVec3], inliers: &[bool]
         return None;
     }
     let (mut r, mut t) = (r0, t0.normalize());
-    let cost = |r: DMat3, t: DVec3| -> f64 {
-        let e = super::five_point::essential_from_pose(r, t);
-        pts.iter().map(|(a, b)| sampson_sq(&e, *a, *b)).sum()
-    };
     let residuals = |r: DMat3, t: DVec3| -> Vec<f64> {
         let e = super::five_point::essential_from_pose(r, t);
         pts.iter().map(|(a, b)| sampson_residual(&e, *a, *b)).collect()
     };
+    let cost = |r: DMat3, t: DVec3| -> f64 { residuals(r, t).iter().map(|v| v * v).sum() };
     let mut current = cost(r, t);
     let mut lambda = 1e-3;
     for _ in 0..20 {

@@ -191,7 +191,8 @@ fn refine(dog: &[Img], octave: usize, layer: usize, x: usize, y: usize) -> Optio
     let mut offset = [0.0f64; 3];
     let mut converged = false;
     let d = |l: isize, x: isize, y: isize| dog[l as usize].at(x as usize, y as usize) as f64 * scale;
-    for _ in 0..5 {
+    // The gradient and Hessian of the DoG in (x, y, scale) at a sample.
+    let derivatives = |l: isize, x: isize, y: isize| -> ([f64; 3], [[f64; 3]; 3]) {
         let g = [(d(l, x + 1, y) - d(l, x - 1, y)) * 0.5, (d(l, x, y + 1) - d(l, x, y - 1)) * 0.5, (d(l + 1, x, y) - d(l - 1, x, y)) * 0.5];
         let v2 = 2.0 * d(l, x, y);
         let dxx = d(l, x + 1, y) + d(l, x - 1, y) - v2;
@@ -200,7 +201,10 @@ fn refine(dog: &[Img], octave: usize, layer: usize, x: usize, y: usize) -> Optio
         let dxy = (d(l, x + 1, y + 1) - d(l, x - 1, y + 1) - d(l, x + 1, y - 1) + d(l, x - 1, y - 1)) * 0.25;
         let dxs = (d(l + 1, x + 1, y) - d(l + 1, x - 1, y) - d(l - 1, x + 1, y) + d(l - 1, x - 1, y)) * 0.25;
         let dys = (d(l + 1, x, y + 1) - d(l + 1, x, y - 1) - d(l - 1, x, y + 1) + d(l - 1, x, y - 1)) * 0.25;
-        let hm = [[dxx, dxy, dxs], [dxy, dyy, dys], [dxs, dys, dss]];
+        (g, [[dxx, dxy, dxs], [dxy, dyy, dys], [dxs, dys, dss]])
+    };
+    for _ in 0..5 {
+        let (g, hm) = derivatives(l, x, y);
         let mut aug = [0.0f64; 12];
         for r in 0..3 {
             aug[r * 4..r * 4 + 3].copy_from_slice(&hm[r]);
@@ -227,16 +231,13 @@ fn refine(dog: &[Img], octave: usize, layer: usize, x: usize, y: usize) -> Optio
     if !converged {
         return None;
     }
-    let g = [(d(l, x + 1, y) - d(l, x - 1, y)) * 0.5, (d(l, x, y + 1) - d(l, x, y - 1)) * 0.5, (d(l + 1, x, y) - d(l - 1, x, y)) * 0.5];
+    let (g, hm) = derivatives(l, x, y);
     let contrast = d(l, x, y) + 0.5 * (g[0] * offset[0] + g[1] * offset[1] + g[2] * offset[2]);
     if contrast.abs() * (LAYERS as f64) < CONTRAST {
         return None;
     }
-    let v2 = 2.0 * d(l, x, y);
-    let dxx = d(l, x + 1, y) + d(l, x - 1, y) - v2;
-    let dyy = d(l, x, y + 1) + d(l, x, y - 1) - v2;
-    let dxy = (d(l, x + 1, y + 1) - d(l, x - 1, y + 1) - d(l, x + 1, y - 1) + d(l, x - 1, y - 1)) * 0.25;
-    let (tr, det) = (dxx + dyy, dxx * dyy - dxy * dxy);
+    // Edges: the principal curvatures of the spatial Hessian too unequal.
+    let (tr, det) = (hm[0][0] + hm[1][1], hm[0][0] * hm[1][1] - hm[0][1] * hm[0][1]);
     if det <= 0.0 || tr * tr * EDGE >= (EDGE + 1.0) * (EDGE + 1.0) * det {
         return None;
     }

@@ -116,27 +116,6 @@ fn layer(int: &Integral, size: i64, step: i64, rows: usize, cols: usize) -> Laye
     l
 }
 
-/// Solves the 3x3 system H x = b (Cramer); None when singular.
-fn solve3(h: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
-    let det = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(h);
-    if d.abs() < 1e-12 {
-        return None;
-    }
-    let mut out = [0.0; 3];
-    for (k, o) in out.iter_mut().enumerate() {
-        let mut m = h;
-        for r in 0..3 {
-            m[r][k] = b[r];
-        }
-        *o = det(m) / d;
-    }
-    Some(out)
-}
-
 /// Keypoints of a grey image (0-255, row-major).
 pub fn detect(img: &[f32], w: usize, h: usize, cfg: &SurfConfig) -> Vec<Keypoint> {
     let int = Integral::new(img, w, h);
@@ -178,7 +157,11 @@ pub fn detect(img: &[f32], w: usize, h: usize, cfg: &SurfConfig) -> Vec<Keypoint
                     let hxy = (at(li, r + 1, c + 1) - at(li, r + 1, c - 1) - at(li, r - 1, c + 1) + at(li, r - 1, c - 1)) / 4.0;
                     let hxs = (at(li + 1, r, c + 1) - at(li + 1, r, c - 1) - at(li - 1, r, c + 1) + at(li - 1, r, c - 1)) / 4.0;
                     let hys = (at(li + 1, r + 1, c) - at(li + 1, r - 1, c) - at(li - 1, r + 1, c) + at(li - 1, r - 1, c)) / 4.0;
-                    let Some(x) = solve3([[hxx, hxy, hxs], [hxy, hyy, hys], [hxs, hys, hss]], [-d[0], -d[1], -d[2]]) else { continue };
+                    let mut aug = [hxx, hxy, hxs, -d[0], hxy, hyy, hys, -d[1], hxs, hys, hss, -d[2]];
+                    if !super::linalg::gauss_jordan(&mut aug, 3, 4) {
+                        continue;
+                    }
+                    let x = [aug[3], aug[7], aug[11]];
                     if x.iter().any(|v| v.abs() > 1.0) {
                         continue;
                     }

@@ -163,7 +163,7 @@ pub fn evaluate(
     Ok(out)
 }
 
-/// A summary as a fixed-width table row; `header()` names the columns.
+/// The column names of `table_row`.
 pub fn table_header() -> String {
     format!("{:<34} {:>6} {:>9} {:>10} {:>10} {:>9}", "method", "pairs", "T (m)", "R (deg)", "dir (deg)", "failures")
 }
