@@ -168,6 +168,7 @@ pub fn table_header() -> String {
     format!("{:<34} {:>6} {:>9} {:>10} {:>10} {:>9}", "method", "pairs", "T (m)", "R (deg)", "dir (deg)", "failures")
 }
 
+/// A summary as one fixed-width row (medians; NaN shown as -).
 pub fn table_row(s: &Summary) -> String {
     let f = |v: f64, p: usize| if v.is_nan() { "-".to_string() } else { format!("{v:.p$}") };
     format!(

@@ -226,35 +226,39 @@ pub struct TrainOptions {
 /// Starts (or resumes) the run in `run`. A new run writes `cfg` as its config; a resumed
 /// run reads its own and takes only `cfg.steps` from the caller (to train longer).
 pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
-    let mut cfg = cfg.clone();
-    let (mut model, mut opt, mut best) = if opts.resume {
-        let saved = TrainConfig::load(&run.config())?;
-        cfg = TrainConfig { steps: cfg.steps, ..saved };
-        if run.last().exists() {
-            let loaded = checkpoint::load(&run.last(), gpu)?;
-            if loaded.model.config != cfg.model {
-                return Err(input_err(&run.last(), None, "the checkpoint's model differs from the run's config.json"));
-            }
-            let best = loaded.metadata.get("best_score").zip(loaded.metadata.get("best_step")).and_then(|(s, t)| Some((s.parse().ok()?, t.parse().ok()?)));
-            (loaded.model, loaded.optimizer, best)
-        } else {
-            fresh_model(gpu, &cfg)?
-        }
+    let cfg = if opts.resume {
+        TrainConfig { steps: cfg.steps, ..TrainConfig::load(&run.config())? }
     } else {
         if run.config().exists() {
             return Err(input_err(&run.0, None, "already holds a run (config.json); resume it with --resume or choose another --run"));
         }
-        std::fs::create_dir_all(&run.0).map_err(|e| input_err(&run.0, None, format!("cannot create the run folder: {e}")))?;
-        cfg.save(&run.config())?;
+        cfg.check().map_err(Error::Training)?;
+        cfg.clone()
+    };
+    // Everything that can refuse the run does so before the run folder is written.
+    check_batch_fits(gpu, &cfg.model, cfg.batch)?;
+    let pairs = ScenePairs::load(&cfg.scene, cfg.pair_seed)?;
+    if pairs.train.len() < cfg.batch {
+        return Err(Error::Training(format!("{} training pairs do not fill one batch of {}", pairs.train.len(), cfg.batch)));
+    }
+    let mean = MeanImage::for_scene(&cfg.scene, &pairs.scene.train, LoaderConfig::default().workers, cfg.short_side)?;
+    let (mut model, mut opt, mut best) = if opts.resume && run.last().exists() {
+        let loaded = checkpoint::load(&run.last(), gpu)?;
+        if loaded.model.config != cfg.model {
+            return Err(input_err(&run.last(), None, "the checkpoint's model differs from the run's config.json"));
+        }
+        let best = loaded.metadata.get("best_score").zip(loaded.metadata.get("best_step")).and_then(|(s, t)| Some((s.parse().ok()?, t.parse().ok()?)));
+        (loaded.model, loaded.optimizer, best)
+    } else {
+        if !opts.resume {
+            std::fs::create_dir_all(&run.0).map_err(|e| input_err(&run.0, None, format!("cannot create the run folder: {e}")))?;
+            cfg.save(&run.config())?;
+        }
         fresh_model(gpu, &cfg)?
     };
     let start = opt.step;
     truncate_log(&run.metrics(), start)?;
     truncate_log(&run.validation(), start)?;
-    check_batch_fits(gpu, &cfg.model, cfg.batch)?;
-
-    let pairs = ScenePairs::load(&cfg.scene, cfg.pair_seed)?;
-    let mean = MeanImage::for_scene(&cfg.scene, &pairs.scene.train, LoaderConfig::default().workers, cfg.short_side)?;
     let validation: Vec<PairRecord> = match cfg.validation_pairs {
         0 => pairs.validation.clone(),
         n => pairs.validation.iter().step_by((pairs.validation.len() / n).max(1)).take(n).cloned().collect(),
@@ -272,9 +276,6 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         start_batch: start as usize,
         ..LoaderConfig::default()
     };
-    if pairs.train.len() < cfg.batch {
-        return Err(Error::Training(format!("{} training pairs do not fill one batch of {}", pairs.train.len(), cfg.batch)));
-    }
     let mut progress = Progress::new("train", start, cfg.steps, opts.quiet);
     if start > 0 {
         progress.println(&format!("resuming {} at step {start}", run.0.display()));
@@ -353,7 +354,6 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
 }
 
 fn fresh_model(gpu: &Gpu, cfg: &TrainConfig) -> Result<(Model, Optimizer, Option<(f64, u64)>)> {
-    cfg.check().map_err(Error::Training)?;
     let mut model = Model::new(gpu, cfg.model, cfg.init, cfg.seed)?;
     if let Some(onnx) = &cfg.init_onnx {
         crate::nn::onnx::import(&mut model, gpu, onnx)?;
