@@ -1,8 +1,8 @@
 //! ReLU, dropout, linear combinations, products, fill.
 
-use super::{bits, ELEMENTWISE, WG};
+use super::{bits, ELEMENTWISE, ELEMENTWISE_VEC4, WG};
 use crate::error::{shape_err, Result};
-use crate::gpu::Kernel;
+use crate::gpu::{Kernel, KernelProfile};
 use crate::tensor::Tensor;
 
 fn same_shape(op: &'static str, a: &Tensor, b: &Tensor) -> Result<()> {
@@ -12,13 +12,27 @@ fn same_shape(op: &'static str, a: &Tensor, b: &Tensor) -> Result<()> {
     Ok(())
 }
 
+/// Records one elementwise kernel over `n` elements. Sizes that are a multiple of 4 (nearly
+/// every activation) take the vec4 kernels, several vec4s per lane on a CPU adapter, where
+/// each storage access and each workgroup has a fixed cost; dropout, whose mask is hashed
+/// per element, and ragged sizes take the scalar kernels.
 fn launch(entry: &'static str, n: usize, params: [u32; 5], inputs: &[&Tensor], out: &Tensor) {
     let gpu = out.gpu();
     let mut buffers: Vec<(u32, &wgpu::Buffer)> = inputs.iter().enumerate().map(|(i, t)| (i as u32 + 1, t.buffer())).collect();
     buffers.push((3, out.buffer()));
     let mut p = params;
-    p[0] = n as u32;
-    gpu.dispatch(&Kernel::new(&ELEMENTWISE, entry).with("WG", WG as f64), &p, &buffers, gpu.grid_1d(n, WG));
+    if n % 4 == 0 && entry != "dropout" {
+        let per = match gpu.profile() {
+            KernelProfile::Registers => 4,
+            KernelProfile::Tiled => 1,
+        };
+        p[0] = (n / 4) as u32;
+        let kernel = Kernel::new(&ELEMENTWISE_VEC4, entry).with("WG", WG as f64).with("PER", per as f64);
+        gpu.dispatch(&kernel, &p, &buffers, gpu.grid_1d(n / 4, WG * per));
+    } else {
+        p[0] = n as u32;
+        gpu.dispatch(&Kernel::new(&ELEMENTWISE, entry).with("WG", WG as f64), &p, &buffers, gpu.grid_1d(n, WG));
+    }
 }
 
 pub fn relu(x: &Tensor) -> Result<Tensor> {

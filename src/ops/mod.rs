@@ -16,6 +16,7 @@ pub mod reduce;
 use crate::gpu::Shader;
 
 pub(crate) static ELEMENTWISE: Shader = Shader { name: "elementwise", source: include_str!("../../shaders/elementwise.wgsl") };
+pub(crate) static ELEMENTWISE_VEC4: Shader = Shader { name: "elementwise_vec4", source: include_str!("../../shaders/elementwise_vec4.wgsl") };
 pub(crate) static GEMM: Shader = Shader { name: "gemm", source: include_str!("../../shaders/gemm.wgsl") };
 pub(crate) static GEMM_VEC4: Shader = Shader { name: "gemm_vec4", source: include_str!("../../shaders/gemm_vec4.wgsl") };
 pub(crate) static CONV2D: Shader = Shader { name: "conv2d", source: include_str!("../../shaders/conv2d.wgsl") };

@@ -278,18 +278,25 @@ fn lrn_forward_matches_reference() {
 #[test]
 fn elementwise_ops_match_reference() {
     let mut rng = Rng::new(8);
-    let n = 1000;
-    let x = rng.vec_f32(n, 1.0);
-    let y = rng.vec_f32(n, 1.0);
-    let (tx, ty) = (upload(&[10, 100], &x), upload(&[10, 100], &y));
-    assert_close("relu", &download(&elementwise::relu(&tx).unwrap()), &reference::elementwise::relu_forward(&x), 1e-6);
-    let want: Vec<f64> = x.iter().zip(&y).map(|(a, b)| 2.0 * a - 0.5 * b).collect();
-    assert_close("axpby", &download(&elementwise::axpby(2.0, &tx, -0.5, &ty).unwrap()), &want, 1e-6);
-    let want: Vec<f64> = x.iter().zip(&y).map(|(a, b)| a * b).collect();
-    assert_close("mul", &download(&elementwise::mul(&tx, &ty).unwrap()), &want, 1e-6);
-    let want: Vec<f64> = x.iter().map(|a| -3.0 * a).collect();
-    assert_close("scale", &download(&elementwise::scale(&tx, -3.0).unwrap()), &want, 1e-6);
-    assert_close("fill", &download(&elementwise::full(&gpu(), &[7], 2.5).unwrap()), &[2.5; 7], 0.0);
+    // 1000: the vec4 kernels, one partial workgroup; 1001: the scalar ones; 12292: the vec4
+    // kernels over several workgroups of several vec4s per lane, the last one ragged.
+    for n in [1000, 1001, 12292] {
+        let x = rng.vec_f32(n, 1.0);
+        let y = rng.vec_f32(n, 1.0);
+        for g in both_devices() {
+            let label = |op: &str| format!("{op} n={n} {:?}", g.profile());
+            let (tx, ty) = (upload_on(&g, &[n], &x), upload_on(&g, &[n], &y));
+            assert_close(&label("relu"), &download(&elementwise::relu(&tx).unwrap()), &reference::elementwise::relu_forward(&x), 1e-6);
+            assert_close(&label("relu dx"), &download(&elementwise::relu_backward(&tx, &ty).unwrap()), &reference::elementwise::relu_backward(&x, &y), 0.0);
+            let want: Vec<f64> = x.iter().zip(&y).map(|(a, b)| 2.0 * a - 0.5 * b).collect();
+            assert_close(&label("axpby"), &download(&elementwise::axpby(2.0, &tx, -0.5, &ty).unwrap()), &want, 1e-6);
+            let want: Vec<f64> = x.iter().zip(&y).map(|(a, b)| a * b).collect();
+            assert_close(&label("mul"), &download(&elementwise::mul(&tx, &ty).unwrap()), &want, 1e-6);
+            let want: Vec<f64> = x.iter().map(|a| -3.0 * a).collect();
+            assert_close(&label("scale"), &download(&elementwise::scale(&tx, -3.0).unwrap()), &want, 1e-6);
+            assert_close(&label("fill"), &download(&elementwise::full(&g, &[n], 2.5).unwrap()), &vec![2.5; n], 0.0);
+        }
+    }
 }
 
 #[test]
