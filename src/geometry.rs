@@ -50,6 +50,16 @@ impl Pose {
     pub fn forward(&self) -> DVec3 {
         self.rotation_matrix().transpose() * DVec3::Z
     }
+
+    /// The pose that sees the world mirrored in its x = 0 plane as this pose's image flipped
+    /// left to right. With M = S = diag(-1, 1, 1): c' = M c and R' = S R M, a proper rotation
+    /// (quaternion (w, x, -y, -z)); a point X seen at camera coordinates (u, v, w) appears at
+    /// M X as (-u, v, w). Relative poses follow: T12' = S T12 and R12' = S R12 S, so a flipped
+    /// pair is a new, consistent training pair.
+    pub fn mirrored(&self) -> Pose {
+        let q = self.rotation;
+        Pose { centre: DVec3::new(-self.centre.x, self.centre.y, self.centre.z), rotation: DQuat::from_xyzw(q.x, -q.y, -q.z, q.w) }
+    }
 }
 
 /// The pose of camera 2 relative to camera 1, in camera 2's frame: (T12, q12).
@@ -114,6 +124,32 @@ mod tests {
         let (t, q) = relative_pose(&Pose::new(c, yaw(10.0)), &Pose::new(c, yaw(35.0)));
         assert_relative_eq!(t.length(), 0.0, epsilon = 1e-12);
         assert_relative_eq!(rotation_angle_deg(q), 25.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn a_mirrored_pose_sees_the_mirrored_world_flipped_left_to_right() {
+        let pose = Pose::new(DVec3::new(1.5, -2.0, 0.7), DQuat::from_euler(glam::EulerRot::XYZ, 0.3, -0.8, 1.1));
+        let mirror = pose.mirrored();
+        assert_relative_eq!(mirror.rotation_matrix().determinant(), 1.0, epsilon = 1e-12);
+        for x in [DVec3::new(3.0, 1.0, 8.0), DVec3::new(-4.0, 2.5, -6.0)] {
+            let seen = pose.to_camera(x);
+            let seen_mirrored = mirror.to_camera(DVec3::new(-x.x, x.y, x.z));
+            assert_relative_eq!(seen_mirrored, DVec3::new(-seen.x, seen.y, seen.z), epsilon = 1e-12);
+        }
+    }
+
+    #[test]
+    fn mirroring_a_pair_mirrors_its_relative_pose() {
+        let p1 = Pose::new(DVec3::new(1.0, 0.2, -3.0), DQuat::from_euler(glam::EulerRot::YXZ, 0.4, 0.1, -0.2));
+        let p2 = Pose::new(DVec3::new(-0.5, 0.4, 2.0), DQuat::from_euler(glam::EulerRot::YXZ, -0.3, 0.05, 0.15));
+        let (t, q) = relative_pose(&p1, &p2);
+        let (tm, qm) = relative_pose(&p1.mirrored(), &p2.mirrored());
+        let s = DMat3::from_diagonal(DVec3::new(-1.0, 1.0, 1.0));
+        assert_relative_eq!(tm, s * t, epsilon = 1e-12);
+        let (rm, r) = (DMat3::from_quat(qm), DMat3::from_quat(q));
+        assert_relative_eq!(rm, s * r * s, epsilon = 1e-12);
+        // The angle is kept and the translation's length: a flip changes neither error floor.
+        assert_relative_eq!(rotation_angle_deg(qm), rotation_angle_deg(q), epsilon = 1e-9);
     }
 
     #[test]

@@ -354,6 +354,41 @@ mod preprocessing_and_loading {
     }
 
     #[test]
+    fn mirrored_pairs_are_the_plain_batch_flipped_with_mirrored_poses() {
+        let dir = tiny_scene();
+        let scene = Scene::open(dir).unwrap();
+        let mean = MeanImage::for_scene(dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap();
+        let pairs = pairs_of(&scene, 10);
+        let crop = 64usize;
+        let first = |cfg: LoaderConfig| Loader::start(dir.to_path_buf(), pairs.clone(), mean.clone(), cfg).unwrap().next().unwrap().unwrap();
+        let cfg = LoaderConfig { batch_pairs: 10, workers: 1, crop: crop as u32, seed: 3, ..Default::default() };
+        let plain = first(cfg.clone());
+        let mirrored = first(LoaderConfig { mirror: true, ..cfg.clone() });
+        let per_image = 3 * crop * crop;
+        let image = |b: &rpnet_gpu::data::loader::Batch, i: usize| b.images[i * per_image..(i + 1) * per_image].to_vec();
+        let flipped = |v: Vec<f32>| -> Vec<f32> { v.chunks(crop).flat_map(|row| row.iter().rev().copied()).collect() };
+        let mut flips = 0;
+        for slot in 0..10 {
+            let (p, m) = (&plain.pairs[slot], &mirrored.pairs[slot]);
+            assert_eq!((&p.image_a, &p.image_b), (&m.image_a, &m.image_b), "the same pairs in the same order");
+            let is_flipped = m.pose_a != p.pose_a;
+            for i in [slot, 10 + slot] {
+                let want = if is_flipped { flipped(image(&plain, i)) } else { image(&plain, i) };
+                assert_eq!(image(&mirrored, i), want, "slot {slot}");
+            }
+            if is_flipped {
+                flips += 1;
+                assert_eq!((m.pose_a, m.pose_b), (p.pose_a.mirrored(), p.pose_b.mirrored()));
+            }
+        }
+        assert!((2..=8).contains(&flips), "about half the pairs flipped, got {flips} of 10");
+        // Evaluation never flips.
+        let eval = LoaderConfig { train: false, mirror: true, ..cfg };
+        let (a, b) = (first(LoaderConfig { mirror: false, ..eval.clone() }), first(eval));
+        assert!(a.images == b.images && a.pairs.iter().zip(&b.pairs).all(|(x, y)| x.pose_a == y.pose_a));
+    }
+
+    #[test]
     fn missing_and_corrupt_images_name_the_file_and_the_listing_line() {
         let dir = scratch("badimg");
         let cfg = SynthConfig { width: 64, height: 48, train_sequences: 1, test_sequences: 1, frames_per_sequence: 3, points: 5, ..Default::default() };

@@ -28,6 +28,9 @@ pub struct LoaderConfig {
     pub random_crops: bool,
     /// The same crop window for both images of a pair (the authors' choice).
     pub same_window: bool,
+    /// When training, flip each pair left to right with probability 1/2, its poses mirrored
+    /// to match (`PairRecord::mirrored`): twice the distinct pairs, labels still exact.
+    pub mirror: bool,
     pub seed: u64,
     /// Passes over the pairs; None repeats forever.
     pub epochs: Option<usize>,
@@ -51,6 +54,7 @@ impl Default for LoaderConfig {
             train: true,
             random_crops: true,
             same_window: true,
+            mirror: false,
             seed: 1,
             epochs: Some(1),
             cache_bytes: 2 << 30,
@@ -108,6 +112,8 @@ impl Shared {
         let b = job.pairs.len();
         let mut images = vec![0.0f32; 2 * b * per_image];
         let mut rng = Rng::new(job.seed);
+        // The flips draw from their own stream, so turning mirroring on leaves the crops as they were.
+        let mut flips = Rng::new(job.seed ^ 0x6D69_7272_6F72);
         let mut records = Vec::with_capacity(b);
         for (slot, &pi) in job.pairs.iter().enumerate() {
             let pair = &self.pairs[pi];
@@ -131,11 +137,25 @@ impl Shared {
             };
             check(&ia, &pair.image_a)?;
             check(&ib, &pair.image_b)?;
-            to_network_input(&ia, &self.mean, wa, crop, &mut images[slot * per_image..(slot + 1) * per_image])?;
-            to_network_input(&ib, &self.mean, wb, crop, &mut images[(b + slot) * per_image..(b + slot + 1) * per_image])?;
-            records.push(pair.clone());
+            let (out_a, out_b) = (slot * per_image..(slot + 1) * per_image, (b + slot) * per_image..(b + slot + 1) * per_image);
+            to_network_input(&ia, &self.mean, wa, crop, &mut images[out_a.clone()])?;
+            to_network_input(&ib, &self.mean, wb, crop, &mut images[out_b.clone()])?;
+            if self.cfg.train && self.cfg.mirror && flips.next_u64() >> 63 == 1 {
+                flip_left_right(&mut images[out_a], crop as usize);
+                flip_left_right(&mut images[out_b], crop as usize);
+                records.push(pair.mirrored());
+            } else {
+                records.push(pair.clone());
+            }
         }
         Ok(Batch { index: job.index, epoch: job.epoch, images, pairs: records })
+    }
+}
+
+/// Reverses every row of a [channels, crop, crop] image.
+fn flip_left_right(image: &mut [f32], crop: usize) {
+    for row in image.chunks_exact_mut(crop) {
+        row.reverse();
     }
 }
 

@@ -114,6 +114,11 @@ impl PairRecord {
     pub fn relative(&self) -> (DVec3, glam::DQuat) {
         relative_pose(&self.pose_a, &self.pose_b)
     }
+
+    /// The pair as seen with both images flipped left to right (see `Pose::mirrored`).
+    pub fn mirrored(&self) -> PairRecord {
+        PairRecord { pose_a: self.pose_a.mirrored(), pose_b: self.pose_b.mirrored(), ..self.clone() }
+    }
 }
 
 /// The trailing `seqN/frameNNNNN.png` of a path from any machine.
