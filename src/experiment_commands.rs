@@ -5,7 +5,7 @@ use crate::options::Options;
 use rpnet_gpu::checkpoint;
 use rpnet_gpu::data::preprocess::{self, MeanImage};
 use rpnet_gpu::data::synth::{self, SynthConfig};
-use rpnet_gpu::experiment::config::{short_side_for, TrainConfig};
+use rpnet_gpu::experiment::config::{short_side_for, TestCheckpoint, TrainConfig};
 use rpnet_gpu::experiment::evaluate::{evaluate, predict_relative, table_header, table_row, Summary};
 use rpnet_gpu::experiment::progress::{duration, Progress};
 use rpnet_gpu::experiment::report::{self, Evaluation};
@@ -29,7 +29,7 @@ const TRAIN_VALUED: &[&str] = &[
     "--scene", "--variant", "--run", "--resume", "--device", "--steps", "--epochs", "--batch", "--lr", "--lr-gamma", "--lr-every",
     "--optimizer", "--momentum", "--weight-decay", "--beta", "--rel-t", "--rel-q", "--abs-t", "--abs-q", "--aux-weight", "--seed",
     "--pair-seed", "--input", "--width", "--short-side", "--init", "--init-scheme", "--validate-every", "--validation-pairs",
-    "--checkpoint-every", "--dropout", "--random-crops",
+    "--checkpoint-every", "--dropout", "--random-crops", "--mirror", "--test-checkpoint",
 ];
 const TRAIN_FLAGS: &[&str] = &["--quick", "--quiet", "--no-eval"];
 /// What may be given with --resume (the rest is the run's own config).
@@ -48,18 +48,23 @@ pub fn method_name(v: Variant) -> &'static str {
     }
 }
 
-/// The built-in scene: rendered once, then found again by its pose files.
+/// The built-in scene: rendered once, then found again by a stamp of the config it was
+/// rendered with. The stamp is written last, so a render cut short, or one from another
+/// version's config, is rendered again.
 fn ensure_default_scene(dir: &Path, quiet: bool) -> Result<(), String> {
-    if dir.join("dataset_train.txt").exists() && dir.join("dataset_test.txt").exists() && dir.join("reconstruction.nvm").exists() {
+    let cfg = SynthConfig::builtin();
+    let stamp_path = dir.join("builtin_scene.txt");
+    let stamp = format!("{cfg:?}\n");
+    if std::fs::read_to_string(&stamp_path).is_ok_and(|s| s == stamp) {
         return Ok(());
     }
-    let cfg = SynthConfig::builtin();
     // Generated walks: the frame count is known before rendering.
     let frames = (cfg.train_sequences + cfg.test_sequences) * cfg.frames_per_sequence;
     let mut progress = Progress::new("rendering the built-in synthetic scene", 0, frames as u64, quiet);
     let summary = synth::generate(dir, &cfg, |done, _| progress.update(done as u64, "frames"))
     .map_err(|e| e.to_string())?;
     progress.finish();
+    rpnet_gpu::fsutil::write_atomic(&stamp_path, stamp.as_bytes()).map_err(|e| e.to_string())?;
     if !quiet {
         eprintln!("rendered {} ({} frames in {:.1} s)", dir.display(), summary.train_frames + summary.test_frames, summary.seconds);
     }
@@ -85,19 +90,21 @@ fn apply_overrides(cfg: &mut TrainConfig, opts: &Options, train_pairs: usize) ->
     if let Some(v) = opts.maybe("--short-side")? {
         cfg.short_side = v;
     }
-    if let Some(v) = opts.value("--dropout") {
-        m.dropout = match v {
-            "on" => true,
-            "off" => false,
-            _ => return Err(format!("--dropout expects on or off, got {v:?}")),
+    if let Some(v) = opts.value("--test-checkpoint") {
+        cfg.test_checkpoint = match v {
+            "best" => TestCheckpoint::Best,
+            "last" => TestCheckpoint::Last,
+            _ => return Err(format!("--test-checkpoint expects best or last, got {v:?}")),
         };
     }
-    if let Some(v) = opts.value("--random-crops") {
-        cfg.random_crops = match v {
-            "on" => true,
-            "off" => false,
-            _ => return Err(format!("--random-crops expects on or off, got {v:?}")),
-        };
+    for (name, slot) in [("--dropout", &mut m.dropout), ("--random-crops", &mut cfg.random_crops), ("--mirror", &mut cfg.mirror)] {
+        if let Some(v) = opts.value(name) {
+            *slot = match v {
+                "on" => true,
+                "off" => false,
+                _ => return Err(format!("{name} expects on or off, got {v:?}")),
+            };
+        }
     }
     if let Some(beta) = opts.maybe::<f32>("--beta")? {
         if m.variant == Variant::PoseNet {
@@ -197,7 +204,7 @@ fn describe(cfg: &TrainConfig) -> String {
         OptimizerKind::Adam { .. } => "adam".into(),
     };
     format!(
-        "{} on {}: input {} (frames resized to {}), width {}, batch {} pairs, {} steps, {opt} lr {} (x{} every {}), weight decay {}",
+        "{} on {}: input {} (frames resized to {}), width {}, batch {} pairs, {} steps, {opt} lr {} (x{} every {}), weight decay {}, tested at the {} checkpoint",
         method_name(m.variant),
         cfg.scene.display(),
         m.input,
@@ -208,7 +215,11 @@ fn describe(cfg: &TrainConfig) -> String {
         cfg.optimizer.schedule.base,
         cfg.optimizer.schedule.gamma,
         cfg.optimizer.schedule.every,
-        cfg.optimizer.weight_decay
+        cfg.optimizer.weight_decay,
+        match cfg.test_checkpoint {
+            TestCheckpoint::Best => "best",
+            TestCheckpoint::Last => "last",
+        }
     )
 }
 
@@ -269,7 +280,7 @@ pub fn train(args: &[String]) -> Result<ExitCode, String> {
     if opts.flag("--no-eval") {
         return Ok(ExitCode::SUCCESS);
     }
-    let checkpoint = run.final_checkpoint();
+    let checkpoint = run.final_checkpoint(cfg.test_checkpoint);
     let eval = evaluate_checkpoint(&gpu, &checkpoint, Some(&cfg.scene), "test", quiet)?;
     let (json, plots) = report::write_evaluation(&run.0, "test_", &eval).map_err(|e| e.to_string())?;
     let mut rows: Vec<Summary> = vec![eval.summary.clone()];

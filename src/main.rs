@@ -24,8 +24,9 @@ USAGE:
     rpnet-gpu params [--variant V] [--input N] [--width W]
                                    list the network's parameters (Caffe names, shapes)
     rpnet-gpu synth --out DIR [--seed N] [--frames N] [--train-seqs N] [--test-seqs N]
-                    [--width W] [--height H] [--points N] [--poses SCENE_DIR]
+                    [--width W] [--height H] [--points N] [--poses SCENE_DIR] [--builtin]
                                    render a synthetic scene in the Cambridge layout
+                                   (--builtin: the built-in job's street as the base)
     rpnet-gpu train [--scene DIR] [--variant V] [--quick] [--run DIR] [--resume RUN]
                     [--steps N | --epochs N] [--batch N] [--lr X] [--lr-gamma X]
                     [--lr-every N] [--optimizer sgd|nesterov|adam] [--momentum X]
@@ -129,9 +130,10 @@ fn run(args: &[String]) -> Result<ExitCode, String> {
                 "synth",
                 &args[1..],
                 &["--out", "--seed", "--frames", "--train-seqs", "--test-seqs", "--width", "--height", "--points", "--poses"],
-                &[],
+                &["--builtin"],
             )?;
-            let d = SynthConfig::default();
+            // --builtin: the built-in job's street (landmark colours, wider turns) as the base.
+            let d = if opts.flag("--builtin") { SynthConfig::builtin() } else { SynthConfig::default() };
             let cfg = SynthConfig {
                 seed: opts.number("--seed", d.seed)?,
                 width: opts.number("--width", d.width)?,

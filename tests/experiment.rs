@@ -70,6 +70,8 @@ fn train_resume_eval_predict_report() {
         assert_png(&run_dir.join(format!("test_cdf_{m}.png")));
     }
     assert!(out.contains("RPNet") && out.contains("floor (T = 0, identity R)"), "{out}");
+    // The quick config is judged at the end of its budget, not by its best validation.
+    assert!(out.contains("last.safetensors, step 6)"), "{out}");
 
     // Resume for two more steps: the log reads as one run.
     let (code, out, err) = run(&["train", "--resume", r, "--steps", "8", "--quiet", "--no-eval"]);
@@ -213,6 +215,8 @@ fn bad_input_fails_in_one_line() {
         (vec!["train", "--resume", missing.to_str().unwrap()], "cannot read the run's config"),
         (vec!["report", missing.to_str().unwrap()], "no results"),
         (vec!["baseline", "--scene", scene().to_str().unwrap(), "--features", "orb"], "unknown method"),
+        (vec!["train", "--test-checkpoint", "worst"], "--test-checkpoint expects best or last"),
+        (vec!["train", "--mirror", "maybe"], "--mirror expects on or off"),
     ];
     for (args, want) in cases {
         let (code, _, err) = run(&args);

@@ -27,6 +27,10 @@ pub struct TrainConfig {
     pub init_onnx: Option<PathBuf>,
     /// Random crops for training (the paper's augmentation); else centre crops.
     pub random_crops: bool,
+    /// Flip half the training pairs left to right, poses mirrored to match (not in the
+    /// paper; off in the full config). Older configs lack it: off.
+    #[serde(default)]
+    pub mirror: bool,
     /// Steps between validations (0: none).
     pub validate_every: u64,
     /// Validation pairs used each time (0: all).
@@ -35,6 +39,21 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     /// Seed of the train / validation / test pair lists.
     pub pair_seed: u64,
+    /// The checkpoint `train` evaluates on the test pairs at the end. Older configs lack
+    /// it: the best on validation.
+    #[serde(default)]
+    pub test_checkpoint: TestCheckpoint,
+}
+
+/// Which checkpoint a run is judged by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TestCheckpoint {
+    /// The best on validation (the last when the run has none).
+    #[default]
+    Best,
+    /// The end of the fixed training budget.
+    Last,
 }
 
 /// The short side the frames are resized to for an input crop: 256 for 224, in proportion
@@ -68,10 +87,12 @@ impl TrainConfig {
             init: Init::Xavier,
             init_onnx: None,
             random_crops: true,
+            mirror: false,
             validate_every: 5 * steps_per_epoch,
             validation_pairs: 0,
             checkpoint_every: 5 * steps_per_epoch,
             pair_seed: 1,
+            test_checkpoint: TestCheckpoint::Best,
         }
     }
 
@@ -103,10 +124,16 @@ impl TrainConfig {
             init_onnx: None,
             // Minutes of training on one small scene: consistent labels matter more than augmentation.
             random_crops: false,
+            mirror: false,
             validate_every: steps / 5,
             validation_pairs: 48,
             checkpoint_every: 50,
             pair_seed: 1,
+            // The scene's validation hold-out is one walk, and on the built-in scene its
+            // score does not follow the test error (measured in README: test errors fall
+            // steadily to the last step while the best validation score can come at step
+            // 100), so a minutes-long run is judged at the end of its budget.
+            test_checkpoint: TestCheckpoint::Last,
         }
     }
 

@@ -5,7 +5,7 @@
 //! from its last checkpoint and, because batches and dropout depend only on the seed and
 //! the step, goes on exactly as the uninterrupted run would have.
 
-use super::config::TrainConfig;
+use super::config::{TestCheckpoint, TrainConfig};
 use super::evaluate::{evaluate, floor_summary, Summary};
 use super::progress::Progress;
 use crate::checkpoint::{self, Metadata};
@@ -44,9 +44,9 @@ impl RunDir {
     pub fn best(&self) -> PathBuf {
         self.0.join("best.safetensors")
     }
-    /// The checkpoint to evaluate: the best on validation when there is one.
-    pub fn final_checkpoint(&self) -> PathBuf {
-        if self.best().exists() {
+    /// The checkpoint to evaluate: the last, or the best on validation when asked and there is one.
+    pub fn final_checkpoint(&self, which: TestCheckpoint) -> PathBuf {
+        if which == TestCheckpoint::Best && self.best().exists() {
             self.best()
         } else {
             self.last()
@@ -270,6 +270,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         short_side: cfg.short_side,
         train: true,
         random_crops: cfg.random_crops,
+        mirror: cfg.mirror,
         seed: cfg.seed,
         epochs: None,
         drop_last: true,
