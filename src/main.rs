@@ -33,8 +33,9 @@ USAGE:
                     [--weight-decay X] [--beta X] [--rel-t X] [--rel-q X] [--abs-t X]
                     [--abs-q X] [--aux-weight X] [--seed N] [--pair-seed N] [--input N]
                     [--width W] [--short-side N] [--random-crops on|off] [--dropout on|off]
-                    [--init FILE.onnx] [--init-scheme xavier|he] [--validate-every N]
-                    [--validation-pairs N] [--checkpoint-every N] [--no-eval] [--quiet]
+                    [--mirror on|off] [--init FILE.onnx] [--init-scheme xavier|he]
+                    [--validate-every N] [--validation-pairs N] [--checkpoint-every N]
+                    [--test-checkpoint best|last] [--no-eval] [--quiet]
                                    train a network (no --scene: the built-in job on a
                                    synthetic scene), then evaluate it on the test pairs
     rpnet-gpu eval --checkpoint FILE [--scene DIR] [--split test] [--out DIR] [--json]
