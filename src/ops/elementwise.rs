@@ -14,25 +14,36 @@ fn same_shape(op: &'static str, a: &Tensor, b: &Tensor) -> Result<()> {
 
 /// Records one elementwise kernel over `n` elements. Sizes that are a multiple of 4 (nearly
 /// every activation) take the vec4 kernels, several vec4s per lane on a CPU adapter, where
-/// each storage access and each workgroup has a fixed cost; dropout, whose mask is hashed
-/// per element, and ragged sizes take the scalar kernels.
+/// each storage access and each workgroup has a fixed cost; ragged sizes take the scalar ones.
 fn launch(entry: &'static str, n: usize, params: [u32; 5], inputs: &[&Tensor], out: &Tensor) {
+    if n % 4 != 0 {
+        return launch_scalar(entry, n, params, inputs, out);
+    }
     let gpu = out.gpu();
+    let per = match gpu.profile() {
+        KernelProfile::Registers => 4,
+        KernelProfile::Tiled => 1,
+    };
+    let mut p = params;
+    p[0] = (n / 4) as u32;
+    let kernel = Kernel::new(&ELEMENTWISE_VEC4, entry).with("WG", WG as f64).with("PER", per as f64);
+    gpu.dispatch(&kernel, &p, &bindings(inputs, out), gpu.grid_1d(n / 4, WG * per));
+}
+
+/// The scalar kernels of elementwise.wgsl, one element per lane (dropout, whose mask is
+/// hashed per element, has only this form).
+fn launch_scalar(entry: &'static str, n: usize, params: [u32; 5], inputs: &[&Tensor], out: &Tensor) {
+    let gpu = out.gpu();
+    let mut p = params;
+    p[0] = n as u32;
+    gpu.dispatch(&Kernel::new(&ELEMENTWISE, entry).with("WG", WG as f64), &p, &bindings(inputs, out), gpu.grid_1d(n, WG));
+}
+
+/// Inputs at bindings 1 and 2, the output at 3.
+fn bindings<'a>(inputs: &[&'a Tensor], out: &'a Tensor) -> Vec<(u32, &'a wgpu::Buffer)> {
     let mut buffers: Vec<(u32, &wgpu::Buffer)> = inputs.iter().enumerate().map(|(i, t)| (i as u32 + 1, t.buffer())).collect();
     buffers.push((3, out.buffer()));
-    let mut p = params;
-    if n % 4 == 0 && entry != "dropout" {
-        let per = match gpu.profile() {
-            KernelProfile::Registers => 4,
-            KernelProfile::Tiled => 1,
-        };
-        p[0] = (n / 4) as u32;
-        let kernel = Kernel::new(&ELEMENTWISE_VEC4, entry).with("WG", WG as f64).with("PER", per as f64);
-        gpu.dispatch(&kernel, &p, &buffers, gpu.grid_1d(n / 4, WG * per));
-    } else {
-        p[0] = n as u32;
-        gpu.dispatch(&Kernel::new(&ELEMENTWISE, entry).with("WG", WG as f64), &p, &buffers, gpu.grid_1d(n, WG));
-    }
+    buffers
 }
 
 pub fn relu(x: &Tensor) -> Result<Tensor> {
@@ -56,7 +67,7 @@ pub fn dropout(x: &Tensor, p: f32, seed: u32) -> Result<Tensor> {
     }
     let y = Tensor::uninit(x.gpu(), x.shape())?;
     let threshold = crate::reference::elementwise::dropout_threshold(p as f64);
-    launch("dropout", x.numel(), [0, bits(1.0 / (1.0 - p)), 0, seed, threshold], &[x], &y);
+    launch_scalar("dropout", x.numel(), [0, bits(1.0 / (1.0 - p)), 0, seed, threshold], &[x], &y);
     Ok(y)
 }
 
