@@ -91,11 +91,7 @@ fn apply_overrides(cfg: &mut TrainConfig, opts: &Options, train_pairs: usize) ->
         cfg.short_side = v;
     }
     if let Some(v) = opts.value("--test-checkpoint") {
-        cfg.test_checkpoint = match v {
-            "best" => TestCheckpoint::Best,
-            "last" => TestCheckpoint::Last,
-            _ => return Err(format!("--test-checkpoint expects best or last, got {v:?}")),
-        };
+        cfg.test_checkpoint = TestCheckpoint::from_name(v).ok_or_else(|| format!("--test-checkpoint expects best or last, got {v:?}"))?;
     }
     for (name, slot) in [("--dropout", &mut m.dropout), ("--random-crops", &mut cfg.random_crops), ("--mirror", &mut cfg.mirror)] {
         if let Some(v) = opts.value(name) {
@@ -216,10 +212,7 @@ fn describe(cfg: &TrainConfig) -> String {
         cfg.optimizer.schedule.gamma,
         cfg.optimizer.schedule.every,
         cfg.optimizer.weight_decay,
-        match cfg.test_checkpoint {
-            TestCheckpoint::Best => "best",
-            TestCheckpoint::Last => "last",
-        }
+        cfg.test_checkpoint.name()
     )
 }
 

@@ -56,6 +56,20 @@ pub enum TestCheckpoint {
     Last,
 }
 
+impl TestCheckpoint {
+    /// Its name on the command line and in config.json.
+    pub fn name(self) -> &'static str {
+        match self {
+            TestCheckpoint::Best => "best",
+            TestCheckpoint::Last => "last",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<TestCheckpoint> {
+        [TestCheckpoint::Best, TestCheckpoint::Last].into_iter().find(|c| c.name() == name)
+    }
+}
+
 /// The short side the frames are resized to for an input crop: 256 for 224, in proportion
 /// otherwise, so a small network sees the same field of view.
 pub fn short_side_for(input: usize) -> u32 {
