@@ -46,6 +46,18 @@ fn rotation_angle_deg(a: &DMat3, b: &DMat3) -> f64 {
     ((m.x_axis.x + m.y_axis.y + m.z_axis.z - 1.0) / 2.0).clamp(-1.0, 1.0).acos().to_degrees()
 }
 
+/// How many matches pair a keypoint of `a` with one of `b` within `px` pixels of where the
+/// known warp sends it.
+fn matches_right(a: &rpnet_gpu::baseline::Features, b: &rpnet_gpu::baseline::Features, matches: &[rpnet_gpu::baseline::Match], warp: impl Fn(f64, f64) -> (f64, f64), px: f64) -> usize {
+    matches
+        .iter()
+        .filter(|m| {
+            let (x, y) = warp(a.keypoints[m.a].x, a.keypoints[m.a].y);
+            (b.keypoints[m.b].x - x).hypot(b.keypoints[m.b].y - y) < px
+        })
+        .count()
+}
+
 #[test]
 fn five_point_finds_the_true_essential_matrix() {
     let mut rng = Rng::new(5);
@@ -195,13 +207,7 @@ mod features {
             let found = inner.iter().filter(|(x, y)| b.keypoints.iter().any(|k| (k.x - x).hypot(k.y - y) < 2.0)).count();
             let repeat = found as f64 / inner.len().max(1) as f64;
             let m = match_descriptors(&a.descriptors, &b.descriptors, 0, None);
-            let right = m
-                .iter()
-                .filter(|mm| {
-                    let (x, y) = fwd(a.keypoints[mm.a].x, a.keypoints[mm.a].y);
-                    (b.keypoints[mm.b].x - x).hypot(b.keypoints[mm.b].y - y) < 3.0
-                })
-                .count();
+            let right = super::matches_right(&a, &b, &m, &fwd, 3.0);
             let share = right as f64 / m.len().max(1) as f64;
             eprintln!("{name} rotation {deg} scale {s}: repeatability {repeat:.2} of {}, {right} of {} matches right ({share:.2})", inner.len(), m.len());
             assert!(repeat > min_repeat, "{name} rotation {deg} scale {s}: repeatability {repeat:.2} of {}", inner.len());
@@ -282,13 +288,7 @@ mod against_opencv {
             // Most of OpenCV's detections have one of ours within 1.5 px.
             let near = theirs.iter().filter(|k| a.keypoints.iter().any(|o| (o.x - k[0]).hypot(o.y - k[1]) < 1.5)).count() as f64 / theirs.len() as f64;
             let ours = match_descriptors(&a.descriptors, &b.descriptors, 0, None);
-            let right = ours
-                .iter()
-                .filter(|mm| {
-                    let (x, y) = warp(a.keypoints[mm.a].x, a.keypoints[mm.a].y);
-                    (b.keypoints[mm.b].x - x).hypot(b.keypoints[mm.b].y - y) < 3.0
-                })
-                .count();
+            let right = super::matches_right(&a, &b, &ours, &warp, 3.0);
             let kw: Vec<[f64; 4]> = serde_json::from_value(f["keypoints_warped"].clone()).unwrap();
             let cv_matches: Vec<[f64; 3]> = serde_json::from_value(f["matches"].clone()).unwrap();
             let cv_right = cv_matches
