@@ -63,18 +63,19 @@ impl Bench {
     }
 }
 
-fn conv_case(b: &Bench, name: &str, c: usize, hw: usize, o: usize, k: usize, stride: usize, pad: usize) {
+#[allow(clippy::too_many_arguments)]
+fn conv_case(b: &Bench, name: &str, batch: usize, c: usize, hw: usize, o: usize, k: usize, stride: usize, pad: usize) {
     let g = &b.gpu;
-    let x = random(g, &[BATCH, c, hw, hw], 1);
+    let x = random(g, &[batch, c, hw, hw], 1);
     let w = random(g, &[o, c, k, k], 2);
     let bias = random(g, &[o], 3);
     let p = Conv2d { stride, pad };
     let y = conv::forward(&x, &w, Some(&bias), p).unwrap();
     let (oh, ow) = (y.shape()[2], y.shape()[3]);
     let dy = random(g, y.shape(), 4);
-    let flops = 2.0 * (BATCH * o * oh * ow * c * k * k) as f64;
+    let flops = 2.0 * (batch * o * oh * ow * c * k * k) as f64;
     let (xb, wb, yb) = ((x.numel() * 4) as f64, (w.numel() * 4) as f64, (y.numel() * 4) as f64);
-    let shape = format!("{c}x{hw}x{hw}->{o}_k{k}s{stride}p{pad}_b{BATCH}");
+    let shape = format!("{c}x{hw}x{hw}->{o}_k{k}s{stride}p{pad}_b{batch}");
     b.case(name, &shape, "fwd", flops, xb + wb + yb, || drop(conv::forward(&x, &w, Some(&bias), p).unwrap()));
     b.case(name, &shape, "bwd_input", flops, yb + wb + xb, || drop(conv::backward_input(x.shape(), &w, &dy, p).unwrap()));
     b.case(name, &shape, "bwd_weight", flops, yb + xb + wb, || drop(conv::backward_params(&x, &w, &dy, p).unwrap()));
@@ -93,13 +94,39 @@ fn main() {
         drop(gemm::matmul(&ma, &mb).unwrap())
     });
 
-    conv_case(&b, "conv7x7s2", 3, 224, 64, 7, 2, 3);
-    conv_case(&b, "conv1x1", 480, 14, 192, 1, 1, 0);
-    conv_case(&b, "conv1x1", 192, 28, 64, 1, 1, 0);
-    conv_case(&b, "conv3x3", 96, 28, 128, 3, 1, 1);
-    conv_case(&b, "conv3x3", 112, 14, 224, 3, 1, 1);
-    conv_case(&b, "conv5x5", 16, 28, 32, 5, 1, 2);
-    conv_case(&b, "conv5x5", 24, 14, 64, 5, 1, 2);
+    conv_case(&b, "conv7x7s2", BATCH, 3, 224, 64, 7, 2, 3);
+    conv_case(&b, "conv1x1", BATCH, 480, 14, 192, 1, 1, 0);
+    conv_case(&b, "conv1x1", BATCH, 192, 28, 64, 1, 1, 0);
+    conv_case(&b, "conv3x3", BATCH, 96, 28, 128, 3, 1, 1);
+    conv_case(&b, "conv3x3", BATCH, 112, 14, 224, 3, 1, 1);
+    conv_case(&b, "conv5x5", BATCH, 16, 28, 32, 5, 1, 2);
+    conv_case(&b, "conv5x5", BATCH, 24, 14, 64, 5, 1, 2);
+
+    // The built-in job's network (input 64, width 1/8, 8 pairs = 16 images): planes of
+    // 8x8 down to 2x2, where per-workgroup cost, not arithmetic, sets the time.
+    const DEMO: usize = 16;
+    conv_case(&b, "demo_conv3x3", DEMO, 8, 16, 24, 3, 1, 1);
+    conv_case(&b, "demo_conv3x3", DEMO, 12, 8, 16, 3, 1, 1);
+    conv_case(&b, "demo_conv3x3", DEMO, 12, 4, 26, 3, 1, 1);
+    conv_case(&b, "demo_conv3x3", DEMO, 20, 2, 40, 3, 1, 1);
+    conv_case(&b, "demo_conv5x5", DEMO, 2, 8, 4, 5, 1, 2);
+    conv_case(&b, "demo_conv1x1", DEMO, 24, 8, 8, 1, 1, 0);
+    for (c, hw) in [(24, 16), (60, 8), (64, 4)] {
+        let x = random(&gpu, &[DEMO, c, hw, hw], 14);
+        let shape = format!("{c}x{hw}x{hw}_b{DEMO}");
+        let xb = (x.numel() * 4) as f64;
+        let p = Pool2d::new(3, 2, 0);
+        let (y, arg) = pool::max_forward(&x, p).unwrap();
+        let dy = random(&gpu, y.shape(), 15);
+        let yb = (y.numel() * 4) as f64;
+        let window = (y.numel() * 9) as f64;
+        b.case("demo_maxpool3x3s2", &shape, "fwd", window, xb + 2.0 * yb, || drop(pool::max_forward(&x, p).unwrap()));
+        b.case("demo_maxpool3x3s2", &shape, "bwd_input", window, 2.0 * yb + xb, || {
+            drop(pool::max_backward(x.shape(), &arg, &dy, p).unwrap())
+        });
+        let p = Pool2d::new(3, 1, 1);
+        b.case("demo_maxpool3x3s1p1", &shape, "fwd", (x.numel() * 9) as f64, 3.0 * xb, || drop(pool::max_forward(&x, p).unwrap()));
+    }
 
     // The main pose head's FC 1024 -> 2048.
     let (x, w, bias) = (random(&gpu, &[BATCH, 1024], 7), random(&gpu, &[2048, 1024], 8), random(&gpu, &[2048], 9));

@@ -2,7 +2,8 @@
 // a [C*KH*KW, OH*OW] matrix; col2im is its adjoint, written as a gather (each input pixel
 // sums the column entries that read it), so no float atomics are needed.
 
-override WG: u32 = 256u;
+override WGX: u32 = 256u;
+override WGY: u32 = 1u;
 
 struct Params {
     n: u32,         // unused (the grid is 3-D); kept so the layout matches conv.rs
@@ -19,17 +20,17 @@ struct Params {
 @group(0) @binding(3) var<storage, read_write> dst4: array<vec4<f32>>;
 
 // src = x (from x_off), dst = col chunk [b][(c, kh, kw)][oh * OW + ow].
-// Grid: x over output pixels, y over column rows, z over images, so that the row's
-// (c, kh, kw) is uniform per workgroup and each invocation divides only once (integer
-// division is scalarised on CPU Vulkan).
-@compute @workgroup_size(WG)
+// Grid: x over output pixels, y over column rows, z over images, so that each invocation
+// divides only once (integer division is scalarised on CPU Vulkan). A workgroup of a small
+// plane spans several rows (WGY > 1, see ops::plane_launch).
+@compute @workgroup_size(WGX, WGY)
 fn im2col(@builtin(global_invocation_id) gid: vec3<u32>) {
     let ohw = P.OH * P.OW;
     let p = gid.x;
-    if (p >= ohw) { return; }
     let row = gid.y;
-    let b = gid.z;
     let rows = P.C * P.KH * P.KW;
+    if (p >= ohw || row >= rows) { return; }
+    let b = gid.z;
     let kw = row % P.KW;
     let kh = (row / P.KW) % P.KH;
     let c = row / (P.KW * P.KH);
@@ -54,12 +55,12 @@ fn x_value(b: u32, c: u32, oh: u32, ow: u32, kh: u32, kw: u32) -> f32 {
 // As im2col, four neighbouring pixels per invocation stored as one vec4 (each storage
 // access costs a loop over the SIMD lanes on CPU Vulkan, so fewer, wider stores win).
 // Needs OH * OW to be a multiple of 4.
-@compute @workgroup_size(WG)
+@compute @workgroup_size(WGX, WGY)
 fn im2col4(@builtin(global_invocation_id) gid: vec3<u32>) {
     let ohw = P.OH * P.OW;
     let p0 = gid.x * 4u;
-    if (p0 >= ohw) { return; }
     let row = gid.y;
+    if (p0 >= ohw || row >= P.C * P.KH * P.KW) { return; }
     let b = gid.z;
     let kw = row % P.KW;
     let kh = (row / P.KW) % P.KH;
@@ -94,11 +95,11 @@ fn tap_out(x: u32, t: u32, n_out: u32) -> i32 {
 
 // src = dcol chunk, dst = dx (from x_off): dx[b][c][h][w] = sum of the dcol entries whose
 // receptive field covers (h, w). Grid: x over the input plane, y over channels, z over images.
-@compute @workgroup_size(WG)
+@compute @workgroup_size(WGX, WGY)
 fn col2im(@builtin(global_invocation_id) gid: vec3<u32>) {
     let hw = gid.x;
-    if (hw >= P.H * P.W) { return; }
     let c = gid.y;
+    if (hw >= P.H * P.W || c >= P.C) { return; }
     let b = gid.z;
     let h = hw / P.W;
     let w = hw - h * P.W;

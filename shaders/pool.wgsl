@@ -4,17 +4,19 @@
 // Average pooling divides by the window clipped to the padded input (Caffe), so windows that
 // hang past the padded edge in ceil mode count only their real part.
 
-override WG: u32 = 256u;
+override WGX: u32 = 256u;
+override WGY: u32 = 1u;
 
 struct Params {
-    n: u32,         // unused (the grid is 3-D); kept so the layout matches pool.rs
+    C: u32,         // channels: the grid's y extent
     H: u32, W: u32,
     OH: u32, OW: u32,
     K: u32, stride: u32, pad: u32,
 }
 
 // Grid: x over the pixels of one plane, y over channels, z over images, so each
-// invocation divides once (integer division is scalarised on CPU Vulkan).
+// invocation divides once (integer division is scalarised on CPU Vulkan). A workgroup of a
+// small plane spans several channels (WGY > 1, see ops::plane_launch).
 
 @group(0) @binding(0) var<uniform> P: Params;
 @group(0) @binding(1) var<storage, read> src: array<f32>;
@@ -22,17 +24,17 @@ struct Params {
 @group(0) @binding(3) var<storage, read_write> argmax_out: array<u32>;
 @group(0) @binding(4) var<storage, read> argmax_in: array<u32>;
 
-fn plane_of(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.z * nwg.y + gid.y;
+fn plane_of(gid: vec3<u32>) -> u32 {
+    return gid.z * P.C + gid.y;
 }
 
 // src = x, dst = y, argmax_out = saved indices; one invocation per output.
-@compute @workgroup_size(WG)
-fn max_forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    if (gid.x >= P.OH * P.OW) { return; }
+@compute @workgroup_size(WGX, WGY)
+fn max_forward(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.x >= P.OH * P.OW || gid.y >= P.C) { return; }
     let oh = gid.x / P.OW;
     let ow = gid.x - oh * P.OW;
-    let plane = plane_of(gid, nwg);
+    let plane = plane_of(gid);
     let i = plane * P.OH * P.OW + gid.x;
     let hs = max(i32(oh * P.stride) - i32(P.pad), 0);
     let ws = max(i32(ow * P.stride) - i32(P.pad), 0);
@@ -60,12 +62,12 @@ fn first_window(x: u32) -> u32 {
 }
 
 // src = dy, argmax_in = saved indices, dst = dx; one invocation per input.
-@compute @workgroup_size(WG)
-fn max_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    if (gid.x >= P.H * P.W) { return; }
+@compute @workgroup_size(WGX, WGY)
+fn max_backward(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.x >= P.H * P.W || gid.y >= P.C) { return; }
     let h = gid.x / P.W;
     let w = gid.x - h * P.W;
-    let plane = plane_of(gid, nwg);
+    let plane = plane_of(gid);
     let i = plane * P.H * P.W + gid.x;
     let me = h * P.W + w;
     let oh0 = first_window(h);
@@ -92,12 +94,12 @@ fn window_size(oh: u32, ow: u32) -> f32 {
 }
 
 // src = x, dst = y
-@compute @workgroup_size(WG)
-fn avg_forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    if (gid.x >= P.OH * P.OW) { return; }
+@compute @workgroup_size(WGX, WGY)
+fn avg_forward(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.x >= P.OH * P.OW || gid.y >= P.C) { return; }
     let oh = gid.x / P.OW;
     let ow = gid.x - oh * P.OW;
-    let plane = plane_of(gid, nwg);
+    let plane = plane_of(gid);
     let i = plane * P.OH * P.OW + gid.x;
     let hs = max(i32(oh * P.stride) - i32(P.pad), 0);
     let ws = max(i32(ow * P.stride) - i32(P.pad), 0);
@@ -114,12 +116,12 @@ fn avg_forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
 }
 
 // src = dy, dst = dx
-@compute @workgroup_size(WG)
-fn avg_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    if (gid.x >= P.H * P.W) { return; }
+@compute @workgroup_size(WGX, WGY)
+fn avg_backward(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.x >= P.H * P.W || gid.y >= P.C) { return; }
     let h = gid.x / P.W;
     let w = gid.x - h * P.W;
-    let plane = plane_of(gid, nwg);
+    let plane = plane_of(gid);
     let i = plane * P.H * P.W + gid.x;
     let oh0 = first_window(h);
     let ow0 = first_window(w);

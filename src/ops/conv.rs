@@ -4,9 +4,9 @@
 //! inside the device's binding limit whatever the batch.
 
 use super::gemm::{gemm, Bias, Gemm, View};
-use super::{as_u32, reduce, CONV2D, WG};
+use super::{as_u32, plane_launch, reduce, CONV2D};
 use crate::error::{shape_err, Error, Result};
-use crate::gpu::{Gpu, Kernel};
+use crate::gpu::Gpu;
 use crate::tensor::Tensor;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,16 +83,6 @@ fn chunk_images(gpu: &Gpu, g: &Geometry) -> Result<usize> {
     Ok(((budget / per_image) as usize).clamp(1, g.batch))
 }
 
-/// Workgroups for an (x items, y, z) grid with WG invocations along x.
-fn grid_3d(gpu: &Gpu, op: &'static str, x: usize, y: usize, z: usize) -> Result<[u32; 3]> {
-    let max = gpu.limits().max_compute_workgroups_per_dimension as usize;
-    let groups = [x.div_ceil(WG as usize), y, z];
-    if groups.iter().any(|&g| g > max) {
-        return shape_err(op, format!("grid {groups:?} passes the per-dimension limit {max}"));
-    }
-    Ok(groups.map(|g| g as u32))
-}
-
 fn conv_params(g: &Geometry, n: usize, x_off: usize) -> Result<[u32; 11]> {
     let u = |v: usize| as_u32("conv2d", v);
     Ok([u(n)?, u(g.c)?, u(g.h)?, u(g.w)?, u(g.k)?, u(g.k)?, u(g.stride)?, u(g.pad)?, u(g.oh)?, u(g.ow)?, u(x_off)?])
@@ -103,12 +93,10 @@ fn im2col(g: &Geometry, x: &Tensor, b0: usize, nb: usize, col: &Tensor) -> Resul
     let gpu = x.gpu();
     let params = conv_params(g, 0, b0 * g.in_image())?;
     if g.out_plane() % 4 == 0 {
-        let grid = grid_3d(gpu, "im2col", g.out_plane() / 4, g.rows(), nb)?;
-        let kernel = Kernel::new(&CONV2D, "im2col4").with("WG", WG as f64);
+        let (kernel, grid) = plane_launch(gpu, "im2col", &CONV2D, "im2col4", g.out_plane() / 4, g.rows(), nb)?;
         gpu.dispatch(&kernel, &params, &[(1, x.buffer()), (3, col.buffer())], grid);
     } else {
-        let grid = grid_3d(gpu, "im2col", g.out_plane(), g.rows(), nb)?;
-        let kernel = Kernel::new(&CONV2D, "im2col").with("WG", WG as f64);
+        let (kernel, grid) = plane_launch(gpu, "im2col", &CONV2D, "im2col", g.out_plane(), g.rows(), nb)?;
         gpu.dispatch(&kernel, &params, &[(1, x.buffer()), (2, col.buffer())], grid);
     }
     Ok(())
@@ -200,13 +188,8 @@ pub fn backward_input(x_shape: &[usize], weight: &Tensor, dy: &Tensor, p: Conv2d
         dcol = Some(col.clone());
         let colv = View::row_major(g.out_plane()).batch(g.rows() * g.out_plane());
         gemm(&gm, weight, View::transposed(g.rows()), dy, dyv, &col, colv, None, None)?;
-        let grid = grid_3d(gpu, "col2im", g.h * g.w, g.c, nb)?;
-        gpu.dispatch(
-            &Kernel::new(&CONV2D, "col2im").with("WG", WG as f64),
-            &conv_params(&g, 0, b0 * g.in_image())?,
-            &[(1, col.buffer()), (2, dx.buffer())],
-            grid,
-        );
+        let (kernel, grid) = plane_launch(gpu, "col2im", &CONV2D, "col2im", g.h * g.w, g.c, nb)?;
+        gpu.dispatch(&kernel, &conv_params(&g, 0, b0 * g.in_image())?, &[(1, col.buffer()), (2, dx.buffer())], grid);
     }
     Ok(dx)
 }

@@ -30,6 +30,31 @@ pub(crate) static REDUCE: Shader = Shader { name: "reduce", source: include_str!
 /// Elementwise kernels' workgroup size (one lane group of 8 on lavapipe runs 32 times).
 pub(crate) const WG: u32 = 256;
 
+/// A launch of a plane kernel (im2col, col2im, pooling): x over the pixels of one plane,
+/// y over planes (channels or column rows), z over images. A workgroup laid only along the
+/// pixels would leave most of its WG lanes idle on small planes (a 2x2 map has 4 pixels),
+/// and CPU Vulkan runs every lane of it, so a short plane's workgroup spans several planes
+/// along y (WGX * WGY = WG). The shaders check both bounds.
+pub(crate) fn plane_launch(
+    gpu: &crate::Gpu,
+    op: &'static str,
+    shader: &'static Shader,
+    entry: &'static str,
+    pixels: usize,
+    planes: usize,
+    images: usize,
+) -> crate::Result<(crate::gpu::Kernel, [u32; 3])> {
+    let wgx = pixels.next_power_of_two().min(WG as usize);
+    let wgy = WG as usize / wgx;
+    let groups = [pixels.div_ceil(wgx), planes.div_ceil(wgy), images];
+    let max = gpu.limits().max_compute_workgroups_per_dimension as usize;
+    if groups.iter().any(|&g| g > max) {
+        return crate::error::shape_err(op, format!("grid {groups:?} passes the per-dimension limit {max}"));
+    }
+    let kernel = crate::gpu::Kernel::new(shader, entry).with("WGX", wgx as f64).with("WGY", wgy as f64);
+    Ok((kernel, groups.map(|g| g as u32)))
+}
+
 pub(crate) fn bits(v: f32) -> u32 {
     v.to_bits()
 }

@@ -1,8 +1,7 @@
 //! Max and average pooling (Caffe semantics), forward and backward.
 
-use super::{as_u32, POOL, WG};
+use super::{as_u32, plane_launch, POOL};
 use crate::error::{shape_err, Result};
-use crate::gpu::Kernel;
 use crate::tensor::Tensor;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -51,19 +50,15 @@ impl Pool2d {
     }
 }
 
-fn params(p: &Pool2d, n: usize, x: &[usize], y: &[usize]) -> Result<[u32; 8]> {
+fn params(p: &Pool2d, x: &[usize], y: &[usize]) -> Result<[u32; 8]> {
     let u = |v: usize| as_u32("pool", v);
-    Ok([u(n)?, u(x[2])?, u(x[3])?, u(y[2])?, u(y[3])?, u(p.kernel)?, u(p.stride)?, u(p.pad)?])
+    Ok([u(x[1])?, u(x[2])?, u(x[3])?, u(y[2])?, u(y[3])?, u(p.kernel)?, u(p.stride)?, u(p.pad)?])
 }
 
 /// One invocation per pixel of a plane of `pixels` (x), per channel (y), per image (z).
 fn launch(entry: &'static str, shape: &[usize], pixels: usize, params: &[u32], buffers: &[(u32, &wgpu::Buffer)], gpu: &crate::Gpu) -> Result<()> {
-    let max = gpu.limits().max_compute_workgroups_per_dimension as usize;
-    let grid = [pixels.div_ceil(WG as usize), shape[1], shape[0]];
-    if grid.iter().any(|&g| g > max) {
-        return shape_err("pool", format!("grid {grid:?} for {shape:?} passes the per-dimension limit {max}"));
-    }
-    gpu.dispatch(&Kernel::new(&POOL, entry).with("WG", WG as f64), params, buffers, grid.map(|g| g as u32));
+    let (kernel, grid) = plane_launch(gpu, "pool", &POOL, entry, pixels, shape[1], shape[0])?;
+    gpu.dispatch(&kernel, params, buffers, grid);
     Ok(())
 }
 
@@ -73,8 +68,7 @@ pub fn max_forward(x: &Tensor, p: Pool2d) -> Result<(Tensor, Tensor)> {
     let gpu = x.gpu();
     let y = Tensor::uninit(gpu, &ys)?;
     let arg = Tensor::uninit(gpu, &ys)?;
-    let n = y.numel();
-    launch("max_forward", &ys, ys[2] * ys[3], &params(&p, n, x.shape(), &ys)?, &[(1, x.buffer()), (2, y.buffer()), (3, arg.buffer())], gpu)?;
+    launch("max_forward", &ys, ys[2] * ys[3], &params(&p, x.shape(), &ys)?, &[(1, x.buffer()), (2, y.buffer()), (3, arg.buffer())], gpu)?;
     Ok((y, arg))
 }
 
@@ -85,8 +79,7 @@ pub fn max_backward(x_shape: &[usize], argmax: &Tensor, dy: &Tensor, p: Pool2d) 
     }
     let gpu = dy.gpu();
     let dx = Tensor::uninit(gpu, x_shape)?;
-    let n = dx.numel();
-    launch("max_backward", x_shape, x_shape[2] * x_shape[3], &params(&p, n, x_shape, &ys)?, &[(1, dy.buffer()), (2, dx.buffer()), (4, argmax.buffer())], gpu)?;
+    launch("max_backward", x_shape, x_shape[2] * x_shape[3], &params(&p, x_shape, &ys)?, &[(1, dy.buffer()), (2, dx.buffer()), (4, argmax.buffer())], gpu)?;
     Ok(dx)
 }
 
@@ -94,8 +87,7 @@ pub fn avg_forward(x: &Tensor, p: Pool2d) -> Result<Tensor> {
     let ys = p.output_shape(x.shape())?;
     let gpu = x.gpu();
     let y = Tensor::uninit(gpu, &ys)?;
-    let n = y.numel();
-    launch("avg_forward", &ys, ys[2] * ys[3], &params(&p, n, x.shape(), &ys)?, &[(1, x.buffer()), (2, y.buffer())], gpu)?;
+    launch("avg_forward", &ys, ys[2] * ys[3], &params(&p, x.shape(), &ys)?, &[(1, x.buffer()), (2, y.buffer())], gpu)?;
     Ok(y)
 }
 
@@ -106,7 +98,6 @@ pub fn avg_backward(x_shape: &[usize], dy: &Tensor, p: Pool2d) -> Result<Tensor>
     }
     let gpu = dy.gpu();
     let dx = Tensor::uninit(gpu, x_shape)?;
-    let n = dx.numel();
-    launch("avg_backward", x_shape, x_shape[2] * x_shape[3], &params(&p, n, x_shape, &ys)?, &[(1, dy.buffer()), (2, dx.buffer())], gpu)?;
+    launch("avg_backward", x_shape, x_shape[2] * x_shape[3], &params(&p, x_shape, &ys)?, &[(1, dy.buffer()), (2, dx.buffer())], gpu)?;
     Ok(dx)
 }

@@ -6,7 +6,7 @@
 //!    `kernels.rs` (2e-5 where gradients are sums over many terms).
 
 use crate::common::{assert_close, download, gpu, Rng};
-use crate::kernels::{conv_cases, conv_param, lrn_cases, pool_cases};
+use crate::kernels::{conv_cases, conv_param, lrn_cases, pool_cases, pool_nchw};
 use rpnet_gpu::gpu::shared_other_profile;
 use rpnet_gpu::ops::{concat, conv, elementwise, linear, lrn, pool};
 use rpnet_gpu::reference::{self, dot, numeric_gradient};
@@ -91,9 +91,9 @@ fn max_pool_backward() {
         let dx = reference::pool::max_backward(&s, &arg, &dy);
         check_numeric(&format!("max pool {s:?}"), &x, &dx, |x| dot(&dy, &reference::pool::max_forward(&s, x).0));
         let g = gpu();
-        let xs = [1, s.planes, s.height, s.width];
+        let xs = pool_nchw(&s, s.height, s.width);
         let (_, targ) = pool::max_forward(&on(&g, &xs, &x), p).unwrap();
-        let gdx = pool::max_backward(&xs, &targ, &on(&g, &[1, s.planes, oh, ow], &dy), p).unwrap();
+        let gdx = pool::max_backward(&xs, &targ, &on(&g, &pool_nchw(&s, oh, ow), &dy), p).unwrap();
         assert_close(&format!("max pool dx {s:?}"), &download(&gdx), &dx, 1e-6);
     }
 }
@@ -107,8 +107,8 @@ fn avg_pool_backward() {
         let dy = rng.vec_f32(s.planes * oh * ow, 1.0);
         let dx = reference::pool::avg_backward(&s, &dy);
         check_numeric(&format!("avg pool {s:?}"), &x, &dx, |x| dot(&dy, &reference::pool::avg_forward(&s, x)));
-        let xs = [1, s.planes, s.height, s.width];
-        let gdx = pool::avg_backward(&xs, &on(&gpu(), &[1, s.planes, oh, ow], &dy), p).unwrap();
+        let xs = pool_nchw(&s, s.height, s.width);
+        let gdx = pool::avg_backward(&xs, &on(&gpu(), &pool_nchw(&s, oh, ow), &dy), p).unwrap();
         assert_close(&format!("avg pool dx {s:?}"), &download(&gdx), &dx, 1e-6);
     }
 }

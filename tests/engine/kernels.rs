@@ -215,6 +215,16 @@ pub fn pool_cases() -> Vec<(PoolShape, Pool2d)> {
     ]
 }
 
+/// The NCHW shape a pooling case runs on: its planes split into two images when they can
+/// be, so the kernels' image and channel axes are both exercised.
+pub fn pool_nchw(s: &PoolShape, height: usize, width: usize) -> [usize; 4] {
+    if s.planes % 2 == 0 {
+        [2, s.planes / 2, height, width]
+    } else {
+        [1, s.planes, height, width]
+    }
+}
+
 #[test]
 fn pool_output_sizes_follow_caffe() {
     // GoogLeNet's own sizes: 112 -> 56, 56 -> 28, 28 -> 14, 14 -> 7 (3x3/2 ceil), 14 -> 4 (5x5/3).
@@ -234,7 +244,7 @@ fn max_pool_forward_matches_reference() {
     for (s, p) in pool_cases() {
         let x = rng.distinct(s.planes * s.height * s.width, 0.01);
         let (want, want_arg) = reference::pool::max_forward(&s, &x);
-        let tx = upload(&[1, s.planes, s.height, s.width], &x);
+        let tx = upload(&pool_nchw(&s, s.height, s.width), &x);
         let (y, arg) = pool::max_forward(&tx, p).unwrap();
         assert_close(&format!("max pool {s:?}"), &download(&y), &want, 1e-6);
         let arg: Vec<usize> = arg.to_vec_u32().unwrap().into_iter().map(|v| v as usize).collect();
@@ -248,7 +258,7 @@ fn avg_pool_forward_matches_reference() {
     for (s, p) in pool_cases() {
         let x = rng.vec_f32(s.planes * s.height * s.width, 1.0);
         let want = reference::pool::avg_forward(&s, &x);
-        let y = pool::avg_forward(&upload(&[1, s.planes, s.height, s.width], &x), p).unwrap();
+        let y = pool::avg_forward(&upload(&pool_nchw(&s, s.height, s.width), &x), p).unwrap();
         assert_close(&format!("avg pool {s:?}"), &download(&y), &want, 1e-6);
     }
 }
