@@ -147,12 +147,13 @@ fn run(args: &[String]) -> Result<ExitCode, String> {
                 ..d
             };
             let out = std::path::PathBuf::from(opts.required("--out")?);
-            let started = std::time::Instant::now();
+            // The shared progress line: redrawn on a terminal, one line per tenth in a log.
+            let mut bar: Option<rpnet_gpu::experiment::progress::Progress> = None;
             let summary = rpnet_gpu::data::synth::generate(&out, &cfg, |done, total| {
-                let rate = done as f64 / started.elapsed().as_secs_f64().max(1e-9);
-                eprint!("\rrendering {done}/{total} frames, {rate:.1} frames/s, {:.0} s left   ", (total - done) as f64 / rate);
+                let bar = bar.get_or_insert_with(|| rpnet_gpu::experiment::progress::Progress::new("rendering", 0, total as u64, false));
+                bar.update(done as u64, "frames");
                 if done == total {
-                    eprintln!();
+                    bar.finish();
                 }
             })
             .map_err(|e| e.to_string())?;
