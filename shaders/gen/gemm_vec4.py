@@ -45,20 +45,32 @@ struct Params {
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
 @group(0) @binding(4) var<storage, read_write> C: array<f32>;
 
-fn store(z: u32, m: u32, n: u32, acc: f32) {
-    if (m >= P.M || n >= P.N) { return; }
+// Where column n's outputs start in C (image and column offset) and its column index within
+// the image: resolved once per column quad (a quad never straddles two folded images, as
+// n_fold is a multiple of 4), so the per-element stores do no division.
+fn column_base(z: u32, n: u32) -> vec2<u32> {
     var zz = z;
     var nn = n;
     if (P.n_fold > 0u) {
         zz = n / P.n_fold;
         nn = n - zz * P.n_fold;
     }
-    let idx = P.c_off + zz * P.c_bs + m * P.c_rs + nn * P.c_ns;
-    var v = P.alpha * acc;
-    if (P.bias_mode == 1u) { v += bias[m]; }
-    if (P.bias_mode == 2u) { v += bias[nn]; }
-    if (P.accumulate == 1u) { v += C[idx]; }
-    C[idx] = v;
+    return vec2<u32>(P.c_off + zz * P.c_bs + nn * P.c_ns, nn);
+}
+
+// Row m, columns n..n+3 (from column_base(n)) of C: alpha * acc (+ bias) (+ C).
+fn store4(m: u32, n: u32, base: vec2<u32>, acc: vec4<f32>) {
+    if (m >= P.M) { return; }
+    let row = base.x + m * P.c_rs;
+    for (var c = 0u; c < 4u; c++) {
+        if (n + c >= P.N) { return; }
+        let idx = row + c * P.c_ns;
+        var v = P.alpha * acc[c];
+        if (P.bias_mode == 1u) { v += bias[m]; }
+        if (P.bias_mode == 2u) { v += bias[base.y + c]; }
+        if (P.accumulate == 1u) { v += C[idx]; }
+        C[idx] = v;
+    }
 }
 '''
 
@@ -132,10 +144,11 @@ def kernel(name, a_mode, b_mode, doc):
                 w(f'            c{i}_{q} += a{i // 4}.{"xyzw"[i % 4]} * b0_{q};')
     w('        }')
     w('    }')
+    for q in range(TQ):
+        w(f'    let cb{q} = column_base(z, n0 + {4 * q}u);')
     for i in range(TM):
         for q in range(TQ):
-            for c in range(4):
-                w(f'    store(z, m0 + {i}u, n0 + {4 * q + c}u, c{i}_{q}.{"xyzw"[c]});')
+            w(f'    store4(m0 + {i}u, n0 + {4 * q}u, cb{q}, c{i}_{q});')
     w('}')
     return '\n'.join(L)
 
