@@ -117,7 +117,7 @@ impl TrainConfig {
     /// (beta), because at beta 1 a net this small learns the translation and leaves the
     /// rotation at the identity floor.
     pub fn quick(variant: Variant, scene: &Path, cpu_adapter: bool) -> TrainConfig {
-        let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 500, 8) } else { (224, 1.0, 3000, 16) };
+        let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 1000, 8) } else { (224, 1.0, 3000, 16) };
         let mut model = ModelConfig::quick(variant, input, width);
         model.dropout = false;
         if matches!(variant, Variant::RpNet | Variant::RpNetFc) {
@@ -133,7 +133,11 @@ impl TrainConfig {
                 // weights (on the built-in job: test rotation 7.10 deg at the end against
                 // 7.85 deg when halved, the translation alike).
                 schedule: StepSchedule { base: 1e-3, gamma: 0.25, every: steps / 3 },
-                weight_decay: 0.0,
+                // Measured on the built-in job (README): without it the rotation error
+                // rises after ~500 steps (the net learns the training walks' headings:
+                // 1.4 deg on them against 7.9 deg on the test walks at step 1000), with it
+                // the test rotation stays near 6 deg over three seeds.
+                weight_decay: if cpu_adapter { 0.01 } else { 0.0 },
             },
             batch,
             steps,
