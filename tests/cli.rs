@@ -53,7 +53,10 @@ fn synth_then_pairs_on_the_rendered_scene() {
     let (code, out, err) = run(&["synth", "--out", d, "--frames", "25", "--train-seqs", "2", "--test-seqs", "1", "--width", "64", "--height", "48", "--points", "50"]);
     assert_eq!(code, 0, "{out}{err}");
     assert!(out.contains("50 train and 25 test frames (64x48)"), "{out}");
-    assert!(err.contains("rendering 75/75 frames"), "progress is shown: {err}");
+    assert!(err.contains("rendering 75/75 ["), "progress is shown: {err}");
+    // Not a terminal: one line per tenth of the work, not one per frame.
+    let lines = err.lines().filter(|l| l.starts_with("rendering")).count();
+    assert!((2..=11).contains(&lines), "{lines} progress lines: {err}");
     assert!(dir.join("seq3/frame00025.png").exists() && dir.join("reconstruction.nvm").exists());
 
     let (code, out, err) = run(&["pairs", "--scene", d]);
