@@ -81,6 +81,24 @@ fn conv_case(b: &Bench, name: &str, batch: usize, c: usize, hw: usize, o: usize,
     b.case(name, &shape, "bwd_weight", flops, yb + xb + wb, || drop(conv::backward_params(&x, &w, &dy, p).unwrap()));
 }
 
+/// Max pooling 3x3/2 (forward, backward) and the inception branch's 3x3/1 pad 1 on x;
+/// `prefix` marks the built-in job's shapes.
+fn max_pool_cases(b: &Bench, prefix: &str, x: &Tensor) {
+    let [n, c, h, w] = [x.shape()[0], x.shape()[1], x.shape()[2], x.shape()[3]];
+    let shape = format!("{c}x{h}x{w}_b{n}");
+    let xb = (x.numel() * 4) as f64;
+    let p = Pool2d::new(3, 2, 0);
+    let (y, arg) = pool::max_forward(x, p).unwrap();
+    let dy = random(&b.gpu, y.shape(), 12);
+    let yb = (y.numel() * 4) as f64;
+    let window = (y.numel() * 9) as f64;
+    let name = format!("{prefix}maxpool3x3s2");
+    b.case(&name, &shape, "fwd", window, xb + 2.0 * yb, || drop(pool::max_forward(x, p).unwrap()));
+    b.case(&name, &shape, "bwd_input", window, 2.0 * yb + xb, || drop(pool::max_backward(x.shape(), &arg, &dy, p).unwrap()));
+    let p = Pool2d::new(3, 1, 1);
+    b.case(&format!("{prefix}maxpool3x3s1p1"), &shape, "fwd", (x.numel() * 9) as f64, 3.0 * xb, || drop(pool::max_forward(x, p).unwrap()));
+}
+
 fn main() {
     let filter = std::env::args().skip(1).find(|a| !a.starts_with('-'));
     let gpu = Gpu::new(None).expect("a GPU adapter");
@@ -112,20 +130,7 @@ fn main() {
     conv_case(&b, "demo_conv5x5", DEMO, 2, 8, 4, 5, 1, 2);
     conv_case(&b, "demo_conv1x1", DEMO, 24, 8, 8, 1, 1, 0);
     for (c, hw) in [(24, 16), (60, 8), (64, 4)] {
-        let x = random(&gpu, &[DEMO, c, hw, hw], 14);
-        let shape = format!("{c}x{hw}x{hw}_b{DEMO}");
-        let xb = (x.numel() * 4) as f64;
-        let p = Pool2d::new(3, 2, 0);
-        let (y, arg) = pool::max_forward(&x, p).unwrap();
-        let dy = random(&gpu, y.shape(), 15);
-        let yb = (y.numel() * 4) as f64;
-        let window = (y.numel() * 9) as f64;
-        b.case("demo_maxpool3x3s2", &shape, "fwd", window, xb + 2.0 * yb, || drop(pool::max_forward(&x, p).unwrap()));
-        b.case("demo_maxpool3x3s2", &shape, "bwd_input", window, 2.0 * yb + xb, || {
-            drop(pool::max_backward(x.shape(), &arg, &dy, p).unwrap())
-        });
-        let p = Pool2d::new(3, 1, 1);
-        b.case("demo_maxpool3x3s1p1", &shape, "fwd", (x.numel() * 9) as f64, 3.0 * xb, || drop(pool::max_forward(&x, p).unwrap()));
+        max_pool_cases(&b, "demo_", &random(&gpu, &[DEMO, c, hw, hw], 14));
     }
 
     // The main pose head's FC 1024 -> 2048.
@@ -142,17 +147,7 @@ fn main() {
         let x = random(&gpu, &[BATCH, c, hw, hw], 11);
         let shape = format!("{c}x{hw}x{hw}_b{BATCH}");
         let xb = (x.numel() * 4) as f64;
-        let p = Pool2d::new(3, 2, 0);
-        let (y, arg) = pool::max_forward(&x, p).unwrap();
-        let dy = random(&gpu, y.shape(), 12);
-        let yb = (y.numel() * 4) as f64;
-        let window = (y.numel() * 9) as f64;
-        b.case("maxpool3x3s2", &shape, "fwd", window, xb + 2.0 * yb, || drop(pool::max_forward(&x, p).unwrap()));
-        b.case("maxpool3x3s2", &shape, "bwd_input", window, 2.0 * yb + xb, || {
-            drop(pool::max_backward(x.shape(), &arg, &dy, p).unwrap())
-        });
-        let p = Pool2d::new(3, 1, 1);
-        b.case("maxpool3x3s1p1", &shape, "fwd", (x.numel() * 9) as f64, 3.0 * xb, || drop(pool::max_forward(&x, p).unwrap()));
+        max_pool_cases(&b, "", &x);
         let p = Pool2d::new(5, 3, 0);
         b.case("avgpool5x5s3", &shape, "fwd", (x.numel() * 25 / 9) as f64, xb, || drop(pool::avg_forward(&x, p).unwrap()));
         let l = Lrn::default();
