@@ -60,7 +60,8 @@ fn im2col4(@builtin(global_invocation_id) gid: vec3<u32>) {
     let ohw = P.OH * P.OW;
     let p0 = gid.x * 4u;
     let row = gid.y;
-    if (p0 >= ohw || row >= P.C * P.KH * P.KW) { return; }
+    let rows = P.C * P.KH * P.KW;
+    if (p0 >= ohw || row >= rows) { return; }
     let b = gid.z;
     let kw = row % P.KW;
     let kh = (row / P.KW) % P.KH;
@@ -73,7 +74,6 @@ fn im2col4(@builtin(global_invocation_id) gid: vec3<u32>) {
         ow += 1u;
         if (ow == P.OW) { ow = 0u; oh += 1u; }
     }
-    let rows = P.C * P.KH * P.KW;
     dst4[((b * rows + row) * ohw + p0) / 4u] = vec4<f32>(v[0], v[1], v[2], v[3]);
 }
 
