@@ -8,6 +8,7 @@ mod options;
 use options::Options;
 
 use rpnet_gpu::data::synth::SynthConfig;
+use rpnet_gpu::experiment::progress::Progress;
 use rpnet_gpu::nn::googlenet::{ModelConfig, Variant};
 use rpnet_gpu::gpu::{list_adapters, Gpu};
 use std::process::ExitCode;
@@ -148,9 +149,9 @@ fn run(args: &[String]) -> Result<ExitCode, String> {
             };
             let out = std::path::PathBuf::from(opts.required("--out")?);
             // The shared progress line: redrawn on a terminal, one line per tenth in a log.
-            let mut bar: Option<rpnet_gpu::experiment::progress::Progress> = None;
+            let mut bar: Option<Progress> = None;
             let summary = rpnet_gpu::data::synth::generate(&out, &cfg, |done, total| {
-                let bar = bar.get_or_insert_with(|| rpnet_gpu::experiment::progress::Progress::new("rendering", 0, total as u64, false));
+                let bar = bar.get_or_insert_with(|| Progress::new("rendering", 0, total as u64, false));
                 bar.update(done as u64, "frames");
                 if done == total {
                     bar.finish();
