@@ -247,6 +247,14 @@ mod preprocessing_and_loading {
         generate_pairs(&scene.train, &all, &mut Rng::new(3)).into_iter().take(n).map(|(a, b)| PairRecord::from_frames(&scene.train[a], &scene.train[b])).collect()
     }
 
+    /// The tiny scene, opened, with its training mean image: what every loader test feeds.
+    fn loader_inputs() -> (&'static Path, Scene, MeanImage) {
+        let dir = tiny_scene();
+        let scene = Scene::open(dir).unwrap();
+        let mean = MeanImage::for_scene(dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap();
+        (dir, scene, mean)
+    }
+
     #[test]
     fn sizes_and_crop_windows() {
         assert_eq!(resized_size(1920, 1080, 256), (455, 256));
@@ -305,9 +313,7 @@ mod preprocessing_and_loading {
 
     #[test]
     fn loader_batches_are_ordered_shaped_and_reproducible() {
-        let dir = tiny_scene();
-        let scene = Scene::open(dir).unwrap();
-        let mean = MeanImage::for_scene(dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap();
+        let (dir, scene, mean) = loader_inputs();
         let pairs = pairs_of(&scene, 10);
         let cfg = LoaderConfig { batch_pairs: 4, workers: 3, crop: 224, seed: 9, epochs: Some(2), ..Default::default() };
         let run = |cfg: LoaderConfig| -> Vec<rpnet_gpu::data::loader::Batch> {
@@ -337,9 +343,7 @@ mod preprocessing_and_loading {
 
     #[test]
     fn the_same_window_crops_both_images_alike_unless_asked_otherwise() {
-        let dir = tiny_scene();
-        let scene = Scene::open(dir).unwrap();
-        let mean = MeanImage::for_scene(dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap();
+        let (dir, scene, mean) = loader_inputs();
         // A pair of one frame with itself: identical halves exactly when the windows agree.
         let f = &scene.train[0];
         let pairs = vec![PairRecord::from_frames(f, f); 6];
@@ -355,9 +359,7 @@ mod preprocessing_and_loading {
 
     #[test]
     fn mirrored_pairs_are_the_plain_batch_flipped_with_mirrored_poses() {
-        let dir = tiny_scene();
-        let scene = Scene::open(dir).unwrap();
-        let mean = MeanImage::for_scene(dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap();
+        let (dir, scene, mean) = loader_inputs();
         let pairs = pairs_of(&scene, 10);
         let crop = 64usize;
         let first = |cfg: LoaderConfig| Loader::start(dir.to_path_buf(), pairs.clone(), mean.clone(), cfg).unwrap().next().unwrap().unwrap();
