@@ -4,7 +4,8 @@
 //!
 //!     cargo bench --bench train_step [-- quick | demo]
 //!
-//! `demo` measures and profiles only the built-in job's network (input 64, width 1/8).
+//! `demo` measures and profiles only the built-in job's network (input 64, width 1/8), then
+//! on a CPU adapter the data-parallel replicas the built-in job trains with.
 //!
 //! One line per case:
 //!     model=<full|quick> size=<224> pairs=<4> train_pairs_s=<v> infer_pairs_s=<v> peak_mib=<v>
@@ -13,6 +14,7 @@
 use rpnet_gpu::nn::googlenet::{ModelConfig, Targets, Variant};
 use rpnet_gpu::nn::model::{Init, Model};
 use rpnet_gpu::nn::optim::{Optimizer, OptimizerConfig, OptimizerKind, StepSchedule};
+use rpnet_gpu::nn::replicas::{Replica, Replicas};
 use rpnet_gpu::{Gpu, Tensor};
 use std::time::Instant;
 
@@ -65,6 +67,31 @@ fn case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, steps: usize) ->
     model
 }
 
+/// Training throughput of `count` data-parallel replicas, each step's shares uploaded from
+/// the host as the training loop does.
+fn replica_case(gpu: &Gpu, cfg: ModelConfig, pairs: usize, count: usize, steps: usize) {
+    let model = Model::new(gpu, cfg, Init::Xavier, 1).unwrap();
+    let opt = Optimizer::new(
+        OptimizerConfig { kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 }, schedule: StepSchedule::constant(1e-5), weight_decay: 0.01 },
+        model.specs.len(),
+    );
+    let mut replicas = Replicas::new(Replica { gpu: gpu.clone(), model, opt }, count).unwrap();
+    let per_image = 3 * cfg.input * cfg.input;
+    let host: Vec<f32> = (0..2 * pairs * per_image).map(|i| ((i * 7919) % 255) as f32 - 127.0).collect();
+    let inputs = |g: &Gpu, r: std::ops::Range<usize>| {
+        let n = r.len();
+        let images = [&host[r.start * per_image..r.end * per_image], &host[(pairs + r.start) * per_image..(pairs + r.end) * per_image]].concat();
+        Ok((Tensor::from_slice(g, &[2 * n, 3, cfg.input, cfg.input], &images)?, targets(g, n)))
+    };
+    replicas.train_step(pairs, 0, inputs).unwrap(); // warm-up
+    let start = Instant::now();
+    for s in 0..steps {
+        replicas.train_step(pairs, s as u32 + 1, inputs).unwrap();
+    }
+    let train = (steps * pairs) as f64 / start.elapsed().as_secs_f64();
+    println!("model=demo size={} pairs={pairs} replicas={count} train_pairs_s={train:.3}", cfg.input);
+}
+
 fn print_profile(model: &Model, x: &Tensor, t: &Targets<Tensor>) {
     let start = Instant::now();
     let (_, _, _, profile) = model.gradients_profiled(x, t, 0, true).unwrap();
@@ -91,6 +118,15 @@ fn main() {
         demo.dropout = false;
         let model = case(&gpu, "demo", demo, 8, 5);
         print_profile(&model, &random(&gpu, &[16, 3, 64, 64], 100.0, 5), &targets(&gpu, 8));
+        if gpu.adapter().device_type == "Cpu" {
+            // What the built-in job does on a CPU adapter: a replica per core, one lavapipe
+            // thread each (read when a device is opened, so this changes only the ones below).
+            if std::env::var_os("LP_NUM_THREADS").is_none() {
+                std::env::set_var("LP_NUM_THREADS", "1");
+            }
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            replica_case(&Gpu::new(None).expect("a GPU adapter"), demo, 8, cores.min(8), 10);
+        }
         return;
     }
     let gpu = Gpu::new(None).expect("a GPU adapter");

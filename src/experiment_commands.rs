@@ -29,11 +29,11 @@ const TRAIN_VALUED: &[&str] = &[
     "--scene", "--variant", "--run", "--resume", "--device", "--steps", "--epochs", "--batch", "--lr", "--lr-gamma", "--lr-every",
     "--optimizer", "--momentum", "--weight-decay", "--beta", "--rel-t", "--rel-q", "--abs-t", "--abs-q", "--aux-weight", "--seed",
     "--pair-seed", "--input", "--width", "--short-side", "--init", "--init-scheme", "--validate-every", "--validation-pairs",
-    "--checkpoint-every", "--dropout", "--random-crops", "--mirror", "--test-checkpoint",
+    "--checkpoint-every", "--dropout", "--random-crops", "--mirror", "--test-checkpoint", "--replicas",
 ];
 const TRAIN_FLAGS: &[&str] = &["--quick", "--quiet", "--no-eval"];
 /// What may be given with --resume (the rest is the run's own config).
-const RESUME_OPTIONS: &[&str] = &["--resume", "--device", "--steps", "--quiet", "--no-eval"];
+const RESUME_OPTIONS: &[&str] = &["--resume", "--device", "--steps", "--replicas", "--quiet", "--no-eval"];
 
 fn variant_of(name: &str) -> Result<Variant, String> {
     Variant::parse(name).ok_or_else(|| format!("--variant: unknown variant {name:?} (posenet, rpnet, rpnet+, rpnetfc)"))
@@ -216,6 +216,17 @@ fn describe(cfg: &TrainConfig) -> String {
     )
 }
 
+/// `--replicas N|auto`: None for auto (one per core on a CPU adapter, else one).
+fn replicas_option(opts: &Options) -> Result<Option<usize>, String> {
+    match opts.value("--replicas") {
+        None | Some("auto") => Ok(None),
+        Some(v) => match v.parse::<usize>() {
+            Ok(n) if n >= 1 => Ok(Some(n)),
+            _ => Err(format!("--replicas expects a count of at least 1 or auto, got {v:?}")),
+        },
+    }
+}
+
 pub fn train(args: &[String]) -> Result<ExitCode, String> {
     let opts = Options::new("train", args, TRAIN_VALUED, TRAIN_FLAGS)?;
     let quiet = opts.flag("--quiet");
@@ -223,6 +234,13 @@ pub fn train(args: &[String]) -> Result<ExitCode, String> {
     let variant = variant_of(opts.value("--variant").unwrap_or("rpnet"))?;
     if opts.value("--resume").is_none() {
         apply_overrides(&mut TrainConfig::quick(variant, Path::new("."), true), &opts, 1)?;
+    }
+    let replicas = replicas_option(&opts)?;
+    if replicas != Some(1) && std::env::var_os("LP_NUM_THREADS").is_none() {
+        // Lavapipe splits every dispatch over a thread pool and waits for it; replicas keep
+        // the cores busy instead, one thread each (README: "Replicas"). Set before any
+        // device exists (lavapipe reads it when it enumerates) and before any thread starts.
+        std::env::set_var("LP_NUM_THREADS", "1");
     }
     let gpu = Gpu::new(opts.value("--device")).map_err(|e| e.to_string())?;
     let adapter = gpu.adapter();
@@ -253,12 +271,15 @@ pub fn train(args: &[String]) -> Result<ExitCode, String> {
         let run = RunDir(opts.value("--run").map(PathBuf::from).unwrap_or_else(|| next_run_dir(variant)));
         (run, cfg, false)
     };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let replicas = replicas.unwrap_or(if cpu { cores } else { 1 }).min(cfg.batch);
     if !quiet {
-        eprintln!("device: {} ({}, {})", adapter.name, adapter.backend, adapter.device_type);
+        let spread = if replicas > 1 { format!(", {replicas} data-parallel replicas") } else { String::new() };
+        eprintln!("device: {} ({}, {}){spread}", adapter.name, adapter.backend, adapter.device_type);
         eprintln!("{}", describe(&cfg));
         eprintln!("run folder: {}", run.0.display());
     }
-    let outcome = train::train(&gpu, &run, &cfg, &TrainOptions { resume, quiet }).map_err(|e| e.to_string())?;
+    let outcome = train::train(&gpu, &run, &cfg, &TrainOptions { resume, quiet, replicas }).map_err(|e| e.to_string())?;
     if !quiet {
         eprintln!(
             "trained steps {}..{} in {} ({:.2} pairs/s), final loss {:.3}{}",

@@ -36,7 +36,7 @@ USAGE:
                     [--width W] [--short-side N] [--random-crops on|off] [--dropout on|off]
                     [--mirror on|off] [--init FILE.onnx] [--init-scheme xavier|he]
                     [--validate-every N] [--validation-pairs N] [--checkpoint-every N]
-                    [--test-checkpoint best|last] [--no-eval] [--quiet]
+                    [--test-checkpoint best|last] [--replicas N|auto] [--no-eval] [--quiet]
                                    train a network (no --scene: the built-in job on a
                                    synthetic scene), then evaluate it on the test pairs
     rpnet-gpu eval --checkpoint FILE [--scene DIR] [--split test] [--out DIR] [--json]

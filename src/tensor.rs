@@ -59,6 +59,21 @@ impl Tensor {
         Ok(bytemuck::pod_collect_to_vec(&bytes))
     }
 
+    /// A copy on another device, through the host.
+    pub fn to_device(&self, gpu: &Gpu) -> Result<Tensor> {
+        Tensor::from_slice(gpu, &self.shape, &self.to_vec()?)
+    }
+
+    /// Reads tensors of one device back with a single wait (each `to_vec` waits on its own).
+    pub fn read_all(tensors: &[&Tensor]) -> Result<Vec<Vec<f32>>> {
+        let Some(first) = tensors.first() else { return Ok(Vec::new()) };
+        if let Some(other) = tensors.iter().find(|t| !t.gpu.same_device(&first.gpu)) {
+            return shape_err("read_all", format!("tensors on two devices ({:?} and {:?})", first.gpu, other.gpu));
+        }
+        let sources: Vec<(&wgpu::Buffer, u64)> = tensors.iter().map(|t| (t.buffer(), (t.numel() * 4) as u64)).collect();
+        Ok(first.gpu.read_many(&sources)?.iter().map(|b| bytemuck::pod_collect_to_vec(b)).collect())
+    }
+
     pub fn to_vec_u32(&self) -> Result<Vec<u32>> {
         let bytes = self.gpu.read_bytes(self.buffer(), (self.numel() * 4) as u64)?;
         Ok(bytemuck::pod_collect_to_vec(&bytes))

@@ -217,6 +217,7 @@ fn bad_input_fails_in_one_line() {
         (vec!["baseline", "--scene", scene().to_str().unwrap(), "--features", "orb"], "unknown method"),
         (vec!["train", "--test-checkpoint", "worst"], "--test-checkpoint expects best or last"),
         (vec!["train", "--mirror", "maybe"], "--mirror expects on or off"),
+        (vec!["train", "--replicas", "0"], "--replicas expects a count of at least 1 or auto"),
     ];
     for (args, want) in cases {
         let (code, _, err) = run(&args);

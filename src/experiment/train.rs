@@ -19,6 +19,7 @@ use crate::gpu::Gpu;
 use crate::nn::googlenet::{self, ModelConfig, Targets};
 use crate::nn::model::Model;
 use crate::nn::optim::Optimizer;
+use crate::nn::replicas::{Replica, Replicas};
 use crate::tensor::Tensor;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -221,6 +222,8 @@ pub struct TrainOptions {
     pub resume: bool,
     /// No progress output (tests).
     pub quiet: bool,
+    /// Devices the batch is spread over (data-parallel replicas on the adapter; 1: none).
+    pub replicas: usize,
 }
 
 /// Starts (or resumes) the run in `run`. A new run writes `cfg` as its config; a resumed
@@ -242,7 +245,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         return Err(Error::Training(format!("{} training pairs do not fill one batch of {}", pairs.train.len(), cfg.batch)));
     }
     let mean = MeanImage::for_scene(&cfg.scene, &pairs.scene.train, LoaderConfig::default().workers, cfg.short_side)?;
-    let (mut model, mut opt, mut best) = if opts.resume && run.last().exists() {
+    let (model, opt, mut best) = if opts.resume && run.last().exists() {
         let loaded = checkpoint::load(&run.last(), gpu)?;
         if loaded.model.config != cfg.model {
             return Err(input_err(&run.last(), None, "the checkpoint's model differs from the run's config.json"));
@@ -257,6 +260,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         fresh_model(gpu, &cfg)?
     };
     let start = opt.step;
+    let mut replicas = Replicas::new(Replica { gpu: gpu.clone(), model, opt }, opts.replicas.max(1))?;
     truncate_log(&run.metrics(), start)?;
     truncate_log(&run.validation(), start)?;
     let validation: Vec<PairRecord> = match cfg.validation_pairs {
@@ -291,10 +295,13 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     for step in start..cfg.steps {
         let t0 = Instant::now();
         let batch = loader.next().ok_or_else(|| Error::Training("the loader stopped early".into()))??;
-        let images = Tensor::from_slice(gpu, &[2 * cfg.batch, 3, cfg.model.input, cfg.model.input], &batch.images)?;
-        let t = targets(gpu, &batch.pairs)?;
-        let lr = opt.learning_rate();
-        let losses = model.train_step(&mut opt, &images, &t, step as u32).map_err(|e| match e {
+        let lr = replicas.primary().opt.learning_rate();
+        let losses = replicas.train_step(cfg.batch, step as u32, |gpu, range| {
+            let images = share_images(&batch.images, cfg.batch, range.clone());
+            let side = cfg.model.input;
+            Ok((Tensor::from_slice(gpu, &[2 * range.len(), 3, side, side], &images)?, targets(gpu, &batch.pairs[range])?))
+        });
+        let losses = losses.map_err(|e| match e {
             Error::TooLarge { .. } => Error::Training(format!("{e}; try a smaller --batch")),
             e => e,
         })?;
@@ -317,7 +324,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
 
         if cfg.validate_every > 0 && done % cfg.validate_every == 0 || done == cfg.steps {
             if let Some(floor) = &floor {
-                let errors = evaluate(&model, &cfg.scene, &validation, &mean, cfg.short_side, |_, _| {})?;
+                let errors = evaluate(&replicas.primary().model, &cfg.scene, &validation, &mean, cfg.short_side, |_, _| {})?;
                 let s = Summary::of("validation", &errors);
                 let score = validation_score(&s, floor);
                 let improved = best.is_none_or(|(b, _)| score < b);
@@ -332,12 +339,12 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
                 ));
                 if improved {
                     best = Some((score, done));
-                    checkpoint::save_with_inputs(&run.best(), &model, &opt, &checkpoint_metadata(&cfg, best), &inputs)?;
+                    checkpoint::save_with_inputs(&run.best(), &replicas.primary().model, &replicas.primary().opt, &checkpoint_metadata(&cfg, best), &inputs)?;
                 }
             }
         }
         if done % cfg.checkpoint_every.max(1) == 0 || done == cfg.steps {
-            checkpoint::save_with_inputs(&run.last(), &model, &opt, &checkpoint_metadata(&cfg, best), &inputs)?;
+            checkpoint::save_with_inputs(&run.last(), &replicas.primary().model, &replicas.primary().opt, &checkpoint_metadata(&cfg, best), &inputs)?;
             last_saved = done;
         }
     }
@@ -352,6 +359,14 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         final_loss: last_loss,
         best,
     })
+}
+
+/// The images of the pairs in `range` out of a batch of `pairs` pairs laid out as every
+/// pair's first image, then every pair's second one (the layout a replica's share keeps).
+fn share_images(images: &[f32], pairs: usize, range: std::ops::Range<usize>) -> Vec<f32> {
+    let per_image = images.len() / (2 * pairs);
+    let part = |first: usize| &images[(first + range.start) * per_image..(first + range.end) * per_image];
+    [part(0), part(pairs)].concat()
 }
 
 fn fresh_model(gpu: &Gpu, cfg: &TrainConfig) -> Result<(Model, Optimizer, Option<(f64, u64)>)> {

@@ -100,6 +100,17 @@ impl Gpu {
         })
     }
 
+    /// Another device on the same adapter with the same kernel family: each holds its own
+    /// queue, so work submitted to two of them runs side by side (data-parallel replicas).
+    pub fn sibling(&self) -> Result<Gpu> {
+        Gpu::with_profile(Some(&self.inner.summary.index.to_string()), Some(self.inner.profile))
+    }
+
+    /// Whether two handles name the same device.
+    pub fn same_device(&self, other: &Gpu) -> bool {
+        Arc::ptr_eq(&self.inner, &other.inner)
+    }
+
     pub fn adapter(&self) -> &AdapterSummary {
         &self.inner.summary
     }
@@ -239,15 +250,26 @@ impl Gpu {
 
     /// Copies `bytes` of `src` to the host, in program order after everything recorded.
     pub(crate) fn read_bytes(&self, src: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>> {
-        let size = bytes.div_ceil(4) * 4;
+        Ok(self.read_many(&[(src, bytes)])?.pop().expect("one buffer in, one out"))
+    }
+
+    /// Reads several buffers back with one staging buffer and one wait (a read-back costs
+    /// a device round trip; a training step on several replicas reads a hundred gradients).
+    pub(crate) fn read_many(&self, sources: &[(&wgpu::Buffer, u64)]) -> Result<Vec<Vec<u8>>> {
+        let sizes: Vec<u64> = sources.iter().map(|&(_, bytes)| bytes.div_ceil(4) * 4).collect();
+        let total: u64 = sizes.iter().sum();
         let staging = self.inner.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
-            size: size.max(4),
+            size: total.max(4),
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        if size > 0 {
-            self.record(|enc| enc.copy_buffer_to_buffer(src, 0, &staging, 0, size));
+        let mut offset = 0;
+        for (&(src, _), &size) in sources.iter().zip(&sizes) {
+            if size > 0 {
+                self.record(|enc| enc.copy_buffer_to_buffer(src, 0, &staging, offset, size));
+            }
+            offset += size;
         }
         self.flush();
         let slice = staging.slice(..);
@@ -260,7 +282,16 @@ impl Gpu {
             .map_err(|_| Error::Device("read-back callback never ran".into()))?
             .map_err(|e| Error::Device(format!("mapping a read-back buffer: {e}")))?;
         let view = slice.get_mapped_range().map_err(|e| Error::Device(format!("read-back range: {e}")))?;
-        let out = view[..bytes as usize].to_vec();
+        let mut offset = 0;
+        let out = sources
+            .iter()
+            .zip(&sizes)
+            .map(|(&(_, bytes), &size)| {
+                let part = view[offset as usize..(offset + bytes) as usize].to_vec();
+                offset += size;
+                part
+            })
+            .collect();
         drop(view);
         staging.unmap();
         Ok(out)

@@ -5,3 +5,4 @@ pub mod backend;
 pub mod googlenet;
 pub mod model;
 pub mod onnx;
+pub mod replicas;

@@ -127,12 +127,27 @@ impl Model {
     /// Reads back only the loss values.
     pub fn train_step(&mut self, opt: &mut Optimizer, images: &Tensor, targets: &Targets<Tensor>, seed: u32) -> Result<StepLosses> {
         let (total, terms, grads) = self.gradients(images, targets, seed)?;
+        self.apply_gradients(opt, &grads)?;
+        let wanted: Vec<&Tensor> = std::iter::once(&total).chain(terms.iter().map(|(_, t)| t)).collect();
+        let values = Tensor::read_all(&wanted)?;
+        let terms = terms.into_iter().zip(&values[1..]).map(|((n, _), v)| (n, v[0])).collect();
+        Ok(StepLosses { total: values[0][0], terms })
+    }
+
+    /// The optimiser's update of every parameter with `grads` (in spec order).
+    pub fn apply_gradients(&mut self, opt: &mut Optimizer, grads: &[Tensor]) -> Result<()> {
+        if grads.len() != self.params.len() {
+            return shape_err("apply_gradients", format!("{} gradients for {} parameters", grads.len(), self.params.len()));
+        }
         let updates: Vec<(usize, &Tensor, &Tensor, bool)> =
-            self.params.iter().zip(&grads).zip(&self.specs).enumerate().map(|(i, ((p, g), s))| (i, p, g, s.decays)).collect();
-        opt.update(&updates)?;
-        let total = total.scalar()?;
-        let terms = terms.into_iter().map(|(n, t)| Ok((n, t.scalar()?))).collect::<Result<Vec<_>>>()?;
-        Ok(StepLosses { total, terms })
+            self.params.iter().zip(grads).zip(&self.specs).enumerate().map(|(i, ((p, g), s))| (i, p, g, s.decays)).collect();
+        opt.update(&updates)
+    }
+
+    /// The same model on another device (a data-parallel replica).
+    pub fn to_device(&self, gpu: &Gpu) -> Result<Model> {
+        let params = self.params.iter().map(|p| p.to_device(gpu)).collect::<Result<Vec<_>>>()?;
+        Ok(Model { config: self.config, specs: self.specs.clone(), params })
     }
 
     /// Inference on an inference tape (nothing recorded): every head's (xyz, wpqr) read back,

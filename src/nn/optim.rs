@@ -2,7 +2,7 @@
 //! weight decay on the parameters that want it, and a step learning-rate schedule.
 
 use crate::error::{shape_err, Result};
-use crate::gpu::Kernel;
+use crate::gpu::{Gpu, Kernel};
 use crate::ops::{bits, OPTIM, WG};
 use crate::tensor::Tensor;
 
@@ -74,6 +74,20 @@ impl Optimizer {
             self.slots.resize_with(i + 1, || None);
         }
         self.slots[i] = Some(slot);
+    }
+
+    /// The same state on another device (a data-parallel replica starts where this is).
+    pub fn to_device(&self, gpu: &Gpu) -> Result<Optimizer> {
+        let slots = self
+            .slots
+            .iter()
+            .map(|slot| {
+                slot.as_ref()
+                    .map(|s| Ok(Slot { first: s.first.to_device(gpu)?, second: s.second.as_ref().map(|t| t.to_device(gpu)).transpose()? }))
+                    .transpose()
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Optimizer { config: self.config, step: self.step, slots })
     }
 
     /// One update of every parameter: (index, parameter, gradient, decays?).

@@ -10,5 +10,6 @@ mod kernels;
 mod model;
 mod optim;
 mod pose;
+mod replicas;
 mod tape;
 mod training;

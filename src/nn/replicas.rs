@@ -1,0 +1,176 @@
+//! Data parallelism over several devices. Each replica holds the same parameters and
+//! optimiser state on its own device and computes the gradient of its share of the batch's
+//! pairs; the shares' gradients are summed on the host (the loss is a sum over pairs, so
+//! the sum is the whole batch's gradient) and every replica applies that same update, so
+//! the replicas stay identical.
+//!
+//! Why on one adapter: lavapipe runs each dispatch on a thread pool and waits for it, and
+//! the small dispatches of a small network leave a core idle; two devices with one thread
+//! each keep both cores busy (measured in README). On a real GPU one replica is the rule.
+
+use super::googlenet::Targets;
+use super::model::{Model, StepLosses};
+use super::optim::Optimizer;
+use crate::error::{Error, Result};
+use crate::gpu::Gpu;
+use crate::tensor::Tensor;
+use std::ops::Range;
+
+/// One model and its optimiser on one device.
+pub struct Replica {
+    pub gpu: Gpu,
+    pub model: Model,
+    pub opt: Optimizer,
+}
+
+pub struct Replicas {
+    replicas: Vec<Replica>,
+}
+
+/// What one replica computed: the loss terms, then the gradients, read back.
+struct Share {
+    total: f32,
+    terms: Vec<(String, f32)>,
+    grads: Vec<Vec<f32>>,
+}
+
+/// Splits `pairs` into `parts` contiguous ranges whose lengths differ by at most one (the
+/// first ones longer); ranges may be empty when there are fewer pairs than parts.
+pub fn split_pairs(pairs: usize, parts: usize) -> Vec<Range<usize>> {
+    let (base, extra) = (pairs / parts, pairs % parts);
+    let mut start = 0;
+    (0..parts)
+        .map(|i| {
+            let len = base + usize::from(i < extra);
+            start += len;
+            start - len..start
+        })
+        .collect()
+}
+
+/// The dropout seed of replica `r`: replica 0 keeps the step's seed, so one replica trains
+/// exactly as a plain model does.
+fn replica_seed(seed: u32, r: usize) -> u32 {
+    seed.wrapping_add((r as u32).wrapping_mul(0x9E37_79B9))
+}
+
+impl Replicas {
+    /// `count` replicas: the given model and optimiser first, copies on sibling devices of
+    /// its adapter after it.
+    pub fn new(primary: Replica, count: usize) -> Result<Replicas> {
+        let mut replicas = Vec::with_capacity(count.max(1));
+        for _ in 1..count {
+            let gpu = primary.gpu.sibling()?;
+            let model = primary.model.to_device(&gpu)?;
+            let opt = primary.opt.to_device(&gpu)?;
+            replicas.push(Replica { gpu, model, opt });
+        }
+        replicas.insert(0, primary);
+        Ok(Replicas { replicas })
+    }
+
+    pub fn len(&self) -> usize {
+        self.replicas.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.replicas.is_empty()
+    }
+
+    /// The first replica: what is evaluated and checkpointed (all are equal).
+    pub fn primary(&self) -> &Replica {
+        &self.replicas[0]
+    }
+
+    pub fn all(&self) -> &[Replica] {
+        &self.replicas
+    }
+
+    /// One training step on a batch of `pairs` pairs. `inputs(gpu, range)` builds the images
+    /// and targets of the pairs in `range` on `gpu` (each replica's share, on its device).
+    pub fn train_step<F>(&mut self, pairs: usize, seed: u32, inputs: F) -> Result<StepLosses>
+    where
+        F: Fn(&Gpu, Range<usize>) -> Result<(Tensor, Targets<Tensor>)> + Sync,
+    {
+        if let [only] = self.replicas.as_mut_slice() {
+            let (images, targets) = inputs(&only.gpu, 0..pairs)?;
+            return only.model.train_step(&mut only.opt, &images, &targets, seed);
+        }
+        let ranges = split_pairs(pairs, self.replicas.len());
+        let shares: Vec<Result<Option<Share>>> = std::thread::scope(|scope| {
+            let workers: Vec<_> = self
+                .replicas
+                .iter()
+                .zip(&ranges)
+                .enumerate()
+                .map(|(r, (replica, range))| {
+                    let inputs = &inputs;
+                    scope.spawn(move || {
+                        if range.is_empty() {
+                            return Ok(None);
+                        }
+                        let (images, targets) = inputs(&replica.gpu, range.clone())?;
+                        replica.share(&images, &targets, replica_seed(seed, r)).map(Some)
+                    })
+                })
+                .collect();
+            workers.into_iter().map(|w| w.join().unwrap_or_else(|_| Err(Error::Device("a replica's thread panicked".into())))).collect()
+        });
+        let mut shares = shares.into_iter().collect::<Result<Vec<_>>>()?.into_iter().flatten();
+        let mut sum = shares.next().ok_or_else(|| Error::Training("an empty batch".into()))?;
+        for share in shares {
+            sum.total += share.total;
+            for (acc, (_, v)) in sum.terms.iter_mut().zip(&share.terms) {
+                acc.1 += v;
+            }
+            for (acc, g) in sum.grads.iter_mut().zip(&share.grads) {
+                acc.iter_mut().zip(g).for_each(|(a, b)| *a += b);
+            }
+        }
+        let grads = &sum.grads;
+        std::thread::scope(|scope| {
+            let workers: Vec<_> = self.replicas.iter_mut().map(|replica| scope.spawn(move || replica.apply(grads))).collect();
+            workers.into_iter().try_for_each(|w| w.join().unwrap_or_else(|_| Err(Error::Device("a replica's thread panicked".into()))))
+        })?;
+        Ok(StepLosses { total: sum.total, terms: sum.terms })
+    }
+}
+
+impl Replica {
+    /// The loss and gradients of one share of the batch, read back in one wait.
+    fn share(&self, images: &Tensor, targets: &Targets<Tensor>, seed: u32) -> Result<Share> {
+        let (total, terms, grads) = self.model.gradients(images, targets, seed)?;
+        let wanted: Vec<&Tensor> = std::iter::once(&total).chain(terms.iter().map(|(_, t)| t)).chain(&grads).collect();
+        let mut values = Tensor::read_all(&wanted)?.into_iter();
+        let total = values.next().expect("the total was read")[0];
+        let terms = terms.iter().map(|(name, _)| (name.clone(), values.next().expect("each term was read")[0])).collect();
+        Ok(Share { total, terms, grads: values.collect() })
+    }
+
+    /// The optimiser's update with the whole batch's gradients.
+    fn apply(&mut self, grads: &[Vec<f32>]) -> Result<()> {
+        let grads = self.model.specs.iter().zip(grads).map(|(s, g)| Tensor::from_slice(&self.gpu, &s.shape, g)).collect::<Result<Vec<_>>>()?;
+        self.model.apply_gradients(&mut self.opt, &grads)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shares_cover_the_batch_evenly() {
+        assert_eq!(split_pairs(8, 2), vec![0..4, 4..8]);
+        assert_eq!(split_pairs(3, 2), vec![0..2, 2..3]);
+        assert_eq!(split_pairs(7, 3), vec![0..3, 3..5, 5..7]);
+        assert_eq!(split_pairs(1, 3), vec![0..1, 1..1, 1..1]);
+        assert_eq!(split_pairs(5, 1), vec![0..5]);
+    }
+
+    #[test]
+    fn replica_zero_keeps_the_step_seed() {
+        assert_eq!(replica_seed(42, 0), 42);
+        assert_ne!(replica_seed(42, 1), 42);
+        assert_ne!(replica_seed(42, 1), replica_seed(42, 2));
+    }
+}

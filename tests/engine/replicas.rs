@@ -1,0 +1,138 @@
+//! Data-parallel replicas: a step spread over two devices is the step of one device on the
+//! whole batch, and the replicas stay identical.
+
+use crate::common::{gpu, Rng};
+use rpnet_gpu::nn::googlenet::{ModelConfig, Targets, Variant};
+use rpnet_gpu::nn::model::{Init, Model};
+use rpnet_gpu::nn::optim::{Optimizer, OptimizerConfig, OptimizerKind, StepSchedule};
+use rpnet_gpu::nn::replicas::{Replica, Replicas};
+use rpnet_gpu::{Gpu, Tensor};
+use std::ops::Range;
+
+const INPUT: usize = 48;
+const PAIRS: usize = 3;
+
+/// A batch on the host: images laid out as every pair's first image, then every second one.
+struct HostBatch {
+    images: Vec<f32>,
+    abs_c: Vec<f32>,
+    abs_q: Vec<f32>,
+    rel_t: Vec<f32>,
+    rel_q: Vec<f32>,
+}
+
+impl HostBatch {
+    fn new(seed: u64) -> HostBatch {
+        let mut rng = Rng::new(seed);
+        let mut f = |n: usize, scale: f64| rng.vec_f32(n, scale).into_iter().map(|v| v as f32).collect::<Vec<f32>>();
+        HostBatch {
+            images: f(2 * PAIRS * 3 * INPUT * INPUT, 100.0),
+            abs_c: f(2 * PAIRS * 3, 5.0),
+            abs_q: f(2 * PAIRS * 4, 1.0),
+            rel_t: f(PAIRS * 3, 5.0),
+            rel_q: f(PAIRS * 4, 1.0),
+        }
+    }
+
+    /// The pairs in `range` on `gpu`: what `Replicas::train_step` asks each replica for.
+    fn share(&self, gpu: &Gpu, r: Range<usize>) -> rpnet_gpu::Result<(Tensor, Targets<Tensor>)> {
+        let n = r.len();
+        let rows = |v: &[f32], width: usize, offset: usize| v[(offset + r.start) * width..(offset + r.end) * width].to_vec();
+        let per_image = 3 * INPUT * INPUT;
+        let images = [rows(&self.images, per_image, 0), rows(&self.images, per_image, PAIRS)].concat();
+        let abs_c = [rows(&self.abs_c, 3, 0), rows(&self.abs_c, 3, PAIRS)].concat();
+        let abs_q = [rows(&self.abs_q, 4, 0), rows(&self.abs_q, 4, PAIRS)].concat();
+        Ok((
+            Tensor::from_slice(gpu, &[2 * n, 3, INPUT, INPUT], &images)?,
+            Targets {
+                abs_c: Tensor::from_slice(gpu, &[2 * n, 3], &abs_c)?,
+                abs_q: Tensor::from_slice(gpu, &[2 * n, 4], &abs_q)?,
+                rel_t: Tensor::from_slice(gpu, &[n, 3], &rows(&self.rel_t, 3, 0))?,
+                rel_q: Tensor::from_slice(gpu, &[n, 4], &rows(&self.rel_q, 4, 0))?,
+            },
+        ))
+    }
+}
+
+fn model_and_optimizer(g: &Gpu) -> (Model, Optimizer) {
+    // RPNet+ so that both the relative and the absolute loss terms are summed over shares.
+    let mut cfg = ModelConfig::quick(Variant::RpNetPlus, INPUT, 0.125);
+    cfg.dropout = false;
+    let model = Model::new(g, cfg, Init::Xavier, 3).unwrap();
+    // SGD with momentum: unlike Adam its update scales with the gradient, so a share
+    // averaged instead of summed (or dropped) shows, and the momentum carries step 1 into 2.
+    let opt = Optimizer::new(
+        OptimizerConfig { kind: OptimizerKind::Sgd { momentum: 0.9, nesterov: false }, schedule: StepSchedule::constant(1e-4), weight_decay: 0.01 },
+        model.specs.len(),
+    );
+    (model, opt)
+}
+
+fn parameters(model: &Model) -> Vec<f32> {
+    let all: Vec<&Tensor> = model.params.iter().collect();
+    Tensor::read_all(&all).unwrap().concat()
+}
+
+/// ||a - b|| / ||b|| over all elements.
+fn relative_difference(a: &[f32], b: &[f32]) -> f64 {
+    let d: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum();
+    let n: f64 = b.iter().map(|y| (*y as f64).powi(2)).sum();
+    (d / n).sqrt()
+}
+
+#[test]
+fn two_replicas_take_the_step_of_one_device() {
+    let g = gpu();
+    let batches = [HostBatch::new(11), HostBatch::new(12)];
+
+    // One device, two steps on the whole batch.
+    let (mut alone, mut alone_opt) = model_and_optimizer(&g);
+    let before = parameters(&alone);
+    let mut alone_losses = Vec::new();
+    for (step, b) in batches.iter().enumerate() {
+        let (x, t) = b.share(&g, 0..PAIRS).unwrap();
+        alone_losses.push(alone.train_step(&mut alone_opt, &x, &t, step as u32).unwrap());
+    }
+
+    // The same start; step 1 on one device, then two replicas (the second one copies the
+    // momentum) split the 3 pairs 2 + 1 for step 2.
+    let (mut model, mut opt) = model_and_optimizer(&g);
+    let (x, t) = batches[0].share(&g, 0..PAIRS).unwrap();
+    model.train_step(&mut opt, &x, &t, 0).unwrap();
+    let mut replicas = Replicas::new(Replica { gpu: g.clone(), model, opt }, 2).unwrap();
+    assert_eq!(replicas.len(), 2);
+    assert!(!replicas.all()[1].gpu.same_device(&g), "the second replica has its own device");
+    let losses = replicas.train_step(PAIRS, 1, |gpu, r| batches[1].share(gpu, r)).unwrap();
+
+    // Summation order differs between one GEMM over 3 pairs and 2 + 1 (f32, ~1e-6
+    // relative); a share averaged or dropped moves the update by a third or more.
+    let rel = (losses.total - alone_losses[1].total).abs() / alone_losses[1].total.abs();
+    assert!(rel < 1e-4, "loss {} vs one device {}", losses.total, alone_losses[1].total);
+    for ((name, v), (name1, v1)) in losses.terms.iter().zip(&alone_losses[1].terms) {
+        assert_eq!(name, name1);
+        assert!((v - v1).abs() <= 1e-4 * v1.abs().max(1.0), "{name}: {v} vs one device {v1}");
+    }
+    let (want, got) = (parameters(&alone), parameters(&replicas.primary().model));
+    let updates = |after: &[f32]| after.iter().zip(&before).map(|(a, b)| a - b).collect::<Vec<f32>>();
+    let rel = relative_difference(&updates(&got), &updates(&want));
+    assert!(rel < 1e-3, "two steps' update differs from one device's by {rel:.2e} (relative)");
+    assert_eq!(parameters(&replicas.all()[1].model), got, "the replicas drifted apart");
+    assert_eq!(replicas.primary().opt.step, 2);
+    assert_eq!(replicas.all()[1].opt.step, 2);
+}
+
+#[test]
+fn read_all_reads_each_tensor_in_one_wait() {
+    let g = gpu();
+    let mut rng = Rng::new(5);
+    let sizes = [1usize, 7, 1000, 4];
+    let data: Vec<Vec<f32>> = sizes.iter().map(|&n| rng.vec_f32(n, 3.0).into_iter().map(|v| v as f32).collect()).collect();
+    let tensors: Vec<Tensor> = data.iter().map(|d| Tensor::from_slice(&g, &[d.len()], d).unwrap()).collect();
+    let refs: Vec<&Tensor> = tensors.iter().collect();
+    assert_eq!(Tensor::read_all(&refs).unwrap(), data);
+    assert!(Tensor::read_all(&[]).unwrap().is_empty());
+    let other = g.sibling().unwrap();
+    let elsewhere = Tensor::from_slice(&other, &[2], &[1.0, 2.0]).unwrap();
+    let err = Tensor::read_all(&[&tensors[0], &elsewhere]).unwrap_err().to_string();
+    assert!(err.contains("read_all") && err.contains("two devices"), "{err}");
+}
