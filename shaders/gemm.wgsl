@@ -1,6 +1,6 @@
 // General matrix multiply, strided and batched, with a reduction over a second batch index:
 //
-//   C[z][m][n] = alpha * sum_r sum_k A[z,r][m][k] * B[z,r][k][n]  (+ bias) (+ C[z][m][n] if accumulate)
+//   C[z][m][n] = alpha * sum_r sum_k A[z,r][m][k] * B[z,r][k][n]  (+ bias) (+ C[z][m][n] if accumulate) (ReLU if relu)
 //
 // Every operand is addressed through (offset, strides), so transposes, the per-image GEMMs
 // of a convolution (batch z) and the weight gradient summed over images (reduction r) are
@@ -18,7 +18,7 @@ struct Params {
     b_off: u32, b_ks: u32, b_ns: u32, b_bs: u32, b_rbs: u32,
     c_off: u32, c_rs: u32, c_ns: u32, c_bs: u32,
     bias_mode: u32,   // 0 none, 1 bias[m], 2 bias[n]
-    accumulate: u32,  // 1: add to the existing C
+    epilogue: u32,    // bit 0: add to the existing C; bit 1: ReLU of the result (fused activation)
     alpha: f32,
 }
 
@@ -34,7 +34,8 @@ fn store(z: u32, m: u32, n: u32, acc: f32) {
     var v = P.alpha * acc;
     if (P.bias_mode == 1u) { v += bias[m]; }
     if (P.bias_mode == 2u) { v += bias[n]; }
-    if (P.accumulate == 1u) { v += C[idx]; }
+    if ((P.epilogue & 1u) != 0u) { v += C[idx]; }
+    if ((P.epilogue & 2u) != 0u) { v = max(v, 0.0); }
     C[idx] = v;
 }
 

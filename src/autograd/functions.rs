@@ -12,11 +12,25 @@ use crate::tensor::Tensor;
 impl Tape {
     /// Convolution with optional bias.
     pub fn conv2d(&mut self, x: &Var, w: &Var, b: Option<&Var>, p: Conv2d) -> Result<Var> {
-        let y = conv::forward(&x.value, &w.value, b.map(|b| &b.value), p)?;
+        self.conv2d_activated(x, w, b, p, false)
+    }
+
+    /// Convolution then ReLU as one op: the ReLU runs in the convolution's GEMM stores,
+    /// and the backward masks dy by y > 0 (the same mask as by the pre-activation > 0).
+    pub fn conv2d_relu(&mut self, x: &Var, w: &Var, b: Option<&Var>, p: Conv2d) -> Result<Var> {
+        self.conv2d_activated(x, w, b, p, true)
+    }
+
+    fn conv2d_activated(&mut self, x: &Var, w: &Var, b: Option<&Var>, p: Conv2d, relu: bool) -> Result<Var> {
+        let b_value = b.map(|b| &b.value);
+        let y = if relu { conv::forward_relu(&x.value, &w.value, b_value, p)? } else { conv::forward(&x.value, &w.value, b_value, p)? };
         let (xs, ws) = (x.value.clone(), w.value.clone());
+        let ys = relu.then(|| y.clone());
         let mut inputs = vec![x, w];
         inputs.extend(b);
         Ok(self.record("conv2d", &inputs, y, move |dy, want| {
+            let masked = ys.as_ref().map(|y| elementwise::relu_backward(y, dy)).transpose()?;
+            let dy = masked.as_ref().unwrap_or(dy);
             let dx = if want[0] { Some(conv::backward_input(xs.shape(), &ws, dy, p)?) } else { None };
             let (dw, db) = if want[1] || want.get(2) == Some(&true) {
                 let (dw, db) = conv::backward_params(&xs, &ws, dy, p)?;
@@ -34,11 +48,24 @@ impl Tape {
 
     /// Fully connected layer y = x W^T + b (x flattened past the batch axis).
     pub fn linear(&mut self, x: &Var, w: &Var, b: Option<&Var>) -> Result<Var> {
-        let y = linear::forward(&x.value, &w.value, b.map(|b| &b.value))?;
+        self.linear_activated(x, w, b, false)
+    }
+
+    /// Fully connected layer then ReLU as one op (as `conv2d_relu`).
+    pub fn linear_relu(&mut self, x: &Var, w: &Var, b: Option<&Var>) -> Result<Var> {
+        self.linear_activated(x, w, b, true)
+    }
+
+    fn linear_activated(&mut self, x: &Var, w: &Var, b: Option<&Var>, relu: bool) -> Result<Var> {
+        let b_value = b.map(|b| &b.value);
+        let y = if relu { linear::forward_relu(&x.value, &w.value, b_value)? } else { linear::forward(&x.value, &w.value, b_value)? };
         let (xs, ws) = (x.value.clone(), w.value.clone());
+        let ys = relu.then(|| y.clone());
         let mut inputs = vec![x, w];
         inputs.extend(b);
         Ok(self.record("linear", &inputs, y, move |dy, want| {
+            let masked = ys.as_ref().map(|y| elementwise::relu_backward(y, dy)).transpose()?;
+            let dy = masked.as_ref().unwrap_or(dy);
             let dx = if want[0] { Some(linear::backward_input(xs.shape(), &ws, dy)?) } else { None };
             let (dw, db) = linear::backward_params(&xs, &ws, dy)?;
             let mut out = vec![dx, Some(dw)];

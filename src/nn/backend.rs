@@ -28,6 +28,16 @@ pub trait Backend {
     fn conv(&mut self, x: &Self::T, w: &Self::T, b: &Self::T, p: Conv2d) -> Result<Self::T>;
     fn linear(&mut self, x: &Self::T, w: &Self::T, b: &Self::T) -> Result<Self::T>;
     fn relu(&mut self, x: &Self::T) -> Result<Self::T>;
+    /// Convolution then ReLU; backends that can fuse the two override it.
+    fn conv_relu(&mut self, x: &Self::T, w: &Self::T, b: &Self::T, p: Conv2d) -> Result<Self::T> {
+        let y = self.conv(x, w, b, p)?;
+        self.relu(&y)
+    }
+    /// Fully connected layer then ReLU; backends that can fuse the two override it.
+    fn linear_relu(&mut self, x: &Self::T, w: &Self::T, b: &Self::T) -> Result<Self::T> {
+        let y = self.linear(x, w, b)?;
+        self.relu(&y)
+    }
     fn max_pool(&mut self, x: &Self::T, p: Pool2d) -> Result<Self::T>;
     fn avg_pool(&mut self, x: &Self::T, p: Pool2d) -> Result<Self::T>;
     fn lrn(&mut self, x: &Self::T, p: Lrn) -> Result<Self::T>;
@@ -144,6 +154,12 @@ impl Backend for Gpu<'_> {
     }
     fn relu(&mut self, x: &Var) -> Result<Var> {
         self.tape.relu(x)
+    }
+    fn conv_relu(&mut self, x: &Var, w: &Var, b: &Var, p: Conv2d) -> Result<Var> {
+        self.tape.conv2d_relu(x, w, Some(b), p)
+    }
+    fn linear_relu(&mut self, x: &Var, w: &Var, b: &Var) -> Result<Var> {
+        self.tape.linear_relu(x, w, Some(b))
     }
     fn max_pool(&mut self, x: &Var, p: Pool2d) -> Result<Var> {
         self.tape.max_pool(x, p)

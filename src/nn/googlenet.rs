@@ -135,8 +135,7 @@ impl<B: Backend> Net<'_, B> {
         let c = self.b.shape(x)[1];
         let w = self.b.param(&format!("{name}.weight"), &[out, c, k, k], true)?;
         let bias = self.b.param(&format!("{name}.bias"), &[out], false)?;
-        let y = self.b.conv(x, &w, &bias, Conv2d { stride, pad })?;
-        self.b.relu(&y)
+        self.b.conv_relu(x, &w, &bias, Conv2d { stride, pad })
     }
 
     fn fc(&mut self, name: &str, x: &B::T, out: usize, relu: bool) -> Result<B::T> {
@@ -145,11 +144,10 @@ impl<B: Backend> Net<'_, B> {
         let inputs: usize = s[1..].iter().product();
         let w = self.b.param(&format!("{name}.weight"), &[out, inputs], true)?;
         let bias = self.b.param(&format!("{name}.bias"), &[out], false)?;
-        let y = self.b.linear(x, &w, &bias)?;
         if relu {
-            self.b.relu(&y)
+            self.b.linear_relu(x, &w, &bias)
         } else {
-            Ok(y)
+            self.b.linear(x, &w, &bias)
         }
     }
 

@@ -125,6 +125,15 @@ fn chunks(batch: usize, per: usize) -> impl Iterator<Item = (usize, usize)> {
 }
 
 pub fn forward(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, p: Conv2d) -> Result<Tensor> {
+    forward_with(x, weight, bias, p, false)
+}
+
+/// The convolution followed by ReLU, applied as its GEMM stores (one dispatch fewer).
+pub fn forward_relu(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, p: Conv2d) -> Result<Tensor> {
+    forward_with(x, weight, bias, p, true)
+}
+
+fn forward_with(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, p: Conv2d, relu: bool) -> Result<Tensor> {
     let g = geometry(x.shape(), weight.shape(), p)?;
     if let Some(b) = bias {
         if b.numel() != g.o {
@@ -139,6 +148,7 @@ pub fn forward(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, p: Conv2d) ->
         let (cols, cv) = columns(&g, x, b0, nb, &mut scratch)?;
         let mut gm = Gemm::new(g.o, g.out_plane(), g.rows());
         gm.batch = nb;
+        gm.relu = relu;
         gemm(
             &gm,
             weight,

@@ -66,11 +66,13 @@ pub struct Gemm {
     pub reduce: usize,
     pub alpha: f32,
     pub accumulate: bool,
+    /// ReLU of the stored result (a layer's activation fused into its product's store).
+    pub relu: bool,
 }
 
 impl Gemm {
     pub fn new(m: usize, n: usize, k: usize) -> Gemm {
-        Gemm { m, n, k, batch: 1, reduce: 1, alpha: 1.0, accumulate: false }
+        Gemm { m, n, k, batch: 1, reduce: 1, alpha: 1.0, accumulate: false, relu: false }
     }
 }
 
@@ -171,7 +173,7 @@ pub fn gemm(
         u(av.offset)?, u(av.rows)?, u(av.cols)?, u(av.batch)?, u(av.reduce)?,
         u(bv.offset)?, u(bv.rows)?, u(bv.cols)?, u(bv.batch)?, u(bv.reduce)?,
         u(cv.offset)?, u(cv.rows)?, u(cv.cols)?, u(cv.batch)?,
-        bias_mode, g.accumulate as u32, bits(g.alpha),
+        bias_mode, g.accumulate as u32 | (g.relu as u32) << 1, bits(g.alpha),
     ];
     let schedule = schedule.unwrap_or_else(|| Schedule::for_gpu(gpu));
     // A bias-less product still binds something at the bias slot (the layout is fixed).

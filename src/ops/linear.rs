@@ -19,6 +19,15 @@ fn dims(xs: &[usize], ws: &[usize]) -> Result<(usize, usize, usize)> {
 }
 
 pub fn forward(x: &Tensor, w: &Tensor, b: Option<&Tensor>) -> Result<Tensor> {
+    forward_with(x, w, b, false)
+}
+
+/// The layer followed by ReLU, applied as its GEMM stores.
+pub fn forward_relu(x: &Tensor, w: &Tensor, b: Option<&Tensor>) -> Result<Tensor> {
+    forward_with(x, w, b, true)
+}
+
+fn forward_with(x: &Tensor, w: &Tensor, b: Option<&Tensor>, relu: bool) -> Result<Tensor> {
     let (batch, k, n) = dims(x.shape(), w.shape())?;
     if let Some(b) = b {
         if b.numel() != n {
@@ -27,7 +36,7 @@ pub fn forward(x: &Tensor, w: &Tensor, b: Option<&Tensor>) -> Result<Tensor> {
     }
     let y = Tensor::uninit(x.gpu(), &[batch, n])?;
     gemm(
-        &Gemm::new(batch, n, k),
+        &Gemm { relu, ..Gemm::new(batch, n, k) },
         x,
         View::row_major(k),
         w,

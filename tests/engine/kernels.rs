@@ -79,7 +79,7 @@ fn gemm_views_batches_reduction_accumulate_and_bias() {
         for schedule in [Schedule::Registers, Schedule::Tiled] {
             let (ta, tb, tbias) = (upload(&[a.len()], &a), upload(&[b.len()], &b), upload(&[bias.len()], &bias));
             let tc = upload(&[c0.len()], &c0);
-            let g = Gemm { m, n, k, batch, reduce, alpha: 0.5, accumulate: true };
+            let g = Gemm { m, n, k, batch, reduce, alpha: 0.5, accumulate: true, relu: false };
             let av = View::transposed(m).batch(reduce * m * k).reduce(m * k);
             let bv = View::row_major(n).batch(reduce * k * n).reduce(k * n);
             let cv = View::row_major(n).batch(m * n);
@@ -120,12 +120,16 @@ fn every_gemm_kernel_variant_matches_reference() {
         }
         let av = if a_along_k { View::row_major(k) } else { View::transposed(m) }.at(pad).batch(reduce * m * k).reduce(m * k);
         let bv = if b_along_n { View::row_major(n) } else { View::transposed(k) }.at(pad).batch(reduce * k * n).reduce(k * n);
-        let g = Gemm { m, n, k, batch, reduce, alpha: 1.0, accumulate: false };
+        let g = Gemm { m, n, k, batch, reduce, alpha: 1.0, accumulate: false, relu: false };
         assert_eq!(gemm::entry_point(&g, &av, &bv, Schedule::Registers), entry, "layout picks {entry}");
-        for schedule in [Schedule::Registers, Schedule::Tiled] {
-            let c = Tensor::zeros(&gpu(), &[batch * m * n]).unwrap();
-            gemm::gemm(&g, &upload(&[a.len()], &a), av, &upload(&[b.len()], &b), bv, &c, View::row_major(n).batch(m * n), None, Some(schedule)).unwrap();
-            assert_close(&format!("{entry} layout on {schedule:?}"), &download(&c), &want, 2e-5);
+        // The fused activation: ReLU applied by the same stores.
+        let want_relu: Vec<f64> = want.iter().map(|v| v.max(0.0)).collect();
+        for (g, want, label) in [(g, &want, ""), (Gemm { relu: true, ..g }, &want_relu, " + relu")] {
+            for schedule in [Schedule::Registers, Schedule::Tiled] {
+                let c = Tensor::zeros(&gpu(), &[batch * m * n]).unwrap();
+                gemm::gemm(&g, &upload(&[a.len()], &a), av, &upload(&[b.len()], &b), bv, &c, View::row_major(n).batch(m * n), None, Some(schedule)).unwrap();
+                assert_close(&format!("{entry} layout{label} on {schedule:?}"), &download(&c), want, 2e-5);
+            }
         }
     }
 }
@@ -173,6 +177,10 @@ fn conv2d_forward_matches_reference() {
             let (oh, ow) = s.out_hw();
             assert_eq!(y.shape(), &[s.batch, s.out_channels, oh, ow]);
             assert_close(&format!("conv2d {s:?} on {:?}", g.profile()), &download(&y), &want, 2e-5);
+            // With the ReLU fused into the stores: the reference's ReLU of the same output.
+            let y = conv::forward_relu(&tx, &tw, Some(&tb), conv_param(&s)).unwrap();
+            let want = reference::elementwise::relu_forward(&want);
+            assert_close(&format!("conv2d + relu {s:?} on {:?}", g.profile()), &download(&y), &want, 2e-5);
         }
     }
 }
@@ -185,14 +193,13 @@ fn linear_forward_matches_reference() {
         let w = rng.vec_f32(outputs * inputs, 0.5);
         let b = rng.vec_f32(outputs, 0.5);
         let want = reference::linear::fc_forward(&x, &w, &b, batch, inputs, outputs);
+        let want_relu = reference::elementwise::relu_forward(&want);
         for g in both_devices() {
-            let y = linear::forward(
-                &upload_on(&g, &[batch, inputs], &x),
-                &upload_on(&g, &[outputs, inputs], &w),
-                Some(&upload_on(&g, &[outputs], &b)),
-            )
-            .unwrap();
+            let (tx, tw, tb) = (upload_on(&g, &[batch, inputs], &x), upload_on(&g, &[outputs, inputs], &w), upload_on(&g, &[outputs], &b));
+            let y = linear::forward(&tx, &tw, Some(&tb)).unwrap();
             assert_close(&format!("linear {batch}x{inputs}->{outputs}"), &download(&y), &want, 2e-5);
+            let y = linear::forward_relu(&tx, &tw, Some(&tb)).unwrap();
+            assert_close(&format!("linear + relu {batch}x{inputs}->{outputs}"), &download(&y), &want_relu, 2e-5);
         }
     }
 }

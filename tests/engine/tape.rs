@@ -81,13 +81,19 @@ fn shared_weights_get_the_gradient_of_the_whole_graph() {
     let b2 = tape.param(upload(&[OUT], &i.b2));
     let proj = tape.constant(upload(&[B, OUT], &i.proj));
     let conv = Conv2d { stride: 1, pad: 1 };
-    let branch = |tape: &mut Tape, x| -> rpnet_gpu::Result<_> {
-        let y = tape.conv2d(x, &w1, Some(&b1), conv)?;
-        let y = tape.relu(&y)?;
+    // Branch a runs the ReLU fused into the convolution, branch b as its own op: the same
+    // function, so both backward paths meet the one numeric gradient.
+    let branch = |tape: &mut Tape, x, fused: bool| -> rpnet_gpu::Result<_> {
+        let y = if fused {
+            tape.conv2d_relu(x, &w1, Some(&b1), conv)?
+        } else {
+            let y = tape.conv2d(x, &w1, Some(&b1), conv)?;
+            tape.relu(&y)?
+        };
         tape.max_pool(&y, Pool2d::new(3, 2, 0))
     };
-    let pa = branch(&mut tape, &a).unwrap();
-    let pb = branch(&mut tape, &b).unwrap();
+    let pa = branch(&mut tape, &a, true).unwrap();
+    let pb = branch(&mut tape, &b, false).unwrap();
     let cat = tape.concat_channels(&[&pa, &pb]).unwrap();
     let dropped = tape.dropout(&cat, DROP.0 as f32, DROP.1).unwrap();
     let normed = tape.lrn(&dropped, Lrn { size: 5, alpha: 0.5, beta: 0.75, k: 1.0 }).unwrap();
@@ -111,6 +117,28 @@ fn shared_weights_get_the_gradient_of_the_whole_graph() {
     assert_close("dL/dw2", &download(grads.of(&w2).unwrap()), &nw2, 1e-4);
     let nb2 = numeric_gradient(&i.b2, eps, |b| reference_loss(&i, &i.w1, &i.b1, &i.w2, b));
     assert_close("dL/db2", &download(grads.of(&b2).unwrap()), &nb2, 1e-4);
+}
+
+#[test]
+fn fused_linear_relu_has_the_gradient_of_the_layer_then_relu() {
+    let (batch, k, n) = (3, 7, 5);
+    let mut rng = Rng::new(32);
+    let (x, w, b, proj) = (rng.vec_f32(batch * k, 1.0), rng.vec_f32(n * k, 0.5), rng.vec_f32(n, 0.3), rng.vec_f32(batch * n, 1.0));
+    let loss_of = |w: &[f64], b: &[f64]| dot(&proj, &ew::relu_forward(&reference::linear::fc_forward(&x, w, b, batch, k, n)));
+    let mut tape = Tape::new();
+    let xv = tape.constant(upload(&[batch, k], &x));
+    let (wv, bv) = (tape.param(upload(&[n, k], &w)), tape.param(upload(&[n], &b)));
+    let y = tape.linear_relu(&xv, &wv, Some(&bv)).unwrap();
+    let zeros = download(y.value()).iter().filter(|v| **v == 0.0).count();
+    assert!(zeros > 0 && zeros < batch * n, "the ReLU should cut some outputs, not all: {zeros} zeros");
+    let pv = tape.constant(upload(&[batch, n], &proj));
+    let weighted = tape.mul(&y, &pv).unwrap();
+    let loss = tape.sum(&weighted).unwrap();
+    assert_close("loss", &[loss.value().scalar().unwrap() as f64], &[loss_of(&w, &b)], 1e-5);
+    let grads = tape.backward(&loss).unwrap();
+    let eps = 1e-5;
+    assert_close("dL/dw", &download(grads.of(&wv).unwrap()), &numeric_gradient(&w, eps, |w| loss_of(w, &b)), 1e-4);
+    assert_close("dL/db", &download(grads.of(&bv).unwrap()), &numeric_gradient(&b, eps, |b| loss_of(&w, b)), 1e-4);
 }
 
 #[test]
