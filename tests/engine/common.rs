@@ -38,6 +38,29 @@ impl Rng {
     }
 }
 
+/// A random training batch of `pairs` pairs at `input` pixels, f32-exact: the images (every
+/// pair's first image, then every second one), the absolute poses of those images and the
+/// relative poses of the pairs.
+pub struct Batch {
+    pub images: Vec<f64>,
+    pub abs_c: Vec<f64>,
+    pub abs_q: Vec<f64>,
+    pub rel_t: Vec<f64>,
+    pub rel_q: Vec<f64>,
+}
+
+pub fn random_batch(seed: u64, pairs: usize, input: usize) -> Batch {
+    let mut rng = Rng::new(seed);
+    let n = 2 * pairs;
+    Batch {
+        images: rng.vec_f32(n * 3 * input * input, 100.0),
+        abs_c: rng.vec_f32(n * 3, 5.0),
+        abs_q: rng.vec_f32(n * 4, 1.0),
+        rel_t: rng.vec_f32(pairs * 3, 5.0),
+        rel_q: rng.vec_f32(pairs * 4, 1.0),
+    }
+}
+
 pub fn upload(shape: &[usize], data: &[f64]) -> Tensor {
     let f: Vec<f32> = data.iter().map(|&v| v as f32).collect();
     Tensor::from_slice(&gpu(), shape, &f).expect("upload")

@@ -2,7 +2,7 @@
 //! reference running the same definition: the loss, and gradients of parameters from every
 //! layer type against central differences of the reference loss, for each variant.
 
-use crate::common::{gpu, upload, Rng};
+use crate::common::{gpu, random_batch, upload, Batch as Case, Rng};
 use rpnet_gpu::nn::backend::{Array, Reference};
 use rpnet_gpu::nn::googlenet::{self, ModelConfig, Targets, Variant};
 use rpnet_gpu::nn::model::{Init, Model};
@@ -11,24 +11,8 @@ use std::collections::HashMap;
 const PAIRS: usize = 2;
 const INPUT: usize = 96;
 
-struct Case {
-    images: Vec<f64>,
-    abs_c: Vec<f64>,
-    abs_q: Vec<f64>,
-    rel_t: Vec<f64>,
-    rel_q: Vec<f64>,
-}
-
 fn case(seed: u64) -> Case {
-    let mut rng = Rng::new(seed);
-    let n = 2 * PAIRS;
-    Case {
-        images: rng.vec_f32(n * 3 * INPUT * INPUT, 100.0),
-        abs_c: rng.vec_f32(n * 3, 5.0),
-        abs_q: rng.vec_f32(n * 4, 1.0),
-        rel_t: rng.vec_f32(PAIRS * 3, 5.0),
-        rel_q: rng.vec_f32(PAIRS * 4, 1.0),
-    }
+    random_batch(seed, PAIRS, INPUT)
 }
 
 fn arr(data: &[f64], shape: &[usize]) -> Array {

@@ -1,7 +1,7 @@
 //! Data-parallel replicas: a step spread over two devices is the step of one device on the
 //! whole batch, and the replicas stay identical.
 
-use crate::common::{gpu, Rng};
+use crate::common::{gpu, random_batch, Batch, Rng};
 use rpnet_gpu::nn::googlenet::{ModelConfig, Targets, Variant};
 use rpnet_gpu::nn::model::{Init, Model};
 use rpnet_gpu::nn::optim::{Optimizer, OptimizerConfig, OptimizerKind, StepSchedule};
@@ -12,46 +12,25 @@ use std::ops::Range;
 const INPUT: usize = 48;
 const PAIRS: usize = 3;
 
-/// A batch on the host: images laid out as every pair's first image, then every second one.
-struct HostBatch {
-    images: Vec<f32>,
-    abs_c: Vec<f32>,
-    abs_q: Vec<f32>,
-    rel_t: Vec<f32>,
-    rel_q: Vec<f32>,
-}
-
-impl HostBatch {
-    fn new(seed: u64) -> HostBatch {
-        let mut rng = Rng::new(seed);
-        let mut f = |n: usize, scale: f64| rng.vec_f32(n, scale).into_iter().map(|v| v as f32).collect::<Vec<f32>>();
-        HostBatch {
-            images: f(2 * PAIRS * 3 * INPUT * INPUT, 100.0),
-            abs_c: f(2 * PAIRS * 3, 5.0),
-            abs_q: f(2 * PAIRS * 4, 1.0),
-            rel_t: f(PAIRS * 3, 5.0),
-            rel_q: f(PAIRS * 4, 1.0),
-        }
-    }
-
-    /// The pairs in `range` on `gpu`: what `Replicas::train_step` asks each replica for.
-    fn share(&self, gpu: &Gpu, r: Range<usize>) -> rpnet_gpu::Result<(Tensor, Targets<Tensor>)> {
-        let n = r.len();
-        let rows = |v: &[f32], width: usize, offset: usize| v[(offset + r.start) * width..(offset + r.end) * width].to_vec();
-        let per_image = 3 * INPUT * INPUT;
-        let images = [rows(&self.images, per_image, 0), rows(&self.images, per_image, PAIRS)].concat();
-        let abs_c = [rows(&self.abs_c, 3, 0), rows(&self.abs_c, 3, PAIRS)].concat();
-        let abs_q = [rows(&self.abs_q, 4, 0), rows(&self.abs_q, 4, PAIRS)].concat();
-        Ok((
-            Tensor::from_slice(gpu, &[2 * n, 3, INPUT, INPUT], &images)?,
-            Targets {
-                abs_c: Tensor::from_slice(gpu, &[2 * n, 3], &abs_c)?,
-                abs_q: Tensor::from_slice(gpu, &[2 * n, 4], &abs_q)?,
-                rel_t: Tensor::from_slice(gpu, &[n, 3], &rows(&self.rel_t, 3, 0))?,
-                rel_q: Tensor::from_slice(gpu, &[n, 4], &rows(&self.rel_q, 4, 0))?,
-            },
-        ))
-    }
+/// The pairs in `r` of a batch on `gpu`: what `Replicas::train_step` asks each replica for.
+fn share(batch: &Batch, gpu: &Gpu, r: Range<usize>) -> rpnet_gpu::Result<(Tensor, Targets<Tensor>)> {
+    let n = r.len();
+    let rows = |v: &[f64], width: usize, offset: usize| -> Vec<f32> {
+        v[(offset + r.start) * width..(offset + r.end) * width].iter().map(|&x| x as f32).collect()
+    };
+    let per_image = 3 * INPUT * INPUT;
+    let images = [rows(&batch.images, per_image, 0), rows(&batch.images, per_image, PAIRS)].concat();
+    let abs_c = [rows(&batch.abs_c, 3, 0), rows(&batch.abs_c, 3, PAIRS)].concat();
+    let abs_q = [rows(&batch.abs_q, 4, 0), rows(&batch.abs_q, 4, PAIRS)].concat();
+    Ok((
+        Tensor::from_slice(gpu, &[2 * n, 3, INPUT, INPUT], &images)?,
+        Targets {
+            abs_c: Tensor::from_slice(gpu, &[2 * n, 3], &abs_c)?,
+            abs_q: Tensor::from_slice(gpu, &[2 * n, 4], &abs_q)?,
+            rel_t: Tensor::from_slice(gpu, &[n, 3], &rows(&batch.rel_t, 3, 0))?,
+            rel_q: Tensor::from_slice(gpu, &[n, 4], &rows(&batch.rel_q, 4, 0))?,
+        },
+    ))
 }
 
 fn model_and_optimizer(g: &Gpu) -> (Model, Optimizer) {
@@ -83,26 +62,26 @@ fn relative_difference(a: &[f32], b: &[f32]) -> f64 {
 #[test]
 fn two_replicas_take_the_step_of_one_device() {
     let g = gpu();
-    let batches = [HostBatch::new(11), HostBatch::new(12)];
+    let batches = [random_batch(11, PAIRS, INPUT), random_batch(12, PAIRS, INPUT)];
 
     // One device, two steps on the whole batch.
     let (mut alone, mut alone_opt) = model_and_optimizer(&g);
     let before = parameters(&alone);
     let mut alone_losses = Vec::new();
     for (step, b) in batches.iter().enumerate() {
-        let (x, t) = b.share(&g, 0..PAIRS).unwrap();
+        let (x, t) = share(b, &g, 0..PAIRS).unwrap();
         alone_losses.push(alone.train_step(&mut alone_opt, &x, &t, step as u32).unwrap());
     }
 
     // The same start; step 1 on one device, then two replicas (the second one copies the
     // momentum) split the 3 pairs 2 + 1 for step 2.
     let (mut model, mut opt) = model_and_optimizer(&g);
-    let (x, t) = batches[0].share(&g, 0..PAIRS).unwrap();
+    let (x, t) = share(&batches[0], &g, 0..PAIRS).unwrap();
     model.train_step(&mut opt, &x, &t, 0).unwrap();
     let mut replicas = Replicas::new(Replica { gpu: g.clone(), model, opt }, 2).unwrap();
     assert_eq!(replicas.len(), 2);
     assert!(!replicas.all()[1].gpu.same_device(&g), "the second replica has its own device");
-    let losses = replicas.train_step(PAIRS, 1, |gpu, r| batches[1].share(gpu, r)).unwrap();
+    let losses = replicas.train_step(PAIRS, 1, |gpu, r| share(&batches[1], gpu, r)).unwrap();
 
     // Summation order differs between one GEMM over 3 pairs and 2 + 1 (f32, ~1e-6
     // relative); a share averaged or dropped moves the update by a third or more.
