@@ -2,10 +2,11 @@
 //! at 224 with 4 and 8 pairs (8 and 16 images) and the quick config, then where the time of
 //! one full step goes, by op kind.
 //!
-//!     cargo bench --bench train_step [-- quick | demo]
+//!     cargo bench --bench train_step [-- quick | demo | replicas]
 //!
 //! `demo` measures and profiles only the built-in job's network (input 64, width 1/8), then
-//! on a CPU adapter the data-parallel replicas the built-in job trains with.
+//! on a CPU adapter the data-parallel replicas the built-in job trains with; `replicas`
+//! adds the full network on replicas to the full run.
 //!
 //! One line per case:
 //!     model=<full|quick> size=<224> pairs=<4> train_pairs_s=<v> infer_pairs_s=<v> peak_mib=<v>
@@ -69,7 +70,7 @@ fn case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, steps: usize) ->
 
 /// Training throughput of `count` data-parallel replicas, each step's shares uploaded from
 /// the host as the training loop does.
-fn replica_case(gpu: &Gpu, cfg: ModelConfig, pairs: usize, count: usize, steps: usize) {
+fn replica_case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, count: usize, steps: usize) {
     let model = Model::new(gpu, cfg, Init::Xavier, 1).unwrap();
     let opt = Optimizer::new(
         OptimizerConfig { kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 }, schedule: StepSchedule::constant(1e-5), weight_decay: 0.01 },
@@ -89,7 +90,7 @@ fn replica_case(gpu: &Gpu, cfg: ModelConfig, pairs: usize, count: usize, steps: 
         replicas.train_step(pairs, s as u32 + 1, inputs).unwrap();
     }
     let train = (steps * pairs) as f64 / start.elapsed().as_secs_f64();
-    println!("model=demo size={} pairs={pairs} replicas={count} train_pairs_s={train:.3}", cfg.input);
+    println!("model={label} size={} pairs={pairs} replicas={count} train_pairs_s={train:.3}", cfg.input);
 }
 
 fn print_profile(model: &Model, x: &Tensor, t: &Targets<Tensor>) {
@@ -125,7 +126,7 @@ fn main() {
                 std::env::set_var("LP_NUM_THREADS", "1");
             }
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            replica_case(&Gpu::new(None).expect("a GPU adapter"), demo, 8, cores.min(8), 10);
+            replica_case(&Gpu::new(None).expect("a GPU adapter"), "demo", demo, 8, cores.min(8), 10);
         }
         return;
     }
@@ -144,4 +145,12 @@ fn main() {
 
     // Where the time of one full step (4 pairs) goes.
     print_profile(&model, &random(&gpu, &[8, 3, 224, 224], 100.0, 5), &targets(&gpu, 4));
+    if gpu.adapter().device_type == "Cpu" && args.iter().any(|a| a == "replicas") {
+        // `-- replicas`: the full network on a replica per core, one lavapipe thread each.
+        if std::env::var_os("LP_NUM_THREADS").is_none() {
+            std::env::set_var("LP_NUM_THREADS", "1");
+        }
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        replica_case(&Gpu::new(None).expect("a GPU adapter"), "full", full, 4, cores.min(4), 2);
+    }
 }

@@ -117,7 +117,10 @@ impl TrainConfig {
     /// (beta), because at beta 1 a net this small learns the translation and leaves the
     /// rotation at the identity floor.
     pub fn quick(variant: Variant, scene: &Path, cpu_adapter: bool) -> TrainConfig {
-        let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 1000, 8) } else { (224, 1.0, 3000, 16) };
+        // 1500 steps on a CPU adapter fit the 10-minute budget on two replicas (README: over
+        // seeds 1-3 the test translation fell from 0.47-0.53 of the T = 0 floor at 1000 steps
+        // to 0.40-0.41, the rotation stayed at 0.37-0.41 of the identity floor).
+        let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 1500, 8) } else { (224, 1.0, 3000, 16) };
         let mut model = ModelConfig::quick(variant, input, width);
         model.dropout = false;
         if matches!(variant, Variant::RpNet | Variant::RpNetFc) {
