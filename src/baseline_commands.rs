@@ -66,7 +66,7 @@ pub fn run_baseline(scene: &Path, split: &str, kind: FeatureKind, cfg: &Baseline
 
 /// The baseline beside the built-in job's network: SURFSmall on the test pairs.
 pub fn builtin_baseline(scene: &Path, quiet: bool) -> Result<Vec<Summary>, String> {
-    let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
+    let workers = rpnet_gpu::workers::default_count();
     let eval = run_baseline(scene, "test", FeatureKind::Surf, &BaselineConfig::default(), workers, quiet)?;
     Ok(vec![eval.summary])
 }
@@ -93,7 +93,7 @@ pub fn baseline(args: &[String]) -> Result<ExitCode, String> {
     if !(cfg.threshold > 0.0) {
         return Err(format!("--threshold {} must be positive", cfg.threshold));
     }
-    let workers = opts.number("--workers", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2))?;
+    let workers = opts.number("--workers", rpnet_gpu::workers::default_count())?;
     let quiet = opts.flag("--quiet") || opts.flag("--json");
     let eval = run_baseline(&scene, split, kind, &cfg, workers, quiet)?;
     let out = PathBuf::from(opts.value("--out").unwrap_or("."));

@@ -271,7 +271,7 @@ pub fn train(args: &[String]) -> Result<ExitCode, String> {
         let run = RunDir(opts.value("--run").map(PathBuf::from).unwrap_or_else(|| next_run_dir(variant)));
         (run, cfg, false)
     };
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cores = rpnet_gpu::workers::default_count();
     let replicas = replicas.unwrap_or(if cpu { cores } else { 1 }).min(cfg.batch);
     if !quiet {
         let spread = if replicas > 1 { format!(", {replicas} data-parallel replicas") } else { String::new() };

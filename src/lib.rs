@@ -19,6 +19,7 @@ pub mod reference;
 pub mod rng;
 pub mod selfcheck;
 pub mod tensor;
+pub mod workers;
 
 pub use autograd::{Grads, Profile, Tape, Var};
 pub use error::{Error, Result};

@@ -309,6 +309,14 @@ mod preprocessing_and_loading {
         std::fs::write(&listing, text).unwrap();
         let err = MeanImage::for_scene(&dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap_err().to_string();
         assert!(err.contains(&scene.train[0].image) && err.contains("cannot open image") && err.contains("dataset_train.txt:4"), "{err}");
+        // A frame of another shape (portrait among landscape frames) cannot be averaged in.
+        image::RgbImage::new(48, 64).save(dir.join(&scene.train[0].image)).unwrap();
+        let err = MeanImage::compute(&dir, &scene.train, 1, preprocess::SHORT_SIDE).unwrap_err().to_string();
+        assert!(err.contains("resized to 341x256 but other frames are 256x341") || err.contains("resized to 256x341 but other frames are 341x256"), "{err}");
+        assert!(err.contains("dataset_train.txt:"), "names where the frame is listed: {err}");
+        // On several workers the shapes may meet only when the partial sums are added.
+        let err = MeanImage::compute(&dir, &scene.train, 3, preprocess::SHORT_SIDE).unwrap_err().to_string();
+        assert!(err.contains("resize"), "{err}");
     }
 
     #[test]

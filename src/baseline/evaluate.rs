@@ -8,12 +8,12 @@ use super::{estimate, scenario_image, surf_features, BaselineConfig, Features, I
 use crate::data::cambridge::{focal_of, read_nvm_focals};
 use crate::data::pairs::PairRecord;
 use crate::data::preprocess::decode;
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::workers::parallel_map;
 use crate::experiment::evaluate::PairErrors;
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 
 /// The keypoint method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -37,31 +37,6 @@ impl FeatureKind {
             FeatureKind::Sift => "SIFT",
         }
     }
-}
-
-/// Runs `f(i)` for i in 0..n on `workers` threads, in any order, stopping at the first error.
-fn parallel<T: Send>(n: usize, workers: usize, f: impl Fn(usize) -> Result<T> + Sync) -> Result<Vec<T>> {
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<T>>> = Mutex::new((0..n).map(|_| None).collect());
-    let failure: Mutex<Option<Error>> = Mutex::new(None);
-    std::thread::scope(|s| {
-        for _ in 0..workers.max(1) {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                if i >= n || failure.lock().unwrap().is_some() {
-                    return;
-                }
-                match f(i) {
-                    Ok(v) => results.lock().unwrap()[i] = Some(v),
-                    Err(e) => *failure.lock().unwrap() = Some(e),
-                }
-            });
-        }
-    });
-    if let Some(e) = failure.into_inner().unwrap() {
-        return Err(e);
-    }
-    Ok(results.into_inner().unwrap().into_iter().map(|v| v.expect("every index ran")).collect())
 }
 
 /// One pair's outcome: its errors and, for a failure, why.
@@ -94,7 +69,7 @@ pub fn evaluate_pairs(
         }
     }
     let done = AtomicUsize::new(0);
-    let features: Vec<(Features, Intrinsics)> = parallel(frames.len(), workers, |i| {
+    let features: Vec<(Features, Intrinsics)> = parallel_map(frames.len(), workers, |i| {
         let (image, listed_at) = &frames[i];
         let frame = decode(&root.join(image), listed_at)?;
         let focal = focal_of(&focals, &nvm, image)?;
@@ -107,7 +82,7 @@ pub fn evaluate_pairs(
         Ok((f, k))
     })?;
     let done = AtomicUsize::new(0);
-    parallel(pairs.len(), workers, |i| {
+    parallel_map(pairs.len(), workers, |i| {
         let p = &pairs[i];
         let (t, q) = p.relative();
         let (fa, ka) = &features[index[p.image_a.as_str()]];

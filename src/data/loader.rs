@@ -47,7 +47,7 @@ impl Default for LoaderConfig {
     fn default() -> LoaderConfig {
         LoaderConfig {
             batch_pairs: 4,
-            workers: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2),
+            workers: crate::workers::default_count(),
             queue_depth: 4,
             crop: CROP,
             short_side: SHORT_SIDE,

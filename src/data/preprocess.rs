@@ -81,36 +81,32 @@ impl MeanImage {
         if frames.is_empty() {
             return Err(input_err(scene_root, None, "no training frames to average"));
         }
+        // Each worker sums the frames it pulls (one running sum per worker, not one image
+        // per frame held), then the partial sums are added.
         let next = std::sync::atomic::AtomicUsize::new(0);
-        let partials: Vec<Result<Option<(u32, u32, Vec<f64>)>>> = std::thread::scope(|s| {
-            let handles: Vec<_> = (0..workers.max(1))
-                .map(|_| {
-                    s.spawn(|| -> Result<Option<(u32, u32, Vec<f64>)>> {
-                        let mut acc: Option<(u32, u32, Vec<f64>)> = None;
-                        loop {
-                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                            let Some(frame) = frames.get(i) else { return Ok(acc) };
-                            let img = load_resized(scene_root, &frame.image, &frame.listed_at(), short)?;
-                            let sum = acc.get_or_insert_with(|| (img.width(), img.height(), vec![0.0; img.as_raw().len()]));
-                            if (sum.0, sum.1) != img.dimensions() {
-                                return Err(input_err(
-                                    &scene_root.join(&frame.image),
-                                    None,
-                                    format!("resized to {}x{} but other frames are {}x{}{}", img.width(), img.height(), sum.0, sum.1, frame.listed_at()),
-                                ));
-                            }
-                            for (s, p) in sum.2.iter_mut().zip(img.as_raw()) {
-                                *s += *p as f64;
-                            }
-                        }
-                    })
-                })
-                .collect();
-            handles.into_iter().map(|h| h.join().expect("mean image worker panicked")).collect()
-        });
+        let workers = workers.clamp(1, frames.len());
+        let partials = crate::workers::parallel_map(workers, workers, |_| -> Result<Option<(u32, u32, Vec<f64>)>> {
+            let mut acc: Option<(u32, u32, Vec<f64>)> = None;
+            loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(frame) = frames.get(i) else { return Ok(acc) };
+                let img = load_resized(scene_root, &frame.image, &frame.listed_at(), short)?;
+                let sum = acc.get_or_insert_with(|| (img.width(), img.height(), vec![0.0; img.as_raw().len()]));
+                if (sum.0, sum.1) != img.dimensions() {
+                    return Err(input_err(
+                        &scene_root.join(&frame.image),
+                        None,
+                        format!("resized to {}x{} but other frames are {}x{}{}", img.width(), img.height(), sum.0, sum.1, frame.listed_at()),
+                    ));
+                }
+                for (s, p) in sum.2.iter_mut().zip(img.as_raw()) {
+                    *s += *p as f64;
+                }
+            }
+        })?;
         let mut total: Option<(u32, u32, Vec<f64>)> = None;
         for part in partials {
-            let Some(part) = part? else { continue };
+            let Some(part) = part else { continue };
             match &mut total {
                 None => total = Some(part),
                 Some(t) if (t.0, t.1) == (part.0, part.1) => t.2.iter_mut().zip(&part.2).for_each(|(a, b)| *a += b),

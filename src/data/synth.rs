@@ -461,32 +461,17 @@ pub fn generate(out: &Path, cfg: &SynthConfig, mut progress: impl FnMut(usize, u
     }
     let total = jobs.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let failure: std::sync::Mutex<Option<crate::Error>> = std::sync::Mutex::new(None);
     let progress = std::sync::Mutex::new(&mut progress);
-    let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(8);
-    std::thread::scope(|scope| {
-        for _ in 0..workers {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                if i >= total || failure.lock().unwrap().is_some() {
-                    return;
-                }
-                let (seq, n, _, pose, light) = &jobs[i];
-                let rgb = render(&world, pose, cfg, *light);
-                let path = out.join(seq).join(format!("frame{n:05}.png"));
-                if let Err(e) = image::save_buffer(&path, &rgb, cfg.width, cfg.height, image::ExtendedColorType::Rgb8) {
-                    *failure.lock().unwrap() = Some(input_err(&path, None, format!("cannot write: {e}")));
-                    return;
-                }
-                let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                (progress.lock().unwrap())(d, total);
-            });
-        }
-    });
-    if let Some(e) = failure.into_inner().unwrap() {
-        return Err(e);
-    }
+    crate::workers::parallel_map(total, crate::workers::default_count().min(8), |i| {
+        let (seq, n, _, pose, light) = &jobs[i];
+        let rgb = render(&world, pose, cfg, *light);
+        let path = out.join(seq).join(format!("frame{n:05}.png"));
+        image::save_buffer(&path, &rgb, cfg.width, cfg.height, image::ExtendedColorType::Rgb8)
+            .map_err(|e| input_err(&path, None, format!("cannot write: {e}")))?;
+        let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        (progress.lock().unwrap())(d, total);
+        Ok(())
+    })?;
 
     let header = "Visual Landmark Dataset V1\nImageFile, Camera Position [X Y Z W P Q R]\n\n";
     let (mut train, mut test) = (String::from(header), String::from(header));
