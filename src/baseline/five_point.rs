@@ -30,12 +30,8 @@ impl P3 {
 
     fn add(&self, o: &P3, s: f64) -> P3 {
         let mut r = *self;
-        for a in 0..4 {
-            for b in 0..4 {
-                for c in 0..4 {
-                    r.0[a][b][c] += s * o.0[a][b][c];
-                }
-            }
+        for &(a, b, c) in &LEX {
+            r.0[a][b][c] += s * o.0[a][b][c];
         }
         r
     }
@@ -43,32 +39,68 @@ impl P3 {
     /// The product, truncated to degree 3 (every product here stays within it).
     fn mul(&self, o: &P3) -> P3 {
         let mut r = P3::zero();
-        for a in 0..4 {
-            for b in 0..4 - a {
-                for c in 0..4 - a - b {
-                    let v = self.0[a][b][c];
-                    if v == 0.0 {
-                        continue;
-                    }
-                    for d in 0..4 - a - b - c {
-                        for e in 0..4 - a - b - c - d {
-                            for f in 0..4 - a - b - c - d - e {
-                                r.0[a + d][b + e][c + f] += v * o.0[d][e][f];
-                            }
-                        }
-                    }
-                }
+        for &(a, b, c) in &LEX {
+            let v = self.0[a][b][c];
+            if v == 0.0 {
+                continue;
+            }
+            for &(d, e, f) in LEX.iter().filter(|(d, e, f)| a + b + c + d + e + f <= 3) {
+                r.0[a + d][b + e][c + f] += v * o.0[d][e][f];
             }
         }
         r
     }
+
+    fn eval(&self, x: f64, y: f64, z: f64) -> f64 {
+        LEX.iter().map(|&(a, b, c)| self.0[a][b][c] * x.powi(a as i32) * y.powi(b as i32) * z.powi(c as i32)).sum()
+    }
+
+    /// The gradient in (x, y, z).
+    fn grad(&self, x: f64, y: f64, z: f64) -> [f64; 3] {
+        let mut g = [0.0; 3];
+        let pw = |v: f64, e: usize| if e == 0 { 0.0 } else { e as f64 * v.powi(e as i32 - 1) };
+        for &(a, b, c) in &LEX {
+            let k = self.0[a][b][c];
+            if k == 0.0 {
+                continue;
+            }
+            g[0] += k * pw(x, a) * y.powi(b as i32) * z.powi(c as i32);
+            g[1] += k * x.powi(a as i32) * pw(y, b) * z.powi(c as i32);
+            g[2] += k * x.powi(a as i32) * y.powi(b as i32) * pw(z, c);
+        }
+        g
+    }
 }
 
-/// Nister's monomial order: the ten eliminated first, then x z^2 .. 1.
+/// The 20 monomials of degree <= 3 as (x, y, z) exponents, in Nister's order: the ten
+/// eliminated first, then x z^2 .. 1.
 const MONOMIALS: [(usize, usize, usize); 20] = [
     (3, 0, 0), (0, 3, 0), (2, 1, 0), (1, 2, 0), (2, 0, 1), (2, 0, 0), (0, 2, 1), (0, 2, 0), (1, 1, 1), (1, 1, 0),
     (1, 0, 2), (1, 0, 1), (1, 0, 0), (0, 1, 2), (0, 1, 1), (0, 1, 0), (0, 0, 3), (0, 0, 2), (0, 0, 1), (0, 0, 0),
 ];
+
+/// The same monomials in lexicographic order of (a, b, c): how `P3` walks its
+/// coefficients (the order its sums add their terms in).
+const LEX: [(usize, usize, usize); 20] = lex_monomials();
+
+const fn lex_monomials() -> [(usize, usize, usize); 20] {
+    let mut out = [(0, 0, 0); 20];
+    let (mut i, mut a) = (0, 0);
+    while a < 4 {
+        let mut b = 0;
+        while b < 4 - a {
+            let mut c = 0;
+            while c < 4 - a - b {
+                out[i] = (a, b, c);
+                i += 1;
+                c += 1;
+            }
+            b += 1;
+        }
+        a += 1;
+    }
+    out
+}
 
 fn pmul(a: &[f64], b: &[f64]) -> Vec<f64> {
     let mut r = vec![0.0; a.len() + b.len() - 1];
@@ -187,40 +219,6 @@ pub fn five_point(x1: &[DVec3; 5], x2: &[DVec3; 5]) -> Vec<DMat3> {
         out.push(DMat3::from_cols_array(&[ev[0], ev[3], ev[6], ev[1], ev[4], ev[7], ev[2], ev[5], ev[8]]) / n);
     }
     out
-}
-
-impl P3 {
-    fn eval(&self, x: f64, y: f64, z: f64) -> f64 {
-        let mut s = 0.0;
-        for a in 0..4 {
-            for b in 0..4 - a {
-                for c in 0..4 - a - b {
-                    s += self.0[a][b][c] * x.powi(a as i32) * y.powi(b as i32) * z.powi(c as i32);
-                }
-            }
-        }
-        s
-    }
-
-    /// The gradient in (x, y, z).
-    fn grad(&self, x: f64, y: f64, z: f64) -> [f64; 3] {
-        let mut g = [0.0; 3];
-        let pw = |v: f64, e: usize| if e == 0 { 0.0 } else { e as f64 * v.powi(e as i32 - 1) };
-        for a in 0..4 {
-            for b in 0..4 - a {
-                for c in 0..4 - a - b {
-                    let k = self.0[a][b][c];
-                    if k == 0.0 {
-                        continue;
-                    }
-                    g[0] += k * pw(x, a) * y.powi(b as i32) * z.powi(c as i32);
-                    g[1] += k * x.powi(a as i32) * pw(y, b) * z.powi(c as i32);
-                    g[2] += k * x.powi(a as i32) * y.powi(b as i32) * pw(z, c);
-                }
-            }
-        }
-        g
-    }
 }
 
 /// Gauss-Newton steps on the ten cubic constraints from a root found through the
