@@ -59,8 +59,8 @@ impl Replicas {
     /// its adapter after it.
     pub fn new(primary: Replica, count: usize) -> Result<Replicas> {
         let mut replicas = Vec::with_capacity(count.max(1));
-        for _ in 1..count {
-            let gpu = primary.gpu.sibling()?;
+        for r in 1..count {
+            let gpu = primary.gpu.sibling().map_err(|e| Error::Device(format!("opening replica {} of {count}: {e} (--replicas 1 trains on one device)", r + 1)))?;
             let model = primary.model.to_device(&gpu)?;
             let opt = primary.opt.to_device(&gpu)?;
             replicas.push(Replica { gpu, model, opt });
