@@ -238,7 +238,7 @@ pub fn train(args: &[String]) -> Result<ExitCode, String> {
     let replicas = replicas_option(&opts)?;
     if replicas != Some(1) && std::env::var_os("LP_NUM_THREADS").is_none() {
         // Lavapipe splits every dispatch over a thread pool and waits for it; replicas keep
-        // the cores busy instead, one thread each (README: "Replicas"). Set before any
+        // the cores busy instead, one thread each (README, "The engine"). Set before any
         // device exists (lavapipe reads it when it enumerates) and before any thread starts.
         std::env::set_var("LP_NUM_THREADS", "1");
     }
