@@ -58,6 +58,15 @@ pub struct StepLosses {
     pub terms: Vec<(String, f32)>,
 }
 
+/// Reads a step's loss values and `extra` tensors (a replica's gradients) back in one wait.
+pub fn read_step(total: &Tensor, terms: &[(String, Tensor)], extra: &[Tensor]) -> Result<(StepLosses, Vec<Vec<f32>>)> {
+    let wanted: Vec<&Tensor> = std::iter::once(total).chain(terms.iter().map(|(_, t)| t)).chain(extra).collect();
+    let mut values = Tensor::read_all(&wanted)?.into_iter();
+    let total = values.next().expect("the total was read")[0];
+    let terms = terms.iter().map(|(name, _)| (name.clone(), values.next().expect("each term was read")[0])).collect();
+    Ok((StepLosses { total, terms }, values.collect()))
+}
+
 impl Model {
     pub fn new(gpu: &Gpu, config: ModelConfig, init: Init, seed: u64) -> Result<Model> {
         let specs = googlenet::parameter_specs(&config)?;
@@ -128,10 +137,7 @@ impl Model {
     pub fn train_step(&mut self, opt: &mut Optimizer, images: &Tensor, targets: &Targets<Tensor>, seed: u32) -> Result<StepLosses> {
         let (total, terms, grads) = self.gradients(images, targets, seed)?;
         self.apply_gradients(opt, &grads)?;
-        let wanted: Vec<&Tensor> = std::iter::once(&total).chain(terms.iter().map(|(_, t)| t)).collect();
-        let values = Tensor::read_all(&wanted)?;
-        let terms = terms.into_iter().zip(&values[1..]).map(|((n, _), v)| (n, v[0])).collect();
-        Ok(StepLosses { total: values[0][0], terms })
+        Ok(read_step(&total, &terms, &[])?.0)
     }
 
     /// The optimiser's update of every parameter with `grads` (in spec order).

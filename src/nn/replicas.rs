@@ -9,7 +9,7 @@
 //! each keep both cores busy (measured in README). On a real GPU one replica is the rule.
 
 use super::googlenet::Targets;
-use super::model::{Model, StepLosses};
+use super::model::{read_step, Model, StepLosses};
 use super::optim::Optimizer;
 use crate::error::{Error, Result};
 use crate::gpu::Gpu;
@@ -27,10 +27,9 @@ pub struct Replicas {
     replicas: Vec<Replica>,
 }
 
-/// What one replica computed: the loss terms, then the gradients, read back.
+/// What one replica computed, read back: its losses and its gradients.
 struct Share {
-    total: f32,
-    terms: Vec<(String, f32)>,
+    losses: StepLosses,
     grads: Vec<Vec<f32>>,
 }
 
@@ -119,8 +118,8 @@ impl Replicas {
         let mut shares = shares.into_iter().collect::<Result<Vec<_>>>()?.into_iter().flatten();
         let mut sum = shares.next().ok_or_else(|| Error::Training("an empty batch".into()))?;
         for share in shares {
-            sum.total += share.total;
-            for (acc, (_, v)) in sum.terms.iter_mut().zip(&share.terms) {
+            sum.losses.total += share.losses.total;
+            for (acc, (_, v)) in sum.losses.terms.iter_mut().zip(&share.losses.terms) {
                 acc.1 += v;
             }
             for (acc, g) in sum.grads.iter_mut().zip(&share.grads) {
@@ -132,7 +131,7 @@ impl Replicas {
             let workers: Vec<_> = self.replicas.iter_mut().map(|replica| scope.spawn(move || replica.apply(grads))).collect();
             workers.into_iter().try_for_each(|w| w.join().unwrap_or_else(|_| Err(Error::Device("a replica's thread panicked".into()))))
         })?;
-        Ok(StepLosses { total: sum.total, terms: sum.terms })
+        Ok(sum.losses)
     }
 }
 
@@ -140,11 +139,8 @@ impl Replica {
     /// The loss and gradients of one share of the batch, read back in one wait.
     fn share(&self, images: &Tensor, targets: &Targets<Tensor>, seed: u32) -> Result<Share> {
         let (total, terms, grads) = self.model.gradients(images, targets, seed)?;
-        let wanted: Vec<&Tensor> = std::iter::once(&total).chain(terms.iter().map(|(_, t)| t)).chain(&grads).collect();
-        let mut values = Tensor::read_all(&wanted)?.into_iter();
-        let total = values.next().expect("the total was read")[0];
-        let terms = terms.iter().map(|(name, _)| (name.clone(), values.next().expect("each term was read")[0])).collect();
-        Ok(Share { total, terms, grads: values.collect() })
+        let (losses, grads) = read_step(&total, &terms, &grads)?;
+        Ok(Share { losses, grads })
     }
 
     /// The optimiser's update with the whole batch's gradients.
