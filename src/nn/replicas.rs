@@ -53,6 +53,11 @@ fn replica_seed(seed: u32, r: usize) -> u32 {
     seed.wrapping_add((r as u32).wrapping_mul(0x9E37_79B9))
 }
 
+/// A replica thread's result; a panic there becomes an error here.
+fn joined<T>(worker: std::thread::ScopedJoinHandle<'_, Result<T>>) -> Result<T> {
+    worker.join().unwrap_or_else(|_| Err(Error::Device("a replica's thread panicked".into())))
+}
+
 impl Replicas {
     /// `count` replicas: the given model and optimiser first, copies on sibling devices of
     /// its adapter after it.
@@ -113,7 +118,7 @@ impl Replicas {
                     })
                 })
                 .collect();
-            workers.into_iter().map(|w| w.join().unwrap_or_else(|_| Err(Error::Device("a replica's thread panicked".into())))).collect()
+            workers.into_iter().map(joined).collect()
         });
         let mut shares = shares.into_iter().collect::<Result<Vec<_>>>()?.into_iter().flatten();
         let mut sum = shares.next().ok_or_else(|| Error::Training("an empty batch".into()))?;
@@ -129,7 +134,7 @@ impl Replicas {
         let grads = &sum.grads;
         std::thread::scope(|scope| {
             let workers: Vec<_> = self.replicas.iter_mut().map(|replica| scope.spawn(move || replica.apply(grads))).collect();
-            workers.into_iter().try_for_each(|w| w.join().unwrap_or_else(|_| Err(Error::Device("a replica's thread panicked".into()))))
+            workers.into_iter().try_for_each(joined)
         })?;
         Ok(sum.losses)
     }
