@@ -93,6 +93,15 @@ fn replica_case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, count: u
     println!("model={label} size={} pairs={pairs} replicas={count} train_pairs_s={train:.3}", cfg.input);
 }
 
+/// What `train` does on a CPU adapter: a replica per core (at most one per pair), one
+/// lavapipe thread each. Only devices opened after this get one thread, so the one-device
+/// cases before it keep lavapipe's default.
+fn replicas_per_core(label: &str, cfg: ModelConfig, pairs: usize, steps: usize) {
+    rpnet_gpu::gpu::one_cpu_thread_per_device();
+    let count = rpnet_gpu::workers::default_count().min(pairs);
+    replica_case(&Gpu::new(None).expect("a GPU adapter"), label, cfg, pairs, count, steps);
+}
+
 fn print_profile(model: &Model, x: &Tensor, t: &Targets<Tensor>) {
     let start = Instant::now();
     let (_, _, _, profile) = model.gradients_profiled(x, t, 0, true).unwrap();
@@ -120,13 +129,7 @@ fn main() {
         let model = case(&gpu, "demo", demo, 8, 5);
         print_profile(&model, &random(&gpu, &[16, 3, 64, 64], 100.0, 5), &targets(&gpu, 8));
         if gpu.adapter().device_type == "Cpu" {
-            // What the built-in job does on a CPU adapter: a replica per core, one lavapipe
-            // thread each (read when a device is opened, so this changes only the ones below).
-            if std::env::var_os("LP_NUM_THREADS").is_none() {
-                std::env::set_var("LP_NUM_THREADS", "1");
-            }
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            replica_case(&Gpu::new(None).expect("a GPU adapter"), "demo", demo, 8, cores.min(8), 10);
+            replicas_per_core("demo", demo, 8, 10);
         }
         return;
     }
@@ -146,11 +149,6 @@ fn main() {
     // Where the time of one full step (4 pairs) goes.
     print_profile(&model, &random(&gpu, &[8, 3, 224, 224], 100.0, 5), &targets(&gpu, 4));
     if gpu.adapter().device_type == "Cpu" && args.iter().any(|a| a == "replicas") {
-        // `-- replicas`: the full network on a replica per core, one lavapipe thread each.
-        if std::env::var_os("LP_NUM_THREADS").is_none() {
-            std::env::set_var("LP_NUM_THREADS", "1");
-        }
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        replica_case(&Gpu::new(None).expect("a GPU adapter"), "full", full, 4, cores.min(4), 2);
+        replicas_per_core("full", full, 4, 2);
     }
 }

@@ -236,11 +236,9 @@ pub fn train(args: &[String]) -> Result<ExitCode, String> {
         apply_overrides(&mut TrainConfig::quick(variant, Path::new("."), true), &opts, 1)?;
     }
     let replicas = replicas_option(&opts)?;
-    if replicas != Some(1) && std::env::var_os("LP_NUM_THREADS").is_none() {
-        // Lavapipe splits every dispatch over a thread pool and waits for it; replicas keep
-        // the cores busy instead, one thread each (README, "The engine"). Set before any
-        // device exists (lavapipe reads it when it enumerates) and before any thread starts.
-        std::env::set_var("LP_NUM_THREADS", "1");
+    if replicas != Some(1) {
+        // Before any device exists and any thread starts (README, "The engine").
+        rpnet_gpu::gpu::one_cpu_thread_per_device();
     }
     let gpu = Gpu::new(opts.value("--device")).map_err(|e| e.to_string())?;
     let adapter = gpu.adapter();

@@ -349,6 +349,17 @@ impl Gpu {
     }
 }
 
+/// Gives every CPU Vulkan (lavapipe) device opened from now on one worker thread, unless
+/// the user set `LP_NUM_THREADS`: lavapipe splits each dispatch over its thread pool and
+/// waits for it, and data-parallel replicas (one device per core) keep the cores busier.
+/// Lavapipe reads the variable when an instance enumerates its adapters, so devices opened
+/// before are unchanged; call it before the process starts other threads.
+pub fn one_cpu_thread_per_device() {
+    if std::env::var_os("LP_NUM_THREADS").is_none() {
+        std::env::set_var("LP_NUM_THREADS", "1");
+    }
+}
+
 /// Shared one-per-process device for tests and benches (device creation costs ~100 ms on
 /// lavapipe and every test binary would otherwise pay it per test).
 pub fn shared() -> Result<Gpu> {
