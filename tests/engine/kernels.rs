@@ -123,7 +123,7 @@ fn every_gemm_kernel_variant_matches_reference() {
         let g = Gemm { m, n, k, batch, reduce, alpha: 1.0, accumulate: false, relu: false };
         assert_eq!(gemm::entry_point(&g, &av, &bv, Schedule::Registers), entry, "layout picks {entry}");
         // The fused activation: ReLU applied by the same stores.
-        let want_relu: Vec<f64> = want.iter().map(|v| v.max(0.0)).collect();
+        let want_relu = reference::elementwise::relu_forward(&want);
         for (g, want, label) in [(g, &want, ""), (Gemm { relu: true, ..g }, &want_relu, " + relu")] {
             for schedule in [Schedule::Registers, Schedule::Tiled] {
                 let c = Tensor::zeros(&gpu(), &[batch * m * n]).unwrap();
