@@ -103,7 +103,7 @@ fn main() {
     let filter = std::env::args().skip(1).find(|a| !a.starts_with('-'));
     let gpu = Gpu::new(None).expect("a GPU adapter");
     let a = gpu.adapter();
-    println!("# adapter: {} ({}, {}), kernels: {:?}", a.name, a.backend, a.device_type, gpu.profile());
+    println!("# adapter: {} ({}, {}), kernels: {:?}, gemm: {:?}", a.name, a.backend, a.device_type, gpu.profile(), rpnet_gpu::ops::gemm::Schedule::for_gpu(&gpu));
     let b = Bench { gpu: gpu.clone(), filter };
 
     let n = 1024;

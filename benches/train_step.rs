@@ -135,7 +135,7 @@ fn main() {
     }
     let gpu = Gpu::new(None).expect("a GPU adapter");
     let a = gpu.adapter();
-    println!("# adapter: {} ({}, {}), kernels: {:?}", a.name, a.backend, a.device_type, gpu.profile());
+    println!("# adapter: {} ({}, {}), kernels: {:?}, gemm: {:?}", a.name, a.backend, a.device_type, gpu.profile(), rpnet_gpu::ops::gemm::Schedule::for_gpu(&gpu));
     let mut quick = ModelConfig::quick(Variant::RpNet, 112, 0.25);
     quick.dropout = true;
     case(&gpu, "quick", quick, 4, 3);

@@ -21,7 +21,7 @@ struct Params {
     b_off: u32, b_ks: u32, b_ns: u32, b_bs: u32, b_rbs: u32,
     c_off: u32, c_rs: u32, c_ns: u32, c_bs: u32,
     bias_mode: u32,
-    epilogue: u32,  // bit 0: add to the existing C; bit 1: ReLU of the result
+    epilogue: u32,  // bit 0: add to the existing C; bit 1: ReLU of the result; bit 2: C rows take vec4 stores
     alpha: f32,
     // > 0: the batch is folded into the columns, n = image * n_fold + pixel, image strides
     // b_bs (B) and c_bs (C); small images then still fill whole workgroups.
@@ -32,7 +32,9 @@ struct Params {
 @group(0) @binding(1) var<storage, read> A: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> B: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
-@group(0) @binding(4) var<storage, read_write> C: array<f32>;
+// C as quads: rows of C that are contiguous and 4-aligned take one vec4 store per four
+// columns (a store, like a load, is a loop over the lanes); others store single components.
+@group(0) @binding(4) var<storage, read_write> C: array<vec4<f32>>;
 
 // Where column n's outputs start in C (image and column offset) and its column index within
 // the image: resolved once per column quad (a quad never straddles two folded images, as
@@ -48,18 +50,28 @@ fn column_base(z: u32, n: u32) -> vec2<u32> {
 }
 
 // Row m, columns n..n+3 (from column_base(n)) of C: alpha * acc (+ bias) (+ C) (ReLU).
+// Epilogue bit 2 says the launcher found C's rows contiguous and 4-aligned with N a
+// multiple of 4: then the quad is one vec4 store.
 fn store4(m: u32, n: u32, base: vec2<u32>, acc: vec4<f32>) {
-    if (m >= P.M) { return; }
+    if (m >= P.M || n >= P.N) { return; }
     let row = base.x + m * P.c_rs;
+    var v = P.alpha * acc;
+    if (P.bias_mode == 1u) { v += vec4<f32>(bias[m]); }
+    if ((P.epilogue & 4u) != 0u) {
+        if (P.bias_mode == 2u) { v += vec4<f32>(bias[base.y], bias[base.y + 1u], bias[base.y + 2u], bias[base.y + 3u]); }
+        if ((P.epilogue & 1u) != 0u) { v += C[row / 4u]; }
+        if ((P.epilogue & 2u) != 0u) { v = max(v, vec4<f32>(0.0)); }
+        C[row / 4u] = v;
+        return;
+    }
     for (var c = 0u; c < 4u; c++) {
         if (n + c >= P.N) { return; }
         let idx = row + c * P.c_ns;
-        var v = P.alpha * acc[c];
-        if (P.bias_mode == 1u) { v += bias[m]; }
-        if (P.bias_mode == 2u) { v += bias[base.y + c]; }
-        if ((P.epilogue & 1u) != 0u) { v += C[idx]; }
-        if ((P.epilogue & 2u) != 0u) { v = max(v, 0.0); }
-        C[idx] = v;
+        var e = v[c];
+        if (P.bias_mode == 2u) { e += bias[base.y + c]; }
+        if ((P.epilogue & 1u) != 0u) { e += C[idx / 4u][idx % 4u]; }
+        if ((P.epilogue & 2u) != 0u) { e = max(e, 0.0); }
+        C[idx / 4u][idx % 4u] = e;
     }
 }
 
@@ -555,79 +567,178 @@ fn gemm_m4_n4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     for (var r = 0u; r < P.R; r++) {
         let abase = (P.a_off + z * P.a_bs + r * P.a_rbs) / 4u;
         let bbase = (P.b_off + z * P.b_bs + r * P.b_rbs) / 4u;
-        for (var k = 0u; k < P.K; k += 1u) {
-            let a0 = A[abase + k * P.a_ks / 4u + aq0];
-            let a1 = A[abase + k * P.a_ks / 4u + aq1];
-            let a2 = A[abase + k * P.a_ks / 4u + aq2];
-            let a3 = A[abase + k * P.a_ks / 4u + aq3];
-            let b0_0 = B[bbase + k * P.b_ks / 4u + bq0];
-            let b0_1 = B[bbase + k * P.b_ks / 4u + bq1];
-            let b0_2 = B[bbase + k * P.b_ks / 4u + bq2];
-            let b0_3 = B[bbase + k * P.b_ks / 4u + bq3];
-            c0_0 += a0.x * b0_0;
-            c0_1 += a0.x * b0_1;
-            c0_2 += a0.x * b0_2;
-            c0_3 += a0.x * b0_3;
-            c1_0 += a0.y * b0_0;
-            c1_1 += a0.y * b0_1;
-            c1_2 += a0.y * b0_2;
-            c1_3 += a0.y * b0_3;
-            c2_0 += a0.z * b0_0;
-            c2_1 += a0.z * b0_1;
-            c2_2 += a0.z * b0_2;
-            c2_3 += a0.z * b0_3;
-            c3_0 += a0.w * b0_0;
-            c3_1 += a0.w * b0_1;
-            c3_2 += a0.w * b0_2;
-            c3_3 += a0.w * b0_3;
-            c4_0 += a1.x * b0_0;
-            c4_1 += a1.x * b0_1;
-            c4_2 += a1.x * b0_2;
-            c4_3 += a1.x * b0_3;
-            c5_0 += a1.y * b0_0;
-            c5_1 += a1.y * b0_1;
-            c5_2 += a1.y * b0_2;
-            c5_3 += a1.y * b0_3;
-            c6_0 += a1.z * b0_0;
-            c6_1 += a1.z * b0_1;
-            c6_2 += a1.z * b0_2;
-            c6_3 += a1.z * b0_3;
-            c7_0 += a1.w * b0_0;
-            c7_1 += a1.w * b0_1;
-            c7_2 += a1.w * b0_2;
-            c7_3 += a1.w * b0_3;
-            c8_0 += a2.x * b0_0;
-            c8_1 += a2.x * b0_1;
-            c8_2 += a2.x * b0_2;
-            c8_3 += a2.x * b0_3;
-            c9_0 += a2.y * b0_0;
-            c9_1 += a2.y * b0_1;
-            c9_2 += a2.y * b0_2;
-            c9_3 += a2.y * b0_3;
-            c10_0 += a2.z * b0_0;
-            c10_1 += a2.z * b0_1;
-            c10_2 += a2.z * b0_2;
-            c10_3 += a2.z * b0_3;
-            c11_0 += a2.w * b0_0;
-            c11_1 += a2.w * b0_1;
-            c11_2 += a2.w * b0_2;
-            c11_3 += a2.w * b0_3;
-            c12_0 += a3.x * b0_0;
-            c12_1 += a3.x * b0_1;
-            c12_2 += a3.x * b0_2;
-            c12_3 += a3.x * b0_3;
-            c13_0 += a3.y * b0_0;
-            c13_1 += a3.y * b0_1;
-            c13_2 += a3.y * b0_2;
-            c13_3 += a3.y * b0_3;
-            c14_0 += a3.z * b0_0;
-            c14_1 += a3.z * b0_1;
-            c14_2 += a3.z * b0_2;
-            c14_3 += a3.z * b0_3;
-            c15_0 += a3.w * b0_0;
-            c15_1 += a3.w * b0_1;
-            c15_2 += a3.w * b0_2;
-            c15_3 += a3.w * b0_3;
+        var k = 0u;
+        for (; k + 4u <= P.K; k += 4u) {
+            let a0_0 = A[abase + (k + 0u) * P.a_ks / 4u + aq0];
+            let a0_1 = A[abase + (k + 0u) * P.a_ks / 4u + aq1];
+            let a0_2 = A[abase + (k + 0u) * P.a_ks / 4u + aq2];
+            let a0_3 = A[abase + (k + 0u) * P.a_ks / 4u + aq3];
+            let b0_0 = B[bbase + (k + 0u) * P.b_ks / 4u + bq0];
+            let b0_1 = B[bbase + (k + 0u) * P.b_ks / 4u + bq1];
+            let b0_2 = B[bbase + (k + 0u) * P.b_ks / 4u + bq2];
+            let b0_3 = B[bbase + (k + 0u) * P.b_ks / 4u + bq3];
+            let a1_0 = A[abase + (k + 1u) * P.a_ks / 4u + aq0];
+            let a1_1 = A[abase + (k + 1u) * P.a_ks / 4u + aq1];
+            let a1_2 = A[abase + (k + 1u) * P.a_ks / 4u + aq2];
+            let a1_3 = A[abase + (k + 1u) * P.a_ks / 4u + aq3];
+            let b1_0 = B[bbase + (k + 1u) * P.b_ks / 4u + bq0];
+            let b1_1 = B[bbase + (k + 1u) * P.b_ks / 4u + bq1];
+            let b1_2 = B[bbase + (k + 1u) * P.b_ks / 4u + bq2];
+            let b1_3 = B[bbase + (k + 1u) * P.b_ks / 4u + bq3];
+            let a2_0 = A[abase + (k + 2u) * P.a_ks / 4u + aq0];
+            let a2_1 = A[abase + (k + 2u) * P.a_ks / 4u + aq1];
+            let a2_2 = A[abase + (k + 2u) * P.a_ks / 4u + aq2];
+            let a2_3 = A[abase + (k + 2u) * P.a_ks / 4u + aq3];
+            let b2_0 = B[bbase + (k + 2u) * P.b_ks / 4u + bq0];
+            let b2_1 = B[bbase + (k + 2u) * P.b_ks / 4u + bq1];
+            let b2_2 = B[bbase + (k + 2u) * P.b_ks / 4u + bq2];
+            let b2_3 = B[bbase + (k + 2u) * P.b_ks / 4u + bq3];
+            let a3_0 = A[abase + (k + 3u) * P.a_ks / 4u + aq0];
+            let a3_1 = A[abase + (k + 3u) * P.a_ks / 4u + aq1];
+            let a3_2 = A[abase + (k + 3u) * P.a_ks / 4u + aq2];
+            let a3_3 = A[abase + (k + 3u) * P.a_ks / 4u + aq3];
+            let b3_0 = B[bbase + (k + 3u) * P.b_ks / 4u + bq0];
+            let b3_1 = B[bbase + (k + 3u) * P.b_ks / 4u + bq1];
+            let b3_2 = B[bbase + (k + 3u) * P.b_ks / 4u + bq2];
+            let b3_3 = B[bbase + (k + 3u) * P.b_ks / 4u + bq3];
+            c0_0 += a0_0.x * b0_0 + a1_0.x * b1_0 + a2_0.x * b2_0 + a3_0.x * b3_0;
+            c0_1 += a0_0.x * b0_1 + a1_0.x * b1_1 + a2_0.x * b2_1 + a3_0.x * b3_1;
+            c0_2 += a0_0.x * b0_2 + a1_0.x * b1_2 + a2_0.x * b2_2 + a3_0.x * b3_2;
+            c0_3 += a0_0.x * b0_3 + a1_0.x * b1_3 + a2_0.x * b2_3 + a3_0.x * b3_3;
+            c1_0 += a0_0.y * b0_0 + a1_0.y * b1_0 + a2_0.y * b2_0 + a3_0.y * b3_0;
+            c1_1 += a0_0.y * b0_1 + a1_0.y * b1_1 + a2_0.y * b2_1 + a3_0.y * b3_1;
+            c1_2 += a0_0.y * b0_2 + a1_0.y * b1_2 + a2_0.y * b2_2 + a3_0.y * b3_2;
+            c1_3 += a0_0.y * b0_3 + a1_0.y * b1_3 + a2_0.y * b2_3 + a3_0.y * b3_3;
+            c2_0 += a0_0.z * b0_0 + a1_0.z * b1_0 + a2_0.z * b2_0 + a3_0.z * b3_0;
+            c2_1 += a0_0.z * b0_1 + a1_0.z * b1_1 + a2_0.z * b2_1 + a3_0.z * b3_1;
+            c2_2 += a0_0.z * b0_2 + a1_0.z * b1_2 + a2_0.z * b2_2 + a3_0.z * b3_2;
+            c2_3 += a0_0.z * b0_3 + a1_0.z * b1_3 + a2_0.z * b2_3 + a3_0.z * b3_3;
+            c3_0 += a0_0.w * b0_0 + a1_0.w * b1_0 + a2_0.w * b2_0 + a3_0.w * b3_0;
+            c3_1 += a0_0.w * b0_1 + a1_0.w * b1_1 + a2_0.w * b2_1 + a3_0.w * b3_1;
+            c3_2 += a0_0.w * b0_2 + a1_0.w * b1_2 + a2_0.w * b2_2 + a3_0.w * b3_2;
+            c3_3 += a0_0.w * b0_3 + a1_0.w * b1_3 + a2_0.w * b2_3 + a3_0.w * b3_3;
+            c4_0 += a0_1.x * b0_0 + a1_1.x * b1_0 + a2_1.x * b2_0 + a3_1.x * b3_0;
+            c4_1 += a0_1.x * b0_1 + a1_1.x * b1_1 + a2_1.x * b2_1 + a3_1.x * b3_1;
+            c4_2 += a0_1.x * b0_2 + a1_1.x * b1_2 + a2_1.x * b2_2 + a3_1.x * b3_2;
+            c4_3 += a0_1.x * b0_3 + a1_1.x * b1_3 + a2_1.x * b2_3 + a3_1.x * b3_3;
+            c5_0 += a0_1.y * b0_0 + a1_1.y * b1_0 + a2_1.y * b2_0 + a3_1.y * b3_0;
+            c5_1 += a0_1.y * b0_1 + a1_1.y * b1_1 + a2_1.y * b2_1 + a3_1.y * b3_1;
+            c5_2 += a0_1.y * b0_2 + a1_1.y * b1_2 + a2_1.y * b2_2 + a3_1.y * b3_2;
+            c5_3 += a0_1.y * b0_3 + a1_1.y * b1_3 + a2_1.y * b2_3 + a3_1.y * b3_3;
+            c6_0 += a0_1.z * b0_0 + a1_1.z * b1_0 + a2_1.z * b2_0 + a3_1.z * b3_0;
+            c6_1 += a0_1.z * b0_1 + a1_1.z * b1_1 + a2_1.z * b2_1 + a3_1.z * b3_1;
+            c6_2 += a0_1.z * b0_2 + a1_1.z * b1_2 + a2_1.z * b2_2 + a3_1.z * b3_2;
+            c6_3 += a0_1.z * b0_3 + a1_1.z * b1_3 + a2_1.z * b2_3 + a3_1.z * b3_3;
+            c7_0 += a0_1.w * b0_0 + a1_1.w * b1_0 + a2_1.w * b2_0 + a3_1.w * b3_0;
+            c7_1 += a0_1.w * b0_1 + a1_1.w * b1_1 + a2_1.w * b2_1 + a3_1.w * b3_1;
+            c7_2 += a0_1.w * b0_2 + a1_1.w * b1_2 + a2_1.w * b2_2 + a3_1.w * b3_2;
+            c7_3 += a0_1.w * b0_3 + a1_1.w * b1_3 + a2_1.w * b2_3 + a3_1.w * b3_3;
+            c8_0 += a0_2.x * b0_0 + a1_2.x * b1_0 + a2_2.x * b2_0 + a3_2.x * b3_0;
+            c8_1 += a0_2.x * b0_1 + a1_2.x * b1_1 + a2_2.x * b2_1 + a3_2.x * b3_1;
+            c8_2 += a0_2.x * b0_2 + a1_2.x * b1_2 + a2_2.x * b2_2 + a3_2.x * b3_2;
+            c8_3 += a0_2.x * b0_3 + a1_2.x * b1_3 + a2_2.x * b2_3 + a3_2.x * b3_3;
+            c9_0 += a0_2.y * b0_0 + a1_2.y * b1_0 + a2_2.y * b2_0 + a3_2.y * b3_0;
+            c9_1 += a0_2.y * b0_1 + a1_2.y * b1_1 + a2_2.y * b2_1 + a3_2.y * b3_1;
+            c9_2 += a0_2.y * b0_2 + a1_2.y * b1_2 + a2_2.y * b2_2 + a3_2.y * b3_2;
+            c9_3 += a0_2.y * b0_3 + a1_2.y * b1_3 + a2_2.y * b2_3 + a3_2.y * b3_3;
+            c10_0 += a0_2.z * b0_0 + a1_2.z * b1_0 + a2_2.z * b2_0 + a3_2.z * b3_0;
+            c10_1 += a0_2.z * b0_1 + a1_2.z * b1_1 + a2_2.z * b2_1 + a3_2.z * b3_1;
+            c10_2 += a0_2.z * b0_2 + a1_2.z * b1_2 + a2_2.z * b2_2 + a3_2.z * b3_2;
+            c10_3 += a0_2.z * b0_3 + a1_2.z * b1_3 + a2_2.z * b2_3 + a3_2.z * b3_3;
+            c11_0 += a0_2.w * b0_0 + a1_2.w * b1_0 + a2_2.w * b2_0 + a3_2.w * b3_0;
+            c11_1 += a0_2.w * b0_1 + a1_2.w * b1_1 + a2_2.w * b2_1 + a3_2.w * b3_1;
+            c11_2 += a0_2.w * b0_2 + a1_2.w * b1_2 + a2_2.w * b2_2 + a3_2.w * b3_2;
+            c11_3 += a0_2.w * b0_3 + a1_2.w * b1_3 + a2_2.w * b2_3 + a3_2.w * b3_3;
+            c12_0 += a0_3.x * b0_0 + a1_3.x * b1_0 + a2_3.x * b2_0 + a3_3.x * b3_0;
+            c12_1 += a0_3.x * b0_1 + a1_3.x * b1_1 + a2_3.x * b2_1 + a3_3.x * b3_1;
+            c12_2 += a0_3.x * b0_2 + a1_3.x * b1_2 + a2_3.x * b2_2 + a3_3.x * b3_2;
+            c12_3 += a0_3.x * b0_3 + a1_3.x * b1_3 + a2_3.x * b2_3 + a3_3.x * b3_3;
+            c13_0 += a0_3.y * b0_0 + a1_3.y * b1_0 + a2_3.y * b2_0 + a3_3.y * b3_0;
+            c13_1 += a0_3.y * b0_1 + a1_3.y * b1_1 + a2_3.y * b2_1 + a3_3.y * b3_1;
+            c13_2 += a0_3.y * b0_2 + a1_3.y * b1_2 + a2_3.y * b2_2 + a3_3.y * b3_2;
+            c13_3 += a0_3.y * b0_3 + a1_3.y * b1_3 + a2_3.y * b2_3 + a3_3.y * b3_3;
+            c14_0 += a0_3.z * b0_0 + a1_3.z * b1_0 + a2_3.z * b2_0 + a3_3.z * b3_0;
+            c14_1 += a0_3.z * b0_1 + a1_3.z * b1_1 + a2_3.z * b2_1 + a3_3.z * b3_1;
+            c14_2 += a0_3.z * b0_2 + a1_3.z * b1_2 + a2_3.z * b2_2 + a3_3.z * b3_2;
+            c14_3 += a0_3.z * b0_3 + a1_3.z * b1_3 + a2_3.z * b2_3 + a3_3.z * b3_3;
+            c15_0 += a0_3.w * b0_0 + a1_3.w * b1_0 + a2_3.w * b2_0 + a3_3.w * b3_0;
+            c15_1 += a0_3.w * b0_1 + a1_3.w * b1_1 + a2_3.w * b2_1 + a3_3.w * b3_1;
+            c15_2 += a0_3.w * b0_2 + a1_3.w * b1_2 + a2_3.w * b2_2 + a3_3.w * b3_2;
+            c15_3 += a0_3.w * b0_3 + a1_3.w * b1_3 + a2_3.w * b2_3 + a3_3.w * b3_3;
+        }
+        for (; k < P.K; k += 1u) {
+            let a0_0 = A[abase + (k + 0u) * P.a_ks / 4u + aq0];
+            let a0_1 = A[abase + (k + 0u) * P.a_ks / 4u + aq1];
+            let a0_2 = A[abase + (k + 0u) * P.a_ks / 4u + aq2];
+            let a0_3 = A[abase + (k + 0u) * P.a_ks / 4u + aq3];
+            let b0_0 = B[bbase + (k + 0u) * P.b_ks / 4u + bq0];
+            let b0_1 = B[bbase + (k + 0u) * P.b_ks / 4u + bq1];
+            let b0_2 = B[bbase + (k + 0u) * P.b_ks / 4u + bq2];
+            let b0_3 = B[bbase + (k + 0u) * P.b_ks / 4u + bq3];
+            c0_0 += a0_0.x * b0_0;
+            c0_1 += a0_0.x * b0_1;
+            c0_2 += a0_0.x * b0_2;
+            c0_3 += a0_0.x * b0_3;
+            c1_0 += a0_0.y * b0_0;
+            c1_1 += a0_0.y * b0_1;
+            c1_2 += a0_0.y * b0_2;
+            c1_3 += a0_0.y * b0_3;
+            c2_0 += a0_0.z * b0_0;
+            c2_1 += a0_0.z * b0_1;
+            c2_2 += a0_0.z * b0_2;
+            c2_3 += a0_0.z * b0_3;
+            c3_0 += a0_0.w * b0_0;
+            c3_1 += a0_0.w * b0_1;
+            c3_2 += a0_0.w * b0_2;
+            c3_3 += a0_0.w * b0_3;
+            c4_0 += a0_1.x * b0_0;
+            c4_1 += a0_1.x * b0_1;
+            c4_2 += a0_1.x * b0_2;
+            c4_3 += a0_1.x * b0_3;
+            c5_0 += a0_1.y * b0_0;
+            c5_1 += a0_1.y * b0_1;
+            c5_2 += a0_1.y * b0_2;
+            c5_3 += a0_1.y * b0_3;
+            c6_0 += a0_1.z * b0_0;
+            c6_1 += a0_1.z * b0_1;
+            c6_2 += a0_1.z * b0_2;
+            c6_3 += a0_1.z * b0_3;
+            c7_0 += a0_1.w * b0_0;
+            c7_1 += a0_1.w * b0_1;
+            c7_2 += a0_1.w * b0_2;
+            c7_3 += a0_1.w * b0_3;
+            c8_0 += a0_2.x * b0_0;
+            c8_1 += a0_2.x * b0_1;
+            c8_2 += a0_2.x * b0_2;
+            c8_3 += a0_2.x * b0_3;
+            c9_0 += a0_2.y * b0_0;
+            c9_1 += a0_2.y * b0_1;
+            c9_2 += a0_2.y * b0_2;
+            c9_3 += a0_2.y * b0_3;
+            c10_0 += a0_2.z * b0_0;
+            c10_1 += a0_2.z * b0_1;
+            c10_2 += a0_2.z * b0_2;
+            c10_3 += a0_2.z * b0_3;
+            c11_0 += a0_2.w * b0_0;
+            c11_1 += a0_2.w * b0_1;
+            c11_2 += a0_2.w * b0_2;
+            c11_3 += a0_2.w * b0_3;
+            c12_0 += a0_3.x * b0_0;
+            c12_1 += a0_3.x * b0_1;
+            c12_2 += a0_3.x * b0_2;
+            c12_3 += a0_3.x * b0_3;
+            c13_0 += a0_3.y * b0_0;
+            c13_1 += a0_3.y * b0_1;
+            c13_2 += a0_3.y * b0_2;
+            c13_3 += a0_3.y * b0_3;
+            c14_0 += a0_3.z * b0_0;
+            c14_1 += a0_3.z * b0_1;
+            c14_2 += a0_3.z * b0_2;
+            c14_3 += a0_3.z * b0_3;
+            c15_0 += a0_3.w * b0_0;
+            c15_1 += a0_3.w * b0_1;
+            c15_2 += a0_3.w * b0_2;
+            c15_3 += a0_3.w * b0_3;
         }
     }
     let cb0 = column_base(z, n0 + 0u);

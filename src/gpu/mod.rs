@@ -32,6 +32,8 @@ pub(crate) struct GpuInner {
     pub(crate) summary: AdapterSummary,
     pub(crate) limits: wgpu::Limits,
     pub(crate) profile: KernelProfile,
+    /// Lanes per subgroup when the adapter has subgroup operations of one fixed size.
+    subgroup_lanes: Option<u32>,
     pipelines: Mutex<pipelines::PipelineCache>,
     pool: Arc<Mutex<BufferPool>>,
     pending: Mutex<Pending>,
@@ -71,9 +73,16 @@ impl Gpu {
         // Ask for everything the adapter offers: the defaults cap storage bindings at 128 MiB
         // and workgroup memory at 16 KiB even where the hardware has far more.
         let limits = chosen.limits();
+        // Subgroup broadcasts let the CPU kernels share loads between lanes; kernels are
+        // written for one subgroup size, so only a fixed size counts. RPNET_SUBGROUPS=0
+        // leaves them off (to compare, or to rule them out when hunting a bug).
+        let subgroups = chosen.features().contains(wgpu::Features::SUBGROUP)
+            && info.subgroup_min_size == info.subgroup_max_size
+            && std::env::var("RPNET_SUBGROUPS").as_deref() != Ok("0");
+        let subgroup_lanes = subgroups.then_some(info.subgroup_min_size);
         let (device, queue) = pollster::block_on(chosen.request_device(&wgpu::DeviceDescriptor {
             label: Some("rpnet-gpu"),
-            required_features: wgpu::Features::empty(),
+            required_features: if subgroups { wgpu::Features::SUBGROUP } else { wgpu::Features::empty() },
             required_limits: limits.clone(),
             experimental_features: wgpu::ExperimentalFeatures::disabled(),
             memory_hints: wgpu::MemoryHints::Performance,
@@ -93,6 +102,7 @@ impl Gpu {
                 summary,
                 limits,
                 profile,
+                subgroup_lanes,
                 pipelines: Mutex::new(pipelines::PipelineCache::default()),
                 pool: Arc::new(Mutex::new(BufferPool::default())),
                 pending: Mutex::new(Pending { encoder: None, dispatches: 0 }),
@@ -117,6 +127,11 @@ impl Gpu {
 
     pub fn profile(&self) -> KernelProfile {
         self.inner.profile
+    }
+
+    /// Lanes per subgroup, when the device runs subgroup operations of one fixed size.
+    pub fn subgroup_lanes(&self) -> Option<u32> {
+        self.inner.subgroup_lanes
     }
 
     pub fn limits(&self) -> &wgpu::Limits {

@@ -1,8 +1,8 @@
 //! The strided, batched GEMM every matrix product goes through (FC layers, convolutions
 //! and their gradients), and the choice of schedule per adapter.
 
-use super::{as_u32, bits, GEMM, GEMM_VEC4};
-use crate::error::{shape_err, Result};
+use super::{as_u32, bits, GEMM, GEMM_VEC4, GEMM_VEC4_SG};
+use crate::error::{shape_err, Error, Result};
 use crate::gpu::{Gpu, Kernel, KernelProfile};
 use crate::tensor::Tensor;
 
@@ -82,6 +82,10 @@ const REGISTER_COLS: usize = 64;
 /// Rows per workgroup and columns per invocation of the vec4 kernels (gemm_vec4.wgsl).
 const VEC4_ROWS: usize = 16;
 const VEC4_COLS: usize = 16;
+/// Rows per workgroup of their subgroup forms (gemm_vec4_sg.wgsl), and the subgroup size
+/// those are written for.
+const VEC4_SG_ROWS: usize = 32;
+const VEC4_SG_LANES: u32 = 8;
 
 /// Every offset and stride but the contiguous one must be a multiple of 4 for vec4 loads.
 fn quad_aligned(v: &View, contiguous_rows: bool) -> bool {
@@ -106,25 +110,46 @@ fn vec4_entry(g: &Gemm, a: &View, b: &View) -> Option<&'static str> {
 /// Which kernel runs a GEMM; by default the one that suits the adapter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Schedule {
+    /// Register blocking for CPU Vulkan (gemm_vec4.wgsl, else gemm.wgsl's scalar kernel).
     Registers,
+    /// The same with the A operand shared by subgroup broadcasts (gemm_vec4_sg.wgsl);
+    /// needs 8-lane subgroups.
+    Subgroups,
+    /// Shared-memory tiles for GPUs.
     Tiled,
 }
 
 impl Schedule {
     pub fn for_gpu(gpu: &Gpu) -> Schedule {
         match gpu.profile() {
+            KernelProfile::Registers if gpu.subgroup_lanes() == Some(VEC4_SG_LANES) => Schedule::Subgroups,
             KernelProfile::Registers => Schedule::Registers,
             KernelProfile::Tiled => Schedule::Tiled,
         }
     }
+
+    /// Every schedule the device can run (tests compare each against the reference).
+    pub fn available(gpu: &Gpu) -> Vec<Schedule> {
+        let mut all = vec![Schedule::Registers, Schedule::Tiled];
+        if gpu.subgroup_lanes() == Some(VEC4_SG_LANES) {
+            all.push(Schedule::Subgroups);
+        }
+        all
+    }
 }
 
 /// The kernel a product runs on: tiled on GPUs; on CPU Vulkan the vec4 kernel that fits
-/// the operands' layouts, else the scalar one.
+/// the operands' layouts (in its subgroup form where the device has one), else the scalar one.
 pub fn entry_point(g: &Gemm, a: &View, b: &View, schedule: Schedule) -> &'static str {
-    match schedule {
-        Schedule::Tiled => "gemm_tiled",
-        Schedule::Registers => vec4_entry(g, a, b).unwrap_or("gemm_registers"),
+    let vec4 = vec4_entry(g, a, b);
+    match (schedule, vec4) {
+        (Schedule::Tiled, _) => "gemm_tiled",
+        (Schedule::Subgroups, Some("gemm_k4_n4")) => "gemm_k4_n4_sg",
+        (Schedule::Subgroups, Some("gemm_k4_k4")) => "gemm_k4_k4_sg",
+        (Schedule::Subgroups, Some("gemm_m4_n4")) => "gemm_m4_n4_sg",
+        (Schedule::Subgroups, None) => "gemm_any_sg",
+        (_, Some(entry)) => entry,
+        (_, None) => "gemm_registers",
     }
 }
 
@@ -176,22 +201,35 @@ pub fn gemm(
         bias_mode, g.accumulate as u32 | (g.relu as u32) << 1, bits(g.alpha),
     ];
     let schedule = schedule.unwrap_or_else(|| Schedule::for_gpu(gpu));
+    if !Schedule::available(gpu).contains(&schedule) {
+        return Err(Error::Device(format!("gemm: the {schedule:?} schedule needs {VEC4_SG_LANES}-lane subgroups, which {} lacks", gpu.adapter().name)));
+    }
     // A bias-less product still binds something at the bias slot (the layout is fixed).
     let bias_buffer = if bias_mode == 0 { a.buffer() } else { bias_t.buffer() };
     let entry = entry_point(g, &av, &bv, schedule);
     // The vec4 kernels with B along n can fold a batch that shares A (a convolution's
     // weights) into the columns: per-image products of small images then fill workgroups.
-    let fold = entry.ends_with("_n4") && g.batch > 1 && av.batch == 0 && cv.cols == 1 && bv.batch % 4 == 0;
+    // The any-layout kernel folds any batch that shares A (it resolves each column's image).
+    let fold = g.batch > 1
+        && av.batch == 0
+        && ((entry.ends_with("_n4") || entry.ends_with("_n4_sg")) && cv.cols == 1 && bv.batch % 4 == 0 || entry == "gemm_any_sg");
     let (n_cols, grid_batch) = if fold { (g.n * g.batch, 1) } else { (g.n, g.batch) };
     params[1] = u(n_cols)?;
     params.push(if fold { u(g.n)? } else { 0 });
+    // The vec4 kernels store a quad of C in one go where C's rows allow it (see store4).
+    let quad_rows = cv.cols == 1 && [cv.rows, cv.offset, cv.batch, g.n].iter().all(|x| x % 4 == 0);
+    if entry.starts_with("gemm_k4") || entry.starts_with("gemm_m4") {
+        params[19] |= (quad_rows as u32) << 2;
+    }
     let (kernel, rows, cols) = match entry {
         "gemm_tiled" => (Kernel::new(&GEMM, entry), 64, 64),
         "gemm_registers" => (Kernel::new(&GEMM, entry), REGISTER_ROWS, REGISTER_COLS),
         _ => {
-            // Narrow workgroups for narrow products: each invocation owns 16 columns.
+            // Narrow workgroups for narrow products: each invocation owns 16 columns (at
+            // least one 8-lane subgroup wide).
             let width = n_cols.div_ceil(VEC4_COLS).next_power_of_two().clamp(8, 64);
-            (Kernel::new(&GEMM_VEC4, entry).with("WGX", width as f64), VEC4_ROWS, VEC4_COLS * width)
+            let (shader, rows) = if entry.ends_with("_sg") { (&GEMM_VEC4_SG, VEC4_SG_ROWS) } else { (&GEMM_VEC4, VEC4_ROWS) };
+            (Kernel::new(shader, entry).with("WGX", width as f64), rows, VEC4_COLS * width)
         }
     };
     gpu.dispatch(

@@ -34,11 +34,11 @@ fn both_devices() -> Vec<Gpu> {
 #[test]
 fn gemm_matches_reference_in_both_schedules() {
     let mut rng = Rng::new(1);
-    for &(m, k, n) in &[(1, 1, 1), (7, 13, 5), (64, 64, 64), (65, 67, 130), (3, 300, 128), (130, 17, 3)] {
+    for &(m, k, n) in &[(1, 1, 1), (7, 13, 5), (64, 64, 64), (72, 20, 44), (65, 67, 130), (3, 300, 128), (130, 17, 3)] {
         let a = rng.vec_f32(m * k, 1.0);
         let b = rng.vec_f32(k * n, 1.0);
         let want = reference::linear::matmul(&a, &b, m, k, n);
-        for schedule in [Schedule::Registers, Schedule::Tiled] {
+        for schedule in Schedule::available(&gpu()) {
             let c = gemm::matmul_with(&upload(&[m, k], &a), &upload(&[k, n], &b), Some(schedule)).unwrap();
             assert_close(&format!("matmul {m}x{k}x{n} {schedule:?}"), &download(&c), &want, 2e-5);
         }
@@ -76,7 +76,7 @@ fn gemm_views_batches_reduction_accumulate_and_bias() {
                 }
             }
         }
-        for schedule in [Schedule::Registers, Schedule::Tiled] {
+        for schedule in Schedule::available(&gpu()) {
             let (ta, tb, tbias) = (upload(&[a.len()], &a), upload(&[b.len()], &b), upload(&[bias.len()], &bias));
             let tc = upload(&[c0.len()], &c0);
             let g = Gemm { m, n, k, batch, reduce, alpha: 0.5, accumulate: true, relu: false };
@@ -91,15 +91,17 @@ fn gemm_views_batches_reduction_accumulate_and_bias() {
 }
 
 /// Each register-kernel variant on a layout made for it, with ragged edges (M, N not
-/// multiples of the 16 x 16 block), a batch, a reduction and 4-aligned offsets.
+/// multiples of the 16 x 16 or 32 x 16 blocks; one row block and several), a batch, a
+/// reduction and 4-aligned offsets.
 #[test]
 fn every_gemm_kernel_variant_matches_reference() {
     let mut rng = Rng::new(12);
-    let (m, n, k, batch, reduce) = (21, 36, 12, 2, 3);
-    // (name, A contiguous along k?, A contiguous along m?, B contiguous along n?)
+    let (n, k, batch, reduce) = (36, 12, 2, 3);
+    // (name, A contiguous along k?, B contiguous along n?)
     let cases = [("gemm_k4_n4", true, true), ("gemm_k4_k4", true, false), ("gemm_m4_n4", false, true), ("gemm_registers", false, false)];
-    for (entry, a_along_k, b_along_n) in cases {
-        let (m, k) = if entry == "gemm_registers" { (m, k + 1) } else if entry == "gemm_m4_n4" { (m + 3, k) } else { (m, k) };
+    for (m, (entry, a_along_k, b_along_n)) in [21, 45].into_iter().flat_map(|m| cases.map(|c| (m, c))) {
+        // (gemm_m4_n4 takes K four at a time, then the rest one by one: K = 13 runs both loops.)
+        let (m, k) = if entry == "gemm_registers" { (m, k + 1) } else if entry == "gemm_m4_n4" { (m + 3, k + 1) } else { (m, k) };
         let pad = 4; // operands start at a 4-aligned offset
         let a = rng.vec_f32(pad + batch * reduce * m * k, 1.0);
         let b = rng.vec_f32(pad + batch * reduce * k * n, 1.0);
@@ -122,13 +124,15 @@ fn every_gemm_kernel_variant_matches_reference() {
         let bv = if b_along_n { View::row_major(n) } else { View::transposed(k) }.at(pad).batch(reduce * k * n).reduce(k * n);
         let g = Gemm { m, n, k, batch, reduce, alpha: 1.0, accumulate: false, relu: false };
         assert_eq!(gemm::entry_point(&g, &av, &bv, Schedule::Registers), entry, "layout picks {entry}");
+        let subgroup_form = if entry == "gemm_registers" { "gemm_any_sg".to_string() } else { format!("{entry}_sg") };
+        assert_eq!(gemm::entry_point(&g, &av, &bv, Schedule::Subgroups), subgroup_form, "{entry} in its subgroup form");
         // The fused activation: ReLU applied by the same stores.
         let want_relu = reference::elementwise::relu_forward(&want);
         for (g, want, label) in [(g, &want, ""), (Gemm { relu: true, ..g }, &want_relu, " + relu")] {
-            for schedule in [Schedule::Registers, Schedule::Tiled] {
+            for schedule in Schedule::available(&gpu()) {
                 let c = Tensor::zeros(&gpu(), &[batch * m * n]).unwrap();
                 gemm::gemm(&g, &upload(&[a.len()], &a), av, &upload(&[b.len()], &b), bv, &c, View::row_major(n).batch(m * n), None, Some(schedule)).unwrap();
-                assert_close(&format!("{entry} layout{label} on {schedule:?}"), &download(&c), want, 2e-5);
+                assert_close(&format!("{entry} layout{label} M={m} on {schedule:?}"), &download(&c), want, 2e-5);
             }
         }
     }
