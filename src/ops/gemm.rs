@@ -122,19 +122,20 @@ pub enum Schedule {
 impl Schedule {
     pub fn for_gpu(gpu: &Gpu) -> Schedule {
         match gpu.profile() {
-            KernelProfile::Registers if gpu.subgroup_lanes() == Some(VEC4_SG_LANES) => Schedule::Subgroups,
+            KernelProfile::Registers if Schedule::Subgroups.runs_on(gpu) => Schedule::Subgroups,
             KernelProfile::Registers => Schedule::Registers,
             KernelProfile::Tiled => Schedule::Tiled,
         }
     }
 
+    /// Whether the device can run this schedule (only the subgroup kernels need more).
+    pub fn runs_on(self, gpu: &Gpu) -> bool {
+        self != Schedule::Subgroups || gpu.subgroup_lanes() == Some(VEC4_SG_LANES)
+    }
+
     /// Every schedule the device can run (tests compare each against the reference).
     pub fn available(gpu: &Gpu) -> Vec<Schedule> {
-        let mut all = vec![Schedule::Registers, Schedule::Tiled];
-        if gpu.subgroup_lanes() == Some(VEC4_SG_LANES) {
-            all.push(Schedule::Subgroups);
-        }
-        all
+        [Schedule::Registers, Schedule::Tiled, Schedule::Subgroups].into_iter().filter(|s| s.runs_on(gpu)).collect()
     }
 }
 
@@ -201,7 +202,7 @@ pub fn gemm(
         bias_mode, g.accumulate as u32 | (g.relu as u32) << 1, bits(g.alpha),
     ];
     let schedule = schedule.unwrap_or_else(|| Schedule::for_gpu(gpu));
-    if !Schedule::available(gpu).contains(&schedule) {
+    if !schedule.runs_on(gpu) {
         return Err(Error::Device(format!("gemm: the {schedule:?} schedule needs {VEC4_SG_LANES}-lane subgroups, which {} lacks", gpu.adapter().name)));
     }
     // A bias-less product still binds something at the bias slot (the layout is fixed).
