@@ -6,7 +6,7 @@ override WGX: u32 = 256u;
 override WGY: u32 = 1u;
 
 struct Params {
-    n: u32,         // unused (the grid is 3-D); kept so the layout matches conv.rs
+    O: u32,         // output channels (flip_weights; the other kernels take the grid)
     C: u32, H: u32, W: u32,
     KH: u32, KW: u32,
     stride: u32, pad: u32,
@@ -117,4 +117,40 @@ fn col2im(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
     }
     dst[P.x_off + ((b * P.C + c) * P.H + h) * P.W + w] = acc;
+}
+
+// src = x (from x_off), dst = zero-padded planes for conv_sg.wgsl: [b][c][r][j] with rows of
+// W + pad values (pad zeros on the left: a tap past a row's end reads the next row's left
+// pad) and H + 2 pad + 1 rows (pad zero rows above, pad + 1 below: the extra row catches the
+// wrap of the last one). Grid: x over the padded plane, y over channels, z over images.
+@compute @workgroup_size(WGX, WGY)
+fn pad_planes(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let row = P.W + P.pad;
+    let plane = (P.H + 2u * P.pad + 1u) * row;
+    let i = gid.x;
+    let c = gid.y;
+    if (i >= plane || c >= P.C) { return; }
+    let b = gid.z;
+    let r = i / row;
+    let h = i32(r) - i32(P.pad);
+    let w = i32(i - r * row) - i32(P.pad);
+    var v = 0.0;
+    if (h >= 0 && h < i32(P.H) && w >= 0) {
+        v = src[P.x_off + ((b * P.C + c) * P.H + u32(h)) * P.W + u32(w)];
+    }
+    dst[(b * P.C + c) * plane + i] = v;
+}
+
+// src = weights [O][C][KH][KW], dst = [C][O][KH][KW] with each kernel turned by 180 degrees:
+// a stride-1 convolution's input gradient is the convolution of dy with these (padding
+// KH - 1 - pad). Grid: x over taps, y over (c, o) pairs.
+@compute @workgroup_size(WGX, WGY)
+fn flip_weights(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let taps = P.KH * P.KW;
+    let t = gid.x;
+    let pair = gid.y;
+    if (t >= taps || pair >= P.C * P.O) { return; }
+    let c = pair / P.O;
+    let o = pair - c * P.O;
+    dst[pair * taps + t] = src[(o * P.C + c) * taps + taps - 1u - t];
 }

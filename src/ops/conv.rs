@@ -1,7 +1,10 @@
 //! 2-D convolution, NCHW input, OIHW weights, square kernels, through im2col + GEMM.
 //! 1x1 stride-1 convolutions (most of an inception module) skip im2col: the input already
 //! is the column matrix. The column buffer is built a chunk of images at a time, so it stays
-//! inside the device's binding limit whatever the batch.
+//! inside the device's binding limit whatever the batch. On the subgroup schedule, stride-1
+//! convolutions and their input gradients skip the column matrix (`direct`).
+
+mod direct;
 
 use super::gemm::{gemm, Bias, Gemm, View};
 use super::{as_u32, plane_launch, reduce, CONV2D};
@@ -83,15 +86,15 @@ fn chunk_images(gpu: &Gpu, g: &Geometry) -> Result<usize> {
     Ok(((budget / per_image) as usize).clamp(1, g.batch))
 }
 
-fn conv_params(g: &Geometry, n: usize, x_off: usize) -> Result<[u32; 11]> {
+fn conv_params(g: &Geometry, x_off: usize) -> Result<[u32; 11]> {
     let u = |v: usize| as_u32("conv2d", v);
-    Ok([u(n)?, u(g.c)?, u(g.h)?, u(g.w)?, u(g.k)?, u(g.k)?, u(g.stride)?, u(g.pad)?, u(g.oh)?, u(g.ow)?, u(x_off)?])
+    Ok([u(g.o)?, u(g.c)?, u(g.h)?, u(g.w)?, u(g.k)?, u(g.k)?, u(g.stride)?, u(g.pad)?, u(g.oh)?, u(g.ow)?, u(x_off)?])
 }
 
 /// Lays images b0..b0+nb of x out as columns in `col` ([nb, rows, OH*OW]).
 fn im2col(g: &Geometry, x: &Tensor, b0: usize, nb: usize, col: &Tensor) -> Result<()> {
     let gpu = x.gpu();
-    let params = conv_params(g, 0, b0 * g.in_image())?;
+    let params = conv_params(g, b0 * g.in_image())?;
     if g.out_plane() % 4 == 0 {
         let (kernel, grid) = plane_launch(gpu, "im2col", &CONV2D, "im2col4", g.out_plane() / 4, g.rows(), nb)?;
         gpu.dispatch(&kernel, &params, &[(1, x.buffer()), (3, col.buffer())], grid);
@@ -142,6 +145,10 @@ fn forward_with(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, p: Conv2d, r
     }
     let gpu = x.gpu();
     let y = Tensor::uninit(gpu, &[g.batch, g.o, g.oh, g.ow])?;
+    if direct::applies(&g, gpu) {
+        direct::forward(&g, x, weight, bias, relu, &y)?;
+        return Ok(y);
+    }
     let per = chunk_images(gpu, &g)?;
     let mut scratch = None;
     for (b0, nb) in chunks(g.batch, per) {
@@ -174,12 +181,16 @@ fn check_dy(g: &Geometry, dy: &Tensor) -> Result<()> {
     Ok(())
 }
 
-/// dx = col2im(W^T dy), chunk by chunk.
+/// dx = col2im(W^T dy), chunk by chunk (or the direct path's transposed convolution).
 pub fn backward_input(x_shape: &[usize], weight: &Tensor, dy: &Tensor, p: Conv2d) -> Result<Tensor> {
     let g = geometry(x_shape, weight.shape(), p)?;
     check_dy(&g, dy)?;
     let gpu = weight.gpu();
     let dx = Tensor::uninit(gpu, x_shape)?;
+    if direct::applies_to_input_gradient(&g, gpu) {
+        direct::backward_input(&g, weight, dy, &dx)?;
+        return Ok(dx);
+    }
     let per = chunk_images(gpu, &g)?;
     let mut dcol: Option<Tensor> = None;
     for (b0, nb) in chunks(g.batch, per) {
@@ -199,7 +210,7 @@ pub fn backward_input(x_shape: &[usize], weight: &Tensor, dy: &Tensor, p: Conv2d
         let colv = View::row_major(g.out_plane()).batch(g.rows() * g.out_plane());
         gemm(&gm, weight, View::transposed(g.rows()), dy, dyv, &col, colv, None, None)?;
         let (kernel, grid) = plane_launch(gpu, "col2im", &CONV2D, "col2im", g.h * g.w, g.c, nb)?;
-        gpu.dispatch(&kernel, &conv_params(&g, 0, b0 * g.in_image())?, &[(1, col.buffer()), (2, dx.buffer())], grid);
+        gpu.dispatch(&kernel, &conv_params(&g, b0 * g.in_image())?, &[(1, col.buffer()), (2, dx.buffer())], grid);
     }
     Ok(dx)
 }
@@ -210,6 +221,10 @@ pub fn backward_params(x: &Tensor, weight: &Tensor, dy: &Tensor, p: Conv2d) -> R
     check_dy(&g, dy)?;
     let gpu = x.gpu();
     let dw = Tensor::uninit(gpu, weight.shape())?;
+    if direct::applies(&g, gpu) {
+        direct::backward_weight(&g, x, dy, &dw)?;
+        return Ok((dw, reduce::sum_per_channel(dy)?));
+    }
     let per = chunk_images(gpu, &g)?;
     let mut scratch = None;
     for (i, (b0, nb)) in chunks(g.batch, per).enumerate() {

@@ -20,6 +20,7 @@ pub(crate) static ELEMENTWISE_VEC4: Shader = Shader { name: "elementwise_vec4", 
 pub(crate) static GEMM: Shader = Shader { name: "gemm", source: include_str!("../../shaders/gemm.wgsl") };
 pub(crate) static GEMM_VEC4: Shader = Shader { name: "gemm_vec4", source: include_str!("../../shaders/gemm_vec4.wgsl") };
 pub(crate) static GEMM_VEC4_SG: Shader = Shader { name: "gemm_vec4_sg", source: include_str!("../../shaders/gemm_vec4_sg.wgsl") };
+pub(crate) static CONV_SG: Shader = Shader { name: "conv_sg", source: include_str!("../../shaders/conv_sg.wgsl") };
 pub(crate) static CONV2D: Shader = Shader { name: "conv2d", source: include_str!("../../shaders/conv2d.wgsl") };
 pub(crate) static POOL: Shader = Shader { name: "pool", source: include_str!("../../shaders/pool.wgsl") };
 pub(crate) static LRN: Shader = Shader { name: "lrn", source: include_str!("../../shaders/lrn.wgsl") };
