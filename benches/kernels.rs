@@ -115,6 +115,7 @@ fn main() {
     conv_case(&b, "conv7x7s2", BATCH, 3, 224, 64, 7, 2, 3);
     conv_case(&b, "conv1x1", BATCH, 480, 14, 192, 1, 1, 0);
     conv_case(&b, "conv1x1", BATCH, 192, 28, 64, 1, 1, 0);
+    conv_case(&b, "conv3x3", BATCH, 64, 56, 192, 3, 1, 1);
     conv_case(&b, "conv3x3", BATCH, 96, 28, 128, 3, 1, 1);
     conv_case(&b, "conv3x3", BATCH, 112, 14, 224, 3, 1, 1);
     conv_case(&b, "conv5x5", BATCH, 16, 28, 32, 5, 1, 2);

@@ -2,8 +2,9 @@
 //! at 224 with 4 and 8 pairs (8 and 16 images) and the quick config, then where the time of
 //! one full step goes, by op kind.
 //!
-//!     cargo bench --bench train_step [-- quick | demo | replicas]
+//!     cargo bench --bench train_step [-- quick | full4 | demo | replicas]
 //!
+//! `full4` measures only the full network with 4 pairs and its profile (the speed-up loop).
 //! `demo` measures and profiles only the built-in job's network (input 64, width 1/8), then
 //! on a CPU adapter the data-parallel replicas the built-in job trains with; `replicas`
 //! adds the full network on replicas to the full run.
@@ -121,6 +122,7 @@ fn print_profile(model: &Model, x: &Tensor, t: &Targets<Tensor>) {
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let quick_only = args.iter().any(|a| a == "quick");
+    let full4_only = args.iter().any(|a| a == "full4");
     if args.iter().any(|a| a == "demo") {
         // The built-in job's network: input 64, width 1/8, 8 pairs.
         let gpu = Gpu::new(None).expect("a GPU adapter");
@@ -138,13 +140,17 @@ fn main() {
     println!("# adapter: {} ({}, {}), kernels: {:?}, gemm: {:?}", a.name, a.backend, a.device_type, gpu.profile(), rpnet_gpu::ops::gemm::Schedule::for_gpu(&gpu));
     let mut quick = ModelConfig::quick(Variant::RpNet, 112, 0.25);
     quick.dropout = true;
-    case(&gpu, "quick", quick, 4, 3);
+    if !full4_only {
+        case(&gpu, "quick", quick, 4, 3);
+    }
     if quick_only {
         return;
     }
     let full = ModelConfig::full(Variant::RpNet);
     let model = case(&gpu, "full", full, 4, 2);
-    case(&gpu, "full", full, 8, 1);
+    if !full4_only {
+        case(&gpu, "full", full, 8, 1);
+    }
 
     // Where the time of one full step (4 pairs) goes.
     print_profile(&model, &random(&gpu, &[8, 3, 224, 224], 100.0, 5), &targets(&gpu, 4));
