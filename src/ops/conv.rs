@@ -1,8 +1,9 @@
 //! 2-D convolution, NCHW input, OIHW weights, square kernels, through im2col + GEMM.
 //! 1x1 stride-1 convolutions (most of an inception module) skip im2col: the input already
 //! is the column matrix. The column buffer is built a chunk of images at a time, so it stays
-//! inside the device's binding limit whatever the batch. On the subgroup schedule, stride-1
-//! convolutions and their input gradients skip the column matrix (`direct`).
+//! inside the device's binding limit whatever the batch. On the subgroup schedule,
+//! convolutions and their weight and stride-1 input gradients skip the column matrix
+//! (`direct`).
 
 mod direct;
 

@@ -87,6 +87,15 @@ const VEC4_COLS: usize = 16;
 const VEC4_SG_ROWS: usize = 32;
 const VEC4_SG_LANES: u32 = 8;
 
+/// Workgroup width (WGX) of the register-blocked kernels (these and conv_sg.wgsl's): one
+/// 8-lane subgroup. Lavapipe runs an idle invocation's whole block of FMAs, and widths
+/// rounded up to a power of two left up to 28 of 64 idle (a 3x3 weight gradient of 576
+/// columns is 36 invocations wide); 8-wide groups leave at most 7. Measured against the
+/// best of 8..64 per product: the same time within this VM's noise, and one pipeline per
+/// entry point instead of four (each of these unrolled kernels takes LLVM up to a minute or
+/// more to compile on a cold start).
+pub(crate) const REGISTER_WGX: usize = 8;
+
 /// Every offset and stride but the contiguous one must be a multiple of 4 for vec4 loads.
 fn quad_aligned(v: &View, contiguous_rows: bool) -> bool {
     let other = if contiguous_rows { v.cols } else { v.rows };
@@ -190,9 +199,6 @@ pub fn gemm(
         None => (0u32, c),
     };
     let gpu = c.gpu();
-    if g.batch as u64 > gpu.limits().max_compute_workgroups_per_dimension as u64 {
-        return shape_err(OP, format!("batch {} passes the workgroup grid limit", g.batch));
-    }
     let u = |v: usize| as_u32(OP, v);
     let mut params = vec![
         u(g.m)?, u(g.n)?, u(g.k)?, u(g.reduce)?,
@@ -226,19 +232,16 @@ pub fn gemm(
         "gemm_tiled" => (Kernel::new(&GEMM, entry), 64, 64),
         "gemm_registers" => (Kernel::new(&GEMM, entry), REGISTER_ROWS, REGISTER_COLS),
         _ => {
-            // Narrow workgroups for narrow products: each invocation owns 16 columns (at
-            // least one 8-lane subgroup wide).
-            let width = n_cols.div_ceil(VEC4_COLS).next_power_of_two().clamp(8, 64);
             let (shader, rows) = if entry.ends_with("_sg") { (&GEMM_VEC4_SG, VEC4_SG_ROWS) } else { (&GEMM_VEC4, VEC4_ROWS) };
-            (Kernel::new(shader, entry).with("WGX", width as f64), rows, VEC4_COLS * width)
+            (Kernel::new(shader, entry).with("WGX", REGISTER_WGX as f64), rows, VEC4_COLS * REGISTER_WGX)
         }
     };
-    gpu.dispatch(
-        &kernel,
-        &params,
-        &[(1, a.buffer()), (2, b.buffer()), (3, bias_buffer), (4, c.buffer())],
-        [n_cols.div_ceil(cols) as u32, g.m.div_ceil(rows) as u32, grid_batch as u32],
-    );
+    let grid = [n_cols.div_ceil(cols), g.m.div_ceil(rows), grid_batch];
+    let max = gpu.limits().max_compute_workgroups_per_dimension as usize;
+    if grid.iter().any(|&d| d > max) {
+        return shape_err(OP, format!("a {}x{}x{} product (batch {}) needs workgroups {grid:?}, past the per-dimension limit {max}", g.m, g.n, g.k, g.batch));
+    }
+    gpu.dispatch(&kernel, &params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buffer), (4, c.buffer())], grid.map(|d| d as u32));
     Ok(())
 }
 

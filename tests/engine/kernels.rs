@@ -158,7 +158,7 @@ pub fn conv_cases() -> Vec<ConvShape> {
         c(1, 2, 5, 5, 3, 3, 2, 0),   // no padding, stride 2, odd size
         c(2, 8, 6, 6, 20, 3, 1, 1),  // 4-aligned sizes: every pass on the vec4 kernels
         c(3, 8, 4, 4, 12, 1, 1, 0),  // pointwise, 4-aligned
-        // Stride 1 with a kernel > 1 reads padded planes on the subgroup schedule (conv::direct):
+        // Stride 1: on the subgroup schedule the input gradient too reads padded planes (conv::direct):
         c(3, 4, 7, 7, 33, 5, 1, 2),  // a 7x7 map (49 pixels: quads span images), M past one row block
         c(2, 3, 6, 9, 5, 3, 1, 0),   // no padding: no tap reads a pad
         c(2, 3, 7, 5, 4, 5, 1, 1),   // 5x5 pad 1: output smaller than the input

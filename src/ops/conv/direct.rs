@@ -1,14 +1,14 @@
-//! Stride-1 convolutions without a column matrix (conv_sg.wgsl): the product reads
-//! zero-padded copies of the input planes, one pass over the input where im2col wrote
-//! and read back KH x KW copies of it. The input gradient is the same product over dy with
-//! the kernels turned and transposed (`flip_weights`), so it needs no col2im either.
+//! Convolutions without a column matrix (conv_sg.wgsl): the product reads zero-padded
+//! copies of the input planes, one pass over the input where im2col wrote and read back
+//! KH x KW copies of it. A stride-1 input gradient is the same product over dy with the
+//! kernels turned and transposed (`flip_weights`), so it needs no col2im either.
 //! The weight gradient sums dy times the same padded columns over the images.
 //! Only on the subgroup GEMM schedule (the kernels share A by subgroup broadcasts).
 
-use super::super::gemm::Schedule;
+use super::super::gemm::{Schedule, REGISTER_WGX};
 use super::super::{as_u32, plane_launch, CONV2D, CONV_SG};
 use super::{chunks, conv_params, Geometry};
-use crate::error::Result;
+use crate::error::{shape_err, Result};
 use crate::gpu::{Gpu, Kernel};
 use crate::tensor::Tensor;
 
@@ -19,12 +19,13 @@ const COLS: usize = 16;
 
 /// Whether a convolution takes this path on `gpu`.
 pub(super) fn applies(g: &Geometry, gpu: &Gpu) -> bool {
-    g.stride == 1 && !g.is_pointwise() && Schedule::for_gpu(gpu) == Schedule::Subgroups
+    !g.is_pointwise() && Schedule::for_gpu(gpu) == Schedule::Subgroups
 }
 
-/// Whether its input gradient can: the turned kernels need a padding of k - 1 - pad >= 0.
+/// Whether its input gradient can: stride 1 (a strided one would convolve a dilated dy),
+/// and the turned kernels need a padding of k - 1 - pad >= 0.
 pub(super) fn applies_to_input_gradient(g: &Geometry, gpu: &Gpu) -> bool {
-    applies(g, gpu) && g.pad < g.k
+    applies(g, gpu) && g.stride == 1 && g.pad < g.k
 }
 
 /// Row length and plane size of the padded planes (see pad_planes in conv2d.wgsl).
@@ -68,21 +69,20 @@ fn record(g: &Geometry, planes: &Tensor, p: Product) -> Result<()> {
         u(p.m)?, u(p.n)?, u(p.k)?, u(p.images)?,
         u(a_off)?, u(a_rs)?, u(a_img)?,
         0, u(g.c * plane)?, u(plane)?, u(row)?,
-        u(g.k)?, u(g.k)?,
+        u(g.k)?, u(g.k)?, u(g.stride)?,
         u(g.ow)?, u(p.pixels)?,
         u(c_off)?, u(c_rs)?, u(c_img)?,
         p.bias.is_some() as u32,
         p.epilogue | (quads as u32) << 2,
     ];
-    let width = p.n.div_ceil(COLS).next_power_of_two().clamp(8, 64);
-    let kernel = Kernel::new(&CONV_SG, p.entry).with("WGX", width as f64);
+    let kernel = Kernel::new(&CONV_SG, p.entry).with("WGX", REGISTER_WGX as f64);
+    let grid = [p.n.div_ceil(COLS * REGISTER_WGX), p.m.div_ceil(ROWS), 1];
+    let max = gpu.limits().max_compute_workgroups_per_dimension as usize;
+    if grid.iter().any(|&d| d > max) {
+        return shape_err("conv2d", format!("{} x {} outputs need workgroups {grid:?}, past the per-dimension limit {max}", p.m, p.n));
+    }
     let bias = p.bias.unwrap_or(a).buffer();
-    gpu.dispatch(
-        &kernel,
-        &params,
-        &[(1, a.buffer()), (2, planes.buffer()), (3, bias), (4, c.buffer())],
-        [p.n.div_ceil(COLS * width) as u32, p.m.div_ceil(ROWS) as u32, 1],
-    );
+    gpu.dispatch(&kernel, &params, &[(1, a.buffer()), (2, planes.buffer()), (3, bias), (4, c.buffer())], grid.map(|d| d as u32));
     Ok(())
 }
 
