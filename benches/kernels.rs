@@ -96,7 +96,11 @@ fn max_pool_cases(b: &Bench, prefix: &str, x: &Tensor) {
     b.case(&name, &shape, "fwd", window, xb + 2.0 * yb, || drop(pool::max_forward(x, p).unwrap()));
     b.case(&name, &shape, "bwd_input", window, 2.0 * yb + xb, || drop(pool::max_backward(x.shape(), &arg, &dy, p).unwrap()));
     let p = Pool2d::new(3, 1, 1);
-    b.case(&format!("{prefix}maxpool3x3s1p1"), &shape, "fwd", (x.numel() * 9) as f64, 3.0 * xb, || drop(pool::max_forward(x, p).unwrap()));
+    let (_, arg) = pool::max_forward(x, p).unwrap();
+    let dy = random(&b.gpu, x.shape(), 13);
+    let name = format!("{prefix}maxpool3x3s1p1");
+    b.case(&name, &shape, "fwd", (x.numel() * 9) as f64, 3.0 * xb, || drop(pool::max_forward(x, p).unwrap()));
+    b.case(&name, &shape, "bwd_input", (x.numel() * 9) as f64, 3.0 * xb, || drop(pool::max_backward(x.shape(), &arg, &dy, p).unwrap()));
 }
 
 fn main() {

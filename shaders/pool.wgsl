@@ -28,30 +28,44 @@ fn plane_of(gid: vec3<u32>) -> u32 {
     return gid.z * P.C + gid.y;
 }
 
-// src = x, dst = y, argmax_out = saved indices; one invocation per output.
+// src = x, dst = y, argmax_out = saved indices; one invocation per four neighbouring
+// outputs of a row (the grid's x runs over OH * ceil(OW / 4) quads): the input columns their
+// windows span are read once for all four (overlapping windows of a 3x3/1 pool would
+// otherwise read each input three times). Each window keeps the first maximum in row-major
+// order, as a plain loop over it would.
 @compute @workgroup_size(WGX, WGY)
 fn max_forward(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if (gid.x >= P.OH * P.OW || gid.y >= P.C) { return; }
-    let oh = gid.x / P.OW;
-    let ow = gid.x - oh * P.OW;
+    let quads = (P.OW + 3u) / 4u;
+    if (gid.x >= P.OH * quads || gid.y >= P.C) { return; }
+    let oh = gid.x / quads;
+    let ow0 = (gid.x - oh * quads) * 4u;
     let plane = plane_of(gid);
-    let i = plane * P.OH * P.OW + gid.x;
     let hs = max(i32(oh * P.stride) - i32(P.pad), 0);
-    let ws = max(i32(ow * P.stride) - i32(P.pad), 0);
     let he = min(i32(oh * P.stride + P.K) - i32(P.pad), i32(P.H));
-    let we = min(i32(ow * P.stride + P.K) - i32(P.pad), i32(P.W));
+    // Window c spans columns [lo[c], hi[c]), clipped to the input by the loop below.
+    let lo = vec4<i32>(i32(ow0 * P.stride) - i32(P.pad)) + vec4<i32>(0, 1, 2, 3) * i32(P.stride);
+    let hi = lo + vec4<i32>(i32(P.K));
+    let ws = max(lo.x, 0);
+    let we = min(hi.w, i32(P.W));
     let base = plane * P.H * P.W;
-    var best = -3.4e38;
-    var best_idx = u32(hs) * P.W + u32(ws);
+    var best = vec4<f32>(-3.4e38);
+    var best_idx = vec4<u32>(u32(hs) * P.W) + vec4<u32>(max(lo, vec4<i32>(0)));
     for (var h = hs; h < he; h++) {
         for (var w = ws; w < we; w++) {
             let idx = u32(h) * P.W + u32(w);
             let v = src[base + idx];
-            if (v > best) { best = v; best_idx = idx; }
+            let better = (vec4<i32>(w) >= lo) & (vec4<i32>(w) < hi) & (vec4<f32>(v) > best);
+            best = select(best, vec4<f32>(v), better);
+            best_idx = select(best_idx, vec4<u32>(idx), better);
         }
     }
-    dst[i] = best;
-    argmax_out[i] = best_idx;
+    let i = plane * P.OH * P.OW + oh * P.OW + ow0;
+    for (var c = 0u; c < 4u; c++) {
+        if (ow0 + c < P.OW) {
+            dst[i + c] = best[c];
+            argmax_out[i + c] = best_idx[c];
+        }
+    }
 }
 
 // Output windows [first, last] along one axis that contain input coordinate `x`.
@@ -61,28 +75,36 @@ fn first_window(x: u32) -> u32 {
     return u32(xp) / P.stride + 1u;
 }
 
-// src = dy, argmax_in = saved indices, dst = dx; one invocation per input.
+// src = dy, argmax_in = saved indices, dst = dx; one invocation per four neighbouring
+// inputs of a row (the grid's x runs over H * ceil(W / 4) quads). The quad's windows are
+// read once for all four (each storage load is a loop over the SIMD lanes on CPU Vulkan),
+// and a window adds its gradient to the pixel its argmax names.
 @compute @workgroup_size(WGX, WGY)
 fn max_backward(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if (gid.x >= P.H * P.W || gid.y >= P.C) { return; }
-    let h = gid.x / P.W;
-    let w = gid.x - h * P.W;
+    let quads = (P.W + 3u) / 4u;
+    if (gid.x >= P.H * quads || gid.y >= P.C) { return; }
+    let h = gid.x / quads;
+    let w0 = (gid.x - h * quads) * 4u;
     let plane = plane_of(gid);
-    let i = plane * P.H * P.W + gid.x;
-    let me = h * P.W + w;
+    let me = h * P.W + w0;
+    let mine = vec4<u32>(me, me + 1u, me + 2u, me + 3u);
     let oh0 = first_window(h);
-    let ow0 = first_window(w);
+    let ow0 = first_window(w0);
     let oh1 = min((h + P.pad) / P.stride + 1u, P.OH);
-    let ow1 = min((w + P.pad) / P.stride + 1u, P.OW);
+    let ow1 = min((w0 + 3u + P.pad) / P.stride + 1u, P.OW);
     let obase = plane * P.OH * P.OW;
-    var acc = 0.0;
+    var acc = vec4<f32>(0.0);
     for (var oh = oh0; oh < oh1; oh++) {
         for (var ow = ow0; ow < ow1; ow++) {
             let o = obase + oh * P.OW + ow;
-            if (argmax_in[o] == me) { acc += src[o]; }
+            acc += select(vec4<f32>(0.0), vec4<f32>(src[o]), vec4<u32>(argmax_in[o]) == mine);
         }
     }
-    dst[i] = acc;
+    // Past the row's end, mine names the next row's pixels: those lanes are not stored.
+    let i = plane * P.H * P.W + me;
+    for (var c = 0u; c < 4u; c++) {
+        if (w0 + c < P.W) { dst[i + c] = acc[c]; }
+    }
 }
 
 fn window_size(oh: u32, ow: u32) -> f32 {

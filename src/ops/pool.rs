@@ -68,7 +68,7 @@ pub fn max_forward(x: &Tensor, p: Pool2d) -> Result<(Tensor, Tensor)> {
     let gpu = x.gpu();
     let y = Tensor::uninit(gpu, &ys)?;
     let arg = Tensor::uninit(gpu, &ys)?;
-    launch("max_forward", &ys, ys[2] * ys[3], &params(&p, x.shape(), &ys)?, &[(1, x.buffer()), (2, y.buffer()), (3, arg.buffer())], gpu)?;
+    launch("max_forward", &ys, ys[2] * ys[3].div_ceil(4), &params(&p, x.shape(), &ys)?, &[(1, x.buffer()), (2, y.buffer()), (3, arg.buffer())], gpu)?;
     Ok((y, arg))
 }
 
@@ -79,7 +79,7 @@ pub fn max_backward(x_shape: &[usize], argmax: &Tensor, dy: &Tensor, p: Pool2d) 
     }
     let gpu = dy.gpu();
     let dx = Tensor::uninit(gpu, x_shape)?;
-    launch("max_backward", x_shape, x_shape[2] * x_shape[3], &params(&p, x_shape, &ys)?, &[(1, dy.buffer()), (2, dx.buffer()), (4, argmax.buffer())], gpu)?;
+    launch("max_backward", x_shape, x_shape[2] * x_shape[3].div_ceil(4), &params(&p, x_shape, &ys)?, &[(1, dy.buffer()), (2, dx.buffer()), (4, argmax.buffer())], gpu)?;
     Ok(dx)
 }
 
