@@ -48,9 +48,13 @@ struct Product<'a> {
     m: usize,
     n: usize,
     k: usize,
+    /// Images summed (R): the weight gradient's; the forward folds its images into n.
     images: usize,
+    /// A and its offset, row stride and per-summed-image stride.
     a: (&'a Tensor, usize, usize, usize),
+    /// Columns per image of C (the forward's OH * OW); 0: C's columns are not images.
     pixels: usize,
+    /// C and its offset, row stride and per-image stride.
     c: (&'a Tensor, usize, usize, usize),
     bias: Option<&'a Tensor>,
     epilogue: u32,
