@@ -78,13 +78,19 @@ pub(crate) fn geometry(x: &[usize], weight: &[usize], p: Conv2d) -> Result<Geome
     Ok(Geometry { batch: x[0], c: x[1], h: x[2], w: x[3], o: weight[0], k: weight[2], oh, ow, stride: p.stride, pad: p.pad })
 }
 
-/// Images per im2col chunk: as many as keep the column buffer under a quarter of the binding
+/// Images per chunk of a per-image scratch buffer of `per_image` floats (the column matrix,
+/// or the direct path's padded planes): as many as keep it under a quarter of the binding
 /// limit (room for the other operands), at least one.
-fn chunk_images(gpu: &Gpu, g: &Geometry) -> Result<usize> {
-    let per_image = (g.rows() * g.out_plane() * 4) as u64;
-    gpu.check_fits(|| format!("conv2d column matrix of one image ({} x {})", g.rows(), g.out_plane()), per_image)?;
+fn images_per_chunk(gpu: &Gpu, g: &Geometry, per_image: usize, what: impl FnOnce() -> String) -> Result<usize> {
+    let per_image = (per_image * 4) as u64;
+    gpu.check_fits(what, per_image)?;
     let budget = (gpu.max_binding_bytes() / 4).max(per_image);
     Ok(((budget / per_image) as usize).clamp(1, g.batch))
+}
+
+/// Images per im2col chunk.
+fn chunk_images(gpu: &Gpu, g: &Geometry) -> Result<usize> {
+    images_per_chunk(gpu, g, g.rows() * g.out_plane(), || format!("conv2d column matrix of one image ({} x {})", g.rows(), g.out_plane()))
 }
 
 fn conv_params(g: &Geometry, x_off: usize) -> Result<[u32; 11]> {
@@ -224,19 +230,19 @@ pub fn backward_params(x: &Tensor, weight: &Tensor, dy: &Tensor, p: Conv2d) -> R
     let dw = Tensor::uninit(gpu, weight.shape())?;
     if direct::applies(&g, gpu) {
         direct::backward_weight(&g, x, dy, &dw)?;
-        return Ok((dw, reduce::sum_per_channel(dy)?));
-    }
-    let per = chunk_images(gpu, &g)?;
-    let mut scratch = None;
-    for (i, (b0, nb)) in chunks(g.batch, per).enumerate() {
-        let (cols, cv) = columns(&g, x, b0, nb, &mut scratch)?;
-        // The column operand transposed: element (pixel, row).
-        let colt = View { offset: cv.offset, rows: cv.cols, cols: cv.rows, batch: 0, reduce: cv.batch };
-        let mut gm = Gemm::new(g.o, g.rows(), g.out_plane());
-        gm.reduce = nb;
-        gm.accumulate = i > 0;
-        let dyv = View::row_major(g.out_plane()).at(b0 * g.out_image()).reduce(g.out_image());
-        gemm(&gm, dy, dyv, &cols, colt, &dw, View::row_major(g.rows()), None, None)?;
+    } else {
+        let per = chunk_images(gpu, &g)?;
+        let mut scratch = None;
+        for (i, (b0, nb)) in chunks(g.batch, per).enumerate() {
+            let (cols, cv) = columns(&g, x, b0, nb, &mut scratch)?;
+            // The column operand transposed: element (pixel, row).
+            let colt = View { offset: cv.offset, rows: cv.cols, cols: cv.rows, batch: 0, reduce: cv.batch };
+            let mut gm = Gemm::new(g.o, g.rows(), g.out_plane());
+            gm.reduce = nb;
+            gm.accumulate = i > 0;
+            let dyv = View::row_major(g.out_plane()).at(b0 * g.out_image()).reduce(g.out_image());
+            gemm(&gm, dy, dyv, &cols, colt, &dw, View::row_major(g.rows()), None, None)?;
+        }
     }
     let db = reduce::sum_per_channel(dy)?;
     Ok((dw, db))

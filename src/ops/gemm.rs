@@ -1,7 +1,7 @@
 //! The strided, batched GEMM every matrix product goes through (FC layers, convolutions
 //! and their gradients), and the choice of schedule per adapter.
 
-use super::{as_u32, bits, GEMM, GEMM_VEC4, GEMM_VEC4_SG};
+use super::{as_u32, bits, workgroup_grid, GEMM, GEMM_VEC4, GEMM_VEC4_SG};
 use crate::error::{shape_err, Error, Result};
 use crate::gpu::{Gpu, Kernel, KernelProfile};
 use crate::tensor::Tensor;
@@ -236,12 +236,10 @@ pub fn gemm(
             (Kernel::new(shader, entry).with("WGX", REGISTER_WGX as f64), rows, VEC4_COLS * REGISTER_WGX)
         }
     };
-    let grid = [n_cols.div_ceil(cols), g.m.div_ceil(rows), grid_batch];
-    let max = gpu.limits().max_compute_workgroups_per_dimension as usize;
-    if grid.iter().any(|&d| d > max) {
-        return shape_err(OP, format!("a {}x{}x{} product (batch {}) needs workgroups {grid:?}, past the per-dimension limit {max}", g.m, g.n, g.k, g.batch));
-    }
-    gpu.dispatch(&kernel, &params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buffer), (4, c.buffer())], grid.map(|d| d as u32));
+    let grid = workgroup_grid(gpu, OP, [n_cols.div_ceil(cols), g.m.div_ceil(rows), grid_batch], || {
+        format!("{} products of {}x{} by {}x{}", g.batch, g.m, g.k, g.k, g.n)
+    })?;
+    gpu.dispatch(&kernel, &params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buffer), (4, c.buffer())], grid);
     Ok(())
 }
 

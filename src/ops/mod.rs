@@ -48,13 +48,19 @@ pub(crate) fn plane_launch(
 ) -> crate::Result<(crate::gpu::Kernel, [u32; 3])> {
     let wgx = pixels.next_power_of_two().min(WG as usize);
     let wgy = WG as usize / wgx;
-    let groups = [pixels.div_ceil(wgx), planes.div_ceil(wgy), images];
+    let groups = workgroup_grid(gpu, op, [pixels.div_ceil(wgx), planes.div_ceil(wgy), images], || format!("{planes} planes of {pixels} pixels, {images} images"))?;
+    let kernel = crate::gpu::Kernel::new(shader, entry).with("WGX", wgx as f64).with("WGY", wgy as f64);
+    Ok((kernel, groups))
+}
+
+/// A launch grid, or a shape error naming what needed it when a dimension passes the
+/// device's per-dimension workgroup limit.
+pub(crate) fn workgroup_grid(gpu: &crate::Gpu, op: &'static str, groups: [usize; 3], what: impl FnOnce() -> String) -> crate::Result<[u32; 3]> {
     let max = gpu.limits().max_compute_workgroups_per_dimension as usize;
     if groups.iter().any(|&g| g > max) {
-        return crate::error::shape_err(op, format!("grid {groups:?} passes the per-dimension limit {max}"));
+        return crate::error::shape_err(op, format!("{} need workgroups {groups:?}, past the per-dimension limit {max}", what()));
     }
-    let kernel = crate::gpu::Kernel::new(shader, entry).with("WGX", wgx as f64).with("WGY", wgy as f64);
-    Ok((kernel, groups.map(|g| g as u32)))
+    Ok(groups.map(|g| g as u32))
 }
 
 pub(crate) fn bits(v: f32) -> u32 {

@@ -6,9 +6,9 @@
 //! Only on the subgroup GEMM schedule (the kernels share A by subgroup broadcasts).
 
 use super::super::gemm::{Schedule, REGISTER_WGX};
-use super::super::{as_u32, plane_launch, CONV2D, CONV_SG};
-use super::{chunks, conv_params, Geometry};
-use crate::error::{shape_err, Result};
+use super::super::{as_u32, plane_launch, workgroup_grid, CONV2D, CONV_SG};
+use super::{chunks, conv_params, images_per_chunk, Geometry};
+use crate::error::Result;
 use crate::gpu::{Gpu, Kernel};
 use crate::tensor::Tensor;
 
@@ -34,12 +34,9 @@ fn padded(g: &Geometry) -> (usize, usize) {
     (row, (g.h + 2 * g.pad + 1) * row)
 }
 
-/// Images per chunk: padded planes within a quarter of the binding limit, as im2col's chunks.
+/// Images per chunk of padded planes (the rule of im2col's chunks).
 fn chunk_images(gpu: &Gpu, g: &Geometry) -> Result<usize> {
-    let per_image = (g.c * padded(g).1 * 4) as u64;
-    gpu.check_fits(|| format!("conv2d padded planes of one image ({} x {})", g.c, padded(g).1), per_image)?;
-    let budget = (gpu.max_binding_bytes() / 4).max(per_image);
-    Ok(((budget / per_image) as usize).clamp(1, g.batch))
+    images_per_chunk(gpu, g, g.c * padded(g).1, || format!("conv2d padded planes of one image ({} x {})", g.c, padded(g).1))
 }
 
 /// The fields of conv_sg.wgsl's Params that differ between its two kernels.
@@ -80,13 +77,9 @@ fn record(g: &Geometry, planes: &Tensor, p: Product) -> Result<()> {
         p.epilogue | (quads as u32) << 2,
     ];
     let kernel = Kernel::new(&CONV_SG, p.entry).with("WGX", REGISTER_WGX as f64);
-    let grid = [p.n.div_ceil(COLS * REGISTER_WGX), p.m.div_ceil(ROWS), 1];
-    let max = gpu.limits().max_compute_workgroups_per_dimension as usize;
-    if grid.iter().any(|&d| d > max) {
-        return shape_err("conv2d", format!("{} x {} outputs need workgroups {grid:?}, past the per-dimension limit {max}", p.m, p.n));
-    }
+    let grid = workgroup_grid(gpu, "conv2d", [p.n.div_ceil(COLS * REGISTER_WGX), p.m.div_ceil(ROWS), 1], || format!("{} x {} outputs", p.m, p.n))?;
     let bias = p.bias.unwrap_or(a).buffer();
-    gpu.dispatch(&kernel, &params, &[(1, a.buffer()), (2, planes.buffer()), (3, bias), (4, c.buffer())], grid.map(|d| d as u32));
+    gpu.dispatch(&kernel, &params, &[(1, a.buffer()), (2, planes.buffer()), (3, bias), (4, c.buffer())], grid);
     Ok(())
 }
 
