@@ -186,9 +186,7 @@ def kernel(name, a_mode, b_mode, doc, TM, sg):
         w('    let nlast = P.N - 1u;')
         for j in range(4 * TQ):
             w(f'    let bc{j} = min(n0 + {j}u, nlast) * P.b_ns / 4u;')
-    # Accumulators: c{i}_{q} holds row i, columns 4q..4q+3.
-    for i in range(TM):
-        w('    ' + ' '.join(f'var c{i}_{q} = vec4<f32>(0.0);' for q in range(TQ)))
+    accumulators(w, TM)
     w('    for (var r = 0u; r < P.R; r++) {')
     w('        let abase = (P.a_off + z * P.a_bs + r * P.a_rbs) / 4u;')
     w('        let bbase = (P.b_off + z * P.b_bs + r * P.b_rbs) / 4u;')
