@@ -19,6 +19,13 @@
 // rows shared by subgroupBroadcast as in gemm_vec4_sg.wgsl; 8-lane subgroups only.
 
 override WGX: u32 = 64u;
+// The epilogue, fixed per pipeline: the launcher sets these from the bias_mode and epilogue
+// it also writes into P (the layout gemm.wgsl reads at run time). Lavapipe runs every
+// branch with the lanes masked, taken or not, so flags read from P made each of a lane's
+// 128 stores pay for the loads and stores of every path: half the time of a product
+// with K = 192, and most of LLVM's compile time.
+override BIAS_MODE: u32 = 0u;  // 1: bias per row, 2: per column
+override EPILOGUE: u32 = 0u;   // bit 0: add to the existing C; bit 1: ReLU; bit 2: C rows take vec4 stores
 
 struct Params {
     M: u32, N: u32, K: u32, R: u32,  // C is M x N; K per image; R images summed (weight gradient)
@@ -28,8 +35,8 @@ struct Params {
     OW: u32,                    // output row length
     pixels: u32,                // conv_sg: OH * OW, columns per image; conv_wgrad_sg: 0
     c_off: u32, c_rs: u32, c_img: u32,  // C(m, n) = C[c_off + image * c_img + m * c_rs + pixel]
-    bias_mode: u32,             // 1: bias per row (output channel)
-    epilogue: u32,              // bit 0: add to C; bit 1: ReLU of the result; bit 2: C takes vec4 stores
+    bias_mode: u32,             // unused: BIAS_MODE and EPILOGUE (1: bias per row, the output channel)
+    epilogue: u32,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -87,11 +94,11 @@ fn c_column(n: u32) -> u32 {
 fn store_quad(m: u32, n: u32, col: u32, acc: vec4<f32>) {
     if (m >= P.M || n >= P.N) { return; }
     var v = acc;
-    if (P.bias_mode == 1u) { v += vec4<f32>(bias[m]); }
-    if ((P.epilogue & 4u) != 0u) {
+    if (BIAS_MODE == 1u) { v += vec4<f32>(bias[m]); }
+    if ((EPILOGUE & 4u) != 0u) {
         let q = (col + m * P.c_rs) / 4u;
-        if ((P.epilogue & 1u) != 0u) { v += C[q]; }
-        if ((P.epilogue & 2u) != 0u) { v = max(v, vec4<f32>(0.0)); }
+        if ((EPILOGUE & 1u) != 0u) { v += C[q]; }
+        if ((EPILOGUE & 2u) != 0u) { v = max(v, vec4<f32>(0.0)); }
         C[q] = v;
         return;
     }
@@ -101,8 +108,8 @@ fn store_quad(m: u32, n: u32, col: u32, acc: vec4<f32>) {
         if (n + c >= P.N) { return; }
         let idx = c_column(n + c) + m * P.c_rs;
         var e = v[c];
-        if ((P.epilogue & 1u) != 0u) { e += C[idx / 4u][idx % 4u]; }
-        if ((P.epilogue & 2u) != 0u) { e = max(e, 0.0); }
+        if ((EPILOGUE & 1u) != 0u) { e += C[idx / 4u][idx % 4u]; }
+        if ((EPILOGUE & 2u) != 0u) { e = max(e, 0.0); }
         C[idx / 4u][idx % 4u] = e;
     }
 }

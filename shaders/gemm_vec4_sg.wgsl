@@ -6,16 +6,22 @@
 // load into a loop over the lanes even when every lane reads the same address, so the
 // plain kernels spend most of their time loading A. Compiled only on adapters whose
 // subgroups are exactly 8 lanes (src/ops/gemm.rs).
-
 override WGX: u32 = 64u;
+// The epilogue, fixed per pipeline: the launcher sets these from the bias_mode and epilogue
+// it also writes into P (the layout gemm.wgsl reads at run time). Lavapipe runs every
+// branch with the lanes masked, taken or not, so flags read from P made each of a lane's
+// 128 stores pay for the loads and stores of every path: half the time of a product
+// with K = 192, and most of LLVM's compile time.
+override BIAS_MODE: u32 = 0u;  // 1: bias per row, 2: per column
+override EPILOGUE: u32 = 0u;   // bit 0: add to the existing C; bit 1: ReLU; bit 2: C rows take vec4 stores
 
 struct Params {
     M: u32, N: u32, K: u32, R: u32,
     a_off: u32, a_rs: u32, a_ks: u32, a_bs: u32, a_rbs: u32,
     b_off: u32, b_ks: u32, b_ns: u32, b_bs: u32, b_rbs: u32,
     c_off: u32, c_rs: u32, c_ns: u32, c_bs: u32,
-    bias_mode: u32,
-    epilogue: u32,  // bit 0: add to the existing C; bit 1: ReLU of the result; bit 2: C rows take vec4 stores
+    bias_mode: u32,  // BIAS_MODE and EPILOGUE here as well (gemm.wgsl reads them from P)
+    epilogue: u32,
     alpha: f32,
     // > 0: the batch is folded into the columns, n = image * n_fold + pixel, image strides
     // b_bs (B) and c_bs (C); small images then still fill whole workgroups.
@@ -44,17 +50,17 @@ fn column_base(z: u32, n: u32) -> vec2<u32> {
 }
 
 // Row m, columns n..n+3 (from column_base(n)) of C: alpha * acc (+ bias) (+ C) (ReLU).
-// Epilogue bit 2 says the launcher found C's rows contiguous and 4-aligned with N a
+// EPILOGUE bit 2 says the launcher found C's rows contiguous and 4-aligned with N a
 // multiple of 4: then the quad is one vec4 store.
 fn store4(m: u32, n: u32, base: vec2<u32>, acc: vec4<f32>) {
     if (m >= P.M || n >= P.N) { return; }
     let row = base.x + m * P.c_rs;
     var v = P.alpha * acc;
-    if (P.bias_mode == 1u) { v += vec4<f32>(bias[m]); }
-    if ((P.epilogue & 4u) != 0u) {
-        if (P.bias_mode == 2u) { v += vec4<f32>(bias[base.y], bias[base.y + 1u], bias[base.y + 2u], bias[base.y + 3u]); }
-        if ((P.epilogue & 1u) != 0u) { v += C[row / 4u]; }
-        if ((P.epilogue & 2u) != 0u) { v = max(v, vec4<f32>(0.0)); }
+    if (BIAS_MODE == 1u) { v += vec4<f32>(bias[m]); }
+    if ((EPILOGUE & 4u) != 0u) {
+        if (BIAS_MODE == 2u) { v += vec4<f32>(bias[base.y], bias[base.y + 1u], bias[base.y + 2u], bias[base.y + 3u]); }
+        if ((EPILOGUE & 1u) != 0u) { v += C[row / 4u]; }
+        if ((EPILOGUE & 2u) != 0u) { v = max(v, vec4<f32>(0.0)); }
         C[row / 4u] = v;
         return;
     }
@@ -62,9 +68,9 @@ fn store4(m: u32, n: u32, base: vec2<u32>, acc: vec4<f32>) {
         if (n + c >= P.N) { return; }
         let idx = row + c * P.c_ns;
         var e = v[c];
-        if (P.bias_mode == 2u) { e += bias[base.y + c]; }
-        if ((P.epilogue & 1u) != 0u) { e += C[idx / 4u][idx % 4u]; }
-        if ((P.epilogue & 2u) != 0u) { e = max(e, 0.0); }
+        if (BIAS_MODE == 2u) { e += bias[base.y + c]; }
+        if ((EPILOGUE & 1u) != 0u) { e += C[idx / 4u][idx % 4u]; }
+        if ((EPILOGUE & 2u) != 0u) { e = max(e, 0.0); }
         C[idx / 4u][idx % 4u] = e;
     }
 }
@@ -74,10 +80,10 @@ fn store1(m: u32, n: u32, base: vec2<u32>, acc: f32) {
     if (m >= P.M || n >= P.N) { return; }
     let idx = base.x + m * P.c_rs;
     var e = P.alpha * acc;
-    if (P.bias_mode == 1u) { e += bias[m]; }
-    if (P.bias_mode == 2u) { e += bias[base.y]; }
-    if ((P.epilogue & 1u) != 0u) { e += C[idx / 4u][idx % 4u]; }
-    if ((P.epilogue & 2u) != 0u) { e = max(e, 0.0); }
+    if (BIAS_MODE == 1u) { e += bias[m]; }
+    if (BIAS_MODE == 2u) { e += bias[base.y]; }
+    if ((EPILOGUE & 1u) != 0u) { e += C[idx / 4u][idx % 4u]; }
+    if ((EPILOGUE & 2u) != 0u) { e = max(e, 0.0); }
     C[idx / 4u][idx % 4u] = e;
 }
 

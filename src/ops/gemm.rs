@@ -96,6 +96,12 @@ const VEC4_SG_LANES: u32 = 8;
 /// more to compile on a cold start).
 pub(crate) const REGISTER_WGX: usize = 8;
 
+/// The generated kernels' epilogue as override constants (see gemm_vec4.wgsl): lavapipe
+/// runs every path of a run-time branch, so each pipeline compiles only its own store.
+pub(crate) fn with_epilogue(kernel: Kernel, bias_mode: u32, epilogue: u32) -> Kernel {
+    kernel.with("BIAS_MODE", bias_mode as f64).with("EPILOGUE", epilogue as f64)
+}
+
 /// Every offset and stride but the contiguous one must be a multiple of 4 for vec4 loads.
 fn quad_aligned(v: &View, contiguous_rows: bool) -> bool {
     let other = if contiguous_rows { v.cols } else { v.rows };
@@ -233,7 +239,8 @@ pub fn gemm(
         "gemm_registers" => (Kernel::new(&GEMM, entry), REGISTER_ROWS, REGISTER_COLS),
         _ => {
             let (shader, rows) = if entry.ends_with("_sg") { (&GEMM_VEC4_SG, VEC4_SG_ROWS) } else { (&GEMM_VEC4, VEC4_ROWS) };
-            (Kernel::new(shader, entry).with("WGX", REGISTER_WGX as f64), rows, VEC4_COLS * REGISTER_WGX)
+            let kernel = Kernel::new(shader, entry).with("WGX", REGISTER_WGX as f64);
+            (with_epilogue(kernel, bias_mode, params[19]), rows, VEC4_COLS * REGISTER_WGX)
         }
     };
     let grid = workgroup_grid(gpu, OP, [n_cols.div_ceil(cols), g.m.div_ceil(rows), grid_batch], || {

@@ -5,7 +5,7 @@
 //! The weight gradient sums dy times the same padded columns over the images.
 //! Only on the subgroup GEMM schedule (the kernels share A by subgroup broadcasts).
 
-use super::super::gemm::{Schedule, REGISTER_WGX};
+use super::super::gemm::{with_epilogue, Schedule, REGISTER_WGX};
 use super::super::{as_u32, plane_launch, workgroup_grid, CONV2D, CONV_SG};
 use super::{chunks, conv_params, images_per_chunk, Geometry};
 use crate::error::Result;
@@ -76,7 +76,7 @@ fn record(g: &Geometry, planes: &Tensor, p: Product) -> Result<()> {
         p.bias.is_some() as u32,
         p.epilogue | (quads as u32) << 2,
     ];
-    let kernel = Kernel::new(&CONV_SG, p.entry).with("WGX", REGISTER_WGX as f64);
+    let kernel = with_epilogue(Kernel::new(&CONV_SG, p.entry).with("WGX", REGISTER_WGX as f64), params[19], params[20]);
     let grid = workgroup_grid(gpu, "conv2d", [p.n.div_ceil(COLS * REGISTER_WGX), p.m.div_ceil(ROWS), 1], || format!("{} x {} outputs", p.m, p.n))?;
     let bias = p.bias.unwrap_or(a).buffer();
     gpu.dispatch(&kernel, &params, &[(1, a.buffer()), (2, planes.buffer()), (3, bias), (4, c.buffer())], grid);
