@@ -21,6 +21,16 @@ struct Params {
 @group(0) @binding(5) var<storage, read> scale_in: array<f32>;
 @group(0) @binding(6) var<storage, read> dy: array<f32>;
 @group(0) @binding(7) var<storage, read_write> dx: array<f32>;
+// The same tensors as quads of neighbouring pixels, for planes of a multiple of 4 pixels:
+// each storage access on lavapipe is a loop over the lanes, so a vec4 costs about what
+// one float does.
+@group(0) @binding(8) var<storage, read> x4: array<vec4<f32>>;
+@group(0) @binding(9) var<storage, read_write> y4: array<vec4<f32>>;
+@group(0) @binding(10) var<storage, read_write> scale_out4: array<vec4<f32>>;
+@group(0) @binding(11) var<storage, read> yv4: array<vec4<f32>>;
+@group(0) @binding(12) var<storage, read> scale_in4: array<vec4<f32>>;
+@group(0) @binding(13) var<storage, read> dy4: array<vec4<f32>>;
+@group(0) @binding(14) var<storage, read_write> dx4: array<vec4<f32>>;
 
 fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * WG;
@@ -65,4 +75,47 @@ fn lrn_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     }
     let s = scale_in[i];
     dx[i] = dy[i] * exp(-P.beta * log(s)) - 2.0 * P.alpha * P.beta / f32(P.size) * x[i] * acc;
+}
+
+// The channel window of quad i4 (planes of HW / 4 quads): the offset of its channel 0 and
+// the window's channels [c0, c1).
+fn window4(i4: u32) -> vec3<u32> {
+    let hw4 = P.HW / 4u;
+    let c = (i4 / hw4) % P.C;
+    let base = (i4 / (hw4 * P.C)) * P.C * hw4 + i4 % hw4;
+    let half = P.size / 2u;
+    return vec3<u32>(base, select(c - half, 0u, c < half), min(c + half + 1u, P.C));
+}
+
+// lrn_forward, four pixels per invocation (P.HW a multiple of 4).
+@compute @workgroup_size(WG)
+fn lrn_forward4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i4 = linear(gid, nwg);
+    if (i4 >= P.n / 4u) { return; }
+    let win = window4(i4);
+    let hw4 = P.HW / 4u;
+    var sq = vec4<f32>(0.0);
+    for (var cc = win.y; cc < win.z; cc++) {
+        let v = x4[win.x + cc * hw4];
+        sq += v * v;
+    }
+    let s = P.k + P.alpha / f32(P.size) * sq;
+    scale_out4[i4] = s;
+    y4[i4] = x4[i4] * exp(-P.beta * log(s));
+}
+
+// lrn_backward, four pixels per invocation (P.HW a multiple of 4).
+@compute @workgroup_size(WG)
+fn lrn_backward4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i4 = linear(gid, nwg);
+    if (i4 >= P.n / 4u) { return; }
+    let win = window4(i4);
+    let hw4 = P.HW / 4u;
+    var acc = vec4<f32>(0.0);
+    for (var cc = win.y; cc < win.z; cc++) {
+        let j = win.x + cc * hw4;
+        acc += dy4[j] * yv4[j] / scale_in4[j];
+    }
+    let s = scale_in4[i4];
+    dx4[i4] = dy4[i4] * exp(-P.beta * log(s)) - 2.0 * P.alpha * P.beta / f32(P.size) * x4[i4] * acc;
 }

@@ -29,18 +29,27 @@ fn params(p: &Lrn, x: &[usize]) -> Result<[u32; 7]> {
     Ok([u(x.iter().product())?, u(x[1])?, u(plane)?, u(p.size)?, bits(p.alpha), bits(p.beta), bits(p.k)])
 }
 
+/// The kernel and its grid: four pixels per invocation where the planes allow (vec4
+/// loads: a storage access costs a loop over the lanes on lavapipe whatever its width).
+/// The quad kernels bind the same tensors 7 slots up.
+fn launch(x: &Tensor, entry: &'static str, entry4: &'static str) -> (Kernel, [u32; 3], u32) {
+    let plane: usize = x.shape()[2..].iter().product();
+    let gpu = x.gpu();
+    if plane % 4 == 0 {
+        (Kernel::new(&LRN, entry4).with("WG", WG as f64), gpu.grid_1d(x.numel() / 4, WG), 7)
+    } else {
+        (Kernel::new(&LRN, entry).with("WG", WG as f64), gpu.grid_1d(x.numel(), WG), 0)
+    }
+}
+
 /// (y, scale): the scale is saved for the backward.
 pub fn forward(x: &Tensor, p: Lrn) -> Result<(Tensor, Tensor)> {
     let params = params(&p, x.shape())?;
     let gpu = x.gpu();
     let y = Tensor::uninit(gpu, x.shape())?;
     let scale = Tensor::uninit(gpu, x.shape())?;
-    gpu.dispatch(
-        &Kernel::new(&LRN, "lrn_forward").with("WG", WG as f64),
-        &params,
-        &[(1, x.buffer()), (2, y.buffer()), (3, scale.buffer())],
-        gpu.grid_1d(x.numel(), WG),
-    );
+    let (kernel, grid, slot) = launch(x, "lrn_forward", "lrn_forward4");
+    gpu.dispatch(&kernel, &params, &[(1 + slot, x.buffer()), (2 + slot, y.buffer()), (3 + slot, scale.buffer())], grid);
     Ok((y, scale))
 }
 
@@ -53,11 +62,8 @@ pub fn backward(x: &Tensor, y: &Tensor, scale: &Tensor, dy: &Tensor, p: Lrn) -> 
     }
     let gpu = x.gpu();
     let dx = Tensor::uninit(gpu, x.shape())?;
-    gpu.dispatch(
-        &Kernel::new(&LRN, "lrn_backward").with("WG", WG as f64),
-        &params,
-        &[(1, x.buffer()), (4, y.buffer()), (5, scale.buffer()), (6, dy.buffer()), (7, dx.buffer())],
-        gpu.grid_1d(x.numel(), WG),
-    );
+    let (kernel, grid, slot) = launch(x, "lrn_backward", "lrn_backward4");
+    let bound = [(1 + slot, x.buffer()), (4 + slot, y.buffer()), (5 + slot, scale.buffer()), (6 + slot, dy.buffer()), (7 + slot, dx.buffer())];
+    gpu.dispatch(&kernel, &params, &bound, grid);
     Ok(dx)
 }

@@ -288,7 +288,8 @@ pub fn lrn_cases() -> Vec<(LrnShape, Lrn)> {
         )
     };
     // GoogLeNet's alpha barely moves the output; a large alpha makes the test bite.
-    vec![c(2, 7, 15, 1e-4), c(2, 9, 6, 0.8), c(1, 3, 4, 2.0)]
+    // Planes of 15 and 6 pixels take the scalar kernels, 4 and 12 the quad ones.
+    vec![c(2, 7, 15, 1e-4), c(2, 9, 6, 0.8), c(1, 3, 4, 2.0), c(2, 11, 12, 0.8)]
 }
 
 #[test]
