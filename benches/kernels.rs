@@ -8,7 +8,7 @@
 use rpnet_gpu::ops::conv::{self, Conv2d};
 use rpnet_gpu::ops::lrn::{self, Lrn};
 use rpnet_gpu::ops::pool::{self, Pool2d};
-use rpnet_gpu::ops::{gemm, linear};
+use rpnet_gpu::ops::{concat, gemm, linear};
 use rpnet_gpu::{Gpu, Tensor};
 use std::time::Instant;
 
@@ -163,4 +163,15 @@ fn main() {
             drop(lrn::backward(&x, &ly, &scale, &dly, l).unwrap())
         });
     }
+
+    // inception_3b's concat of its four branches (128 + 192 + 96 + 64 channels at 28x28)
+    // and the backward split.
+    let channels = [128, 192, 96, 64];
+    let parts: Vec<Tensor> = channels.iter().map(|&c| random(&gpu, &[BATCH, c, 28, 28], 15)).collect();
+    let refs: Vec<&Tensor> = parts.iter().collect();
+    let cat = concat::concat_channels(&refs).unwrap();
+    let bytes = (cat.numel() * 4 * 2) as f64;
+    let shape = format!("128+192+96+64x28x28_b{BATCH}");
+    b.case("concat", &shape, "fwd", 0.0, bytes, || drop(concat::concat_channels(&refs).unwrap()));
+    b.case("concat", &shape, "bwd_input", 0.0, bytes, || drop(concat::split_channels(&cat, &channels).unwrap()));
 }
