@@ -15,6 +15,10 @@ struct Params {
 @group(0) @binding(0) var<uniform> P: Params;
 @group(0) @binding(1) var<storage, read> src: array<f32>;
 @group(0) @binding(2) var<storage, read_write> dst: array<f32>;
+// The same as quads, where len, both offsets and both strides are multiples of 4 (P in
+// quads then): on lavapipe each storage access is a loop over the lanes whatever its width.
+@group(0) @binding(3) var<storage, read> src4: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> dst4: array<vec4<f32>>;
 
 @compute @workgroup_size(WG)
 fn copy_blocks(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -23,4 +27,13 @@ fn copy_blocks(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
     let b = i / P.len;
     let e = i % P.len;
     dst[P.dst_off + b * P.dst_stride + e] = src[P.src_off + b * P.src_stride + e];
+}
+
+@compute @workgroup_size(WG)
+fn copy_blocks4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = gid.x + gid.y * nwg.x * WG;
+    if (i >= P.n) { return; }
+    let b = i / P.len;
+    let e = i % P.len;
+    dst4[P.dst_off + b * P.dst_stride + e] = src4[P.src_off + b * P.src_stride + e];
 }

@@ -14,11 +14,14 @@ fn copy_blocks(src: &Tensor, src_off: usize, src_stride: usize, dst: &Tensor, ds
     }
     let u = |v: usize| as_u32("concat", v);
     let gpu = src.gpu();
+    // In quads where every run and offset allows (all of GoogLeNet's concats).
+    let quads = [len, src_off, src_stride, dst_off, dst_stride].iter().all(|v| v % 4 == 0);
+    let (entry, q, slots) = if quads { ("copy_blocks4", 4, (3, 4)) } else { ("copy_blocks", 1, (1, 2)) };
     gpu.dispatch(
-        &Kernel::new(&CONCAT, "copy_blocks").with("WG", WG as f64),
-        &[u(n)?, u(len)?, u(src_off)?, u(src_stride)?, u(dst_off)?, u(dst_stride)?],
-        &[(1, src.buffer()), (2, dst.buffer())],
-        gpu.grid_1d(n, WG),
+        &Kernel::new(&CONCAT, entry).with("WG", WG as f64),
+        &[u(n / q)?, u(len / q)?, u(src_off / q)?, u(src_stride / q)?, u(dst_off / q)?, u(dst_stride / q)?],
+        &[(slots.0, src.buffer()), (slots.1, dst.buffer())],
+        gpu.grid_1d(n / q, WG),
     );
     Ok(())
 }

@@ -347,28 +347,31 @@ fn dropout_mask_is_seeded_and_matches_reference() {
 #[test]
 fn concat_split_and_batch_slices_match_reference() {
     let mut rng = Rng::new(10);
-    let (batch, plane) = (3, 5);
-    let channels = [2, 4, 1];
-    let parts: Vec<Vec<f64>> = channels.iter().map(|c| rng.vec_f32(batch * c * plane, 1.0)).collect();
-    let tensors: Vec<Tensor> = parts.iter().zip(channels).map(|(p, c)| upload(&[batch, c, plane], p)).collect();
-    let refs: Vec<&Tensor> = tensors.iter().collect();
-    let cat = concat::concat_channels(&refs).unwrap();
-    assert_eq!(cat.shape(), &[batch, 7, plane]);
-    let ref_parts: Vec<(&[f64], usize)> = parts.iter().map(|p| p.as_slice()).zip(channels).collect();
-    let want = reference::elementwise::concat_channels(&ref_parts, batch, plane);
-    assert_close("concat", &download(&cat), &want, 0.0);
-    let split = concat::split_channels(&cat, &channels).unwrap();
-    for (i, (got, want)) in split.iter().zip(reference::elementwise::split_channels(&want, &channels, batch, plane)).enumerate() {
-        assert_close(&format!("split part {i}"), &download(got), &want, 0.0);
-        assert_close(&format!("split round trip {i}"), &download(got), &parts[i], 0.0);
+    // 5-pixel planes take the scalar copy, 4-pixel ones the quad copy (every run and
+    // offset a multiple of 4).
+    for (batch, plane) in [(3, 5), (3, 4)] {
+        let channels = [2, 4, 1];
+        let parts: Vec<Vec<f64>> = channels.iter().map(|c| rng.vec_f32(batch * c * plane, 1.0)).collect();
+        let tensors: Vec<Tensor> = parts.iter().zip(channels).map(|(p, c)| upload(&[batch, c, plane], p)).collect();
+        let refs: Vec<&Tensor> = tensors.iter().collect();
+        let cat = concat::concat_channels(&refs).unwrap();
+        assert_eq!(cat.shape(), &[batch, 7, plane]);
+        let ref_parts: Vec<(&[f64], usize)> = parts.iter().map(|p| p.as_slice()).zip(channels).collect();
+        let want = reference::elementwise::concat_channels(&ref_parts, batch, plane);
+        assert_close("concat", &download(&cat), &want, 0.0);
+        let split = concat::split_channels(&cat, &channels).unwrap();
+        for (i, (got, want)) in split.iter().zip(reference::elementwise::split_channels(&want, &channels, batch, plane)).enumerate() {
+            assert_close(&format!("split part {i}"), &download(got), &want, 0.0);
+            assert_close(&format!("split round trip {i}"), &download(got), &parts[i], 0.0);
+        }
+        let s = concat::slice_batch(&cat, 1, 2).unwrap();
+        assert_close("slice_batch", &download(&s), &want[7 * plane..3 * 7 * plane], 0.0);
+        let both = concat::concat_batch(&[&s, &cat]).unwrap();
+        assert_eq!(both.shape(), &[5, 7, plane]);
+        let mut want_both = want[7 * plane..].to_vec();
+        want_both.extend_from_slice(&want);
+        assert_close("concat_batch", &download(&both), &want_both, 0.0);
     }
-    let s = concat::slice_batch(&cat, 1, 2).unwrap();
-    assert_close("slice_batch", &download(&s), &want[7 * plane..3 * 7 * plane], 0.0);
-    let both = concat::concat_batch(&[&s, &cat]).unwrap();
-    assert_eq!(both.shape(), &[5, 7, plane]);
-    let mut want_both = want[7 * plane..].to_vec();
-    want_both.extend_from_slice(&want);
-    assert_close("concat_batch", &download(&both), &want_both, 0.0);
 }
 
 #[test]
