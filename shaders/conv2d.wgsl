@@ -12,6 +12,7 @@ struct Params {
     stride: u32, pad: u32,
     OH: u32, OW: u32,
     x_off: u32,     // element offset of the first image of this chunk in x / dx
+    copy: u32,      // pad_planes4: floats per shifted copy
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -139,6 +140,48 @@ fn pad_planes(@builtin(global_invocation_id) gid: vec3<u32>) {
         v = src[P.x_off + ((b * P.C + c) * P.H + u32(h)) * P.W + u32(w)];
     }
     dst[(b * P.C + c) * plane + i] = v;
+}
+
+// pad_planes for conv_sg4: rows rounded up to a multiple of 4 values (the extra ones zero,
+// like the right pad they extend), and four copies of the chunk's planes, copy s at
+// dst4[s * P.copy / 4 ..] holding plane element j + s at j: a stride-1 convolution's quad
+// of neighbouring output pixels then reads each tap's four values as one aligned vec4 of
+// the copy shifted by the tap's remainder mod 4. A copy's last s values of a plane are
+// zero, not the next plane's first ones: only columns past an output row's end (computed,
+// never stored) reach them. Grid: x over the quads of a padded plane, y over channels, z
+// over images; each invocation reads the 7 values its quad's four copies need.
+fn padded_value(b: u32, c: u32, r: u32, j: u32) -> f32 {
+    let h = i32(r) - i32(P.pad);
+    let w = i32(j) - i32(P.pad);
+    if (h >= 0 && h < i32(P.H) && w >= 0 && w < i32(P.W)) {
+        return src[P.x_off + ((b * P.C + c) * P.H + u32(h)) * P.W + u32(w)];
+    }
+    return 0.0;
+}
+
+@compute @workgroup_size(WGX, WGY)
+fn pad_planes4(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let row = (P.W + P.pad + 3u) / 4u * 4u;
+    let rows = P.H + 2u * P.pad + 1u;
+    let q = gid.x;
+    let c = gid.y;
+    if (q >= rows * row / 4u || c >= P.C) { return; }
+    let b = gid.z;
+    let r = q * 4u / row;
+    let j = q * 4u - r * row;
+    // Values j .. j + 6 of row r; those past its end are the next row's first ones (zero
+    // past the last row: padded_value's h is then out of range).
+    var v: array<f32, 7>;
+    for (var i = 0u; i < 7u; i++) {
+        let next = j + i >= row;
+        v[i] = padded_value(b, c, r + u32(next), select(j + i, j + i - row, next));
+    }
+    let at = ((b * P.C + c) * rows * row) / 4u + q;
+    let copy = P.copy / 4u;
+    dst4[at] = vec4<f32>(v[0], v[1], v[2], v[3]);
+    dst4[copy + at] = vec4<f32>(v[1], v[2], v[3], v[4]);
+    dst4[2u * copy + at] = vec4<f32>(v[2], v[3], v[4], v[5]);
+    dst4[3u * copy + at] = vec4<f32>(v[3], v[4], v[5], v[6]);
 }
 
 // src = weights [O][C][KH][KW], dst = [C][O][KH][KW] with each kernel turned by 180 degrees:

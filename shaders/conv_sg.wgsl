@@ -37,6 +37,8 @@ struct Params {
     c_off: u32, c_rs: u32, c_img: u32,  // C(m, n) = C[c_off + image * c_img + m * c_rs + pixel]
     bias_mode: u32,             // unused: BIAS_MODE and EPILOGUE (1: bias per row, the output channel)
     epilogue: u32,
+    OWQ: u32,                   // conv_sg4: output rows rounded up to quads (columns per row)
+    copy4: u32,                 // conv_sg4: quads per shifted copy of the planes
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -44,6 +46,10 @@ struct Params {
 @group(0) @binding(2) var<storage, read> B: array<f32>;
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
 @group(0) @binding(4) var<storage, read_write> C: array<vec4<f32>>;
+// conv_sg4's operands as quads: A (rows of K a multiple of 4) and the four shifted copies
+// of the padded planes (copy s holds plane element j + s at j; see pad_planes4).
+@group(0) @binding(5) var<storage, read> B4: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> A4: array<vec4<f32>>;
 
 // conv_sg's column part of B's offset: output pixel n's receptive field (tap 0 of channel 0).
 fn pixel_column(n: u32) -> u32 {
@@ -111,6 +117,45 @@ fn store_quad(m: u32, n: u32, col: u32, acc: vec4<f32>) {
         if ((EPILOGUE & 1u) != 0u) { e += C[idx / 4u][idx % 4u]; }
         if ((EPILOGUE & 2u) != 0u) { e = max(e, 0.0); }
         C[idx / 4u][idx % 4u] = e;
+    }
+}
+
+// conv_sg4's columns: per image OH rows of OWQ columns (pixels = OH * OWQ); the OWQ - OW
+// columns past a row's end are computed from whatever the planes hold there and never
+// stored. (image, oh, ow) of column n, a multiple of 4.
+fn quad_pixel(n: u32) -> vec3<u32> {
+    let image = n / P.pixels;
+    let pixel = n - image * P.pixels;
+    let oh = pixel / P.OWQ;
+    return vec3<u32>(image, oh, pixel - oh * P.OWQ);
+}
+
+// Its B part in quads: the receptive field of the quad's first pixel (stride 1).
+fn quad_column(n: u32) -> u32 {
+    let p = quad_pixel(n);
+    return (p.x * P.b_img + p.y * P.b_row + p.z) / 4u;
+}
+
+// Its offset in C (row 0) and its ow.
+fn quad_output(n: u32) -> vec2<u32> {
+    let p = quad_pixel(n);
+    return vec2<u32>(P.c_off + p.x * P.c_img + p.y * P.OW + p.z, p.z);
+}
+
+// Row m of the quad at `out` (quad_output): one vec4 store where OW is a multiple of 4
+// (EPILOGUE bit 2), else the columns inside the row one by one. Never accumulates.
+fn store_quad4(m: u32, n: u32, out: vec2<u32>, acc: vec4<f32>) {
+    if (m >= P.M || n >= P.N) { return; }
+    var v = acc;
+    if (BIAS_MODE == 1u) { v += vec4<f32>(bias[m]); }
+    if ((EPILOGUE & 2u) != 0u) { v = max(v, vec4<f32>(0.0)); }
+    let idx = out.x + m * P.c_rs;
+    if ((EPILOGUE & 4u) != 0u) {
+        C[idx / 4u] = v;
+        return;
+    }
+    for (var c = 0u; c < 4u; c++) {
+        if (out.y + c < P.OW) { C[(idx + c) / 4u][(idx + c) % 4u] = v[c]; }
     }
 }
 
@@ -1128,4 +1173,380 @@ fn conv_wgrad_sg(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     store_quad(m0 + 31u, n0 + 4u, cq1, c31_1);
     store_quad(m0 + 31u, n0 + 8u, cq2, c31_2);
     store_quad(m0 + 31u, n0 + 12u, cq3, c31_3);
+}
+
+// Quad loads: columns are output pixels of rows padded to OWQ, k runs over taps.
+@compute @workgroup_size(WGX, 1, 1)
+fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(subgroup_invocation_id) lane: u32) {
+    let m0 = wid.y * 32u;
+    let n0 = (wid.x * WGX + lid.x) * 16u;
+    let mlast = P.M - 1u;
+    let nlast = P.N - 1u;
+    let al0 = (P.a_off + min(m0 + lane + 0u, mlast) * P.a_rs) / 4u;
+    let al1 = (P.a_off + min(m0 + lane + 8u, mlast) * P.a_rs) / 4u;
+    let al2 = (P.a_off + min(m0 + lane + 16u, mlast) * P.a_rs) / 4u;
+    let al3 = (P.a_off + min(m0 + lane + 24u, mlast) * P.a_rs) / 4u;
+    let bq0 = quad_column(min(n0 + 0u, P.N - 4u));
+    let bq1 = quad_column(min(n0 + 4u, P.N - 4u));
+    let bq2 = quad_column(min(n0 + 8u, P.N - 4u));
+    let bq3 = quad_column(min(n0 + 12u, P.N - 4u));
+    var c0_0 = vec4<f32>(0.0); var c0_1 = vec4<f32>(0.0); var c0_2 = vec4<f32>(0.0); var c0_3 = vec4<f32>(0.0);
+    var c1_0 = vec4<f32>(0.0); var c1_1 = vec4<f32>(0.0); var c1_2 = vec4<f32>(0.0); var c1_3 = vec4<f32>(0.0);
+    var c2_0 = vec4<f32>(0.0); var c2_1 = vec4<f32>(0.0); var c2_2 = vec4<f32>(0.0); var c2_3 = vec4<f32>(0.0);
+    var c3_0 = vec4<f32>(0.0); var c3_1 = vec4<f32>(0.0); var c3_2 = vec4<f32>(0.0); var c3_3 = vec4<f32>(0.0);
+    var c4_0 = vec4<f32>(0.0); var c4_1 = vec4<f32>(0.0); var c4_2 = vec4<f32>(0.0); var c4_3 = vec4<f32>(0.0);
+    var c5_0 = vec4<f32>(0.0); var c5_1 = vec4<f32>(0.0); var c5_2 = vec4<f32>(0.0); var c5_3 = vec4<f32>(0.0);
+    var c6_0 = vec4<f32>(0.0); var c6_1 = vec4<f32>(0.0); var c6_2 = vec4<f32>(0.0); var c6_3 = vec4<f32>(0.0);
+    var c7_0 = vec4<f32>(0.0); var c7_1 = vec4<f32>(0.0); var c7_2 = vec4<f32>(0.0); var c7_3 = vec4<f32>(0.0);
+    var c8_0 = vec4<f32>(0.0); var c8_1 = vec4<f32>(0.0); var c8_2 = vec4<f32>(0.0); var c8_3 = vec4<f32>(0.0);
+    var c9_0 = vec4<f32>(0.0); var c9_1 = vec4<f32>(0.0); var c9_2 = vec4<f32>(0.0); var c9_3 = vec4<f32>(0.0);
+    var c10_0 = vec4<f32>(0.0); var c10_1 = vec4<f32>(0.0); var c10_2 = vec4<f32>(0.0); var c10_3 = vec4<f32>(0.0);
+    var c11_0 = vec4<f32>(0.0); var c11_1 = vec4<f32>(0.0); var c11_2 = vec4<f32>(0.0); var c11_3 = vec4<f32>(0.0);
+    var c12_0 = vec4<f32>(0.0); var c12_1 = vec4<f32>(0.0); var c12_2 = vec4<f32>(0.0); var c12_3 = vec4<f32>(0.0);
+    var c13_0 = vec4<f32>(0.0); var c13_1 = vec4<f32>(0.0); var c13_2 = vec4<f32>(0.0); var c13_3 = vec4<f32>(0.0);
+    var c14_0 = vec4<f32>(0.0); var c14_1 = vec4<f32>(0.0); var c14_2 = vec4<f32>(0.0); var c14_3 = vec4<f32>(0.0);
+    var c15_0 = vec4<f32>(0.0); var c15_1 = vec4<f32>(0.0); var c15_2 = vec4<f32>(0.0); var c15_3 = vec4<f32>(0.0);
+    var c16_0 = vec4<f32>(0.0); var c16_1 = vec4<f32>(0.0); var c16_2 = vec4<f32>(0.0); var c16_3 = vec4<f32>(0.0);
+    var c17_0 = vec4<f32>(0.0); var c17_1 = vec4<f32>(0.0); var c17_2 = vec4<f32>(0.0); var c17_3 = vec4<f32>(0.0);
+    var c18_0 = vec4<f32>(0.0); var c18_1 = vec4<f32>(0.0); var c18_2 = vec4<f32>(0.0); var c18_3 = vec4<f32>(0.0);
+    var c19_0 = vec4<f32>(0.0); var c19_1 = vec4<f32>(0.0); var c19_2 = vec4<f32>(0.0); var c19_3 = vec4<f32>(0.0);
+    var c20_0 = vec4<f32>(0.0); var c20_1 = vec4<f32>(0.0); var c20_2 = vec4<f32>(0.0); var c20_3 = vec4<f32>(0.0);
+    var c21_0 = vec4<f32>(0.0); var c21_1 = vec4<f32>(0.0); var c21_2 = vec4<f32>(0.0); var c21_3 = vec4<f32>(0.0);
+    var c22_0 = vec4<f32>(0.0); var c22_1 = vec4<f32>(0.0); var c22_2 = vec4<f32>(0.0); var c22_3 = vec4<f32>(0.0);
+    var c23_0 = vec4<f32>(0.0); var c23_1 = vec4<f32>(0.0); var c23_2 = vec4<f32>(0.0); var c23_3 = vec4<f32>(0.0);
+    var c24_0 = vec4<f32>(0.0); var c24_1 = vec4<f32>(0.0); var c24_2 = vec4<f32>(0.0); var c24_3 = vec4<f32>(0.0);
+    var c25_0 = vec4<f32>(0.0); var c25_1 = vec4<f32>(0.0); var c25_2 = vec4<f32>(0.0); var c25_3 = vec4<f32>(0.0);
+    var c26_0 = vec4<f32>(0.0); var c26_1 = vec4<f32>(0.0); var c26_2 = vec4<f32>(0.0); var c26_3 = vec4<f32>(0.0);
+    var c27_0 = vec4<f32>(0.0); var c27_1 = vec4<f32>(0.0); var c27_2 = vec4<f32>(0.0); var c27_3 = vec4<f32>(0.0);
+    var c28_0 = vec4<f32>(0.0); var c28_1 = vec4<f32>(0.0); var c28_2 = vec4<f32>(0.0); var c28_3 = vec4<f32>(0.0);
+    var c29_0 = vec4<f32>(0.0); var c29_1 = vec4<f32>(0.0); var c29_2 = vec4<f32>(0.0); var c29_3 = vec4<f32>(0.0);
+    var c30_0 = vec4<f32>(0.0); var c30_1 = vec4<f32>(0.0); var c30_2 = vec4<f32>(0.0); var c30_3 = vec4<f32>(0.0);
+    var c31_0 = vec4<f32>(0.0); var c31_1 = vec4<f32>(0.0); var c31_2 = vec4<f32>(0.0); var c31_3 = vec4<f32>(0.0);
+    var at = vec3<u32>(P.b_off, 0u, 0u);
+    for (var k = 0u; k < P.K; k += 4u) {
+        let al0k = A4[al0 + k / 4u];
+        let al1k = A4[al1 + k / 4u];
+        let al2k = A4[al2 + k / 4u];
+        let al3k = A4[al3 + k / 4u];
+        let a0 = subgroupBroadcast(al0k, 0u);
+        let a1 = subgroupBroadcast(al0k, 1u);
+        let a2 = subgroupBroadcast(al0k, 2u);
+        let a3 = subgroupBroadcast(al0k, 3u);
+        let a4 = subgroupBroadcast(al0k, 4u);
+        let a5 = subgroupBroadcast(al0k, 5u);
+        let a6 = subgroupBroadcast(al0k, 6u);
+        let a7 = subgroupBroadcast(al0k, 7u);
+        let a8 = subgroupBroadcast(al1k, 0u);
+        let a9 = subgroupBroadcast(al1k, 1u);
+        let a10 = subgroupBroadcast(al1k, 2u);
+        let a11 = subgroupBroadcast(al1k, 3u);
+        let a12 = subgroupBroadcast(al1k, 4u);
+        let a13 = subgroupBroadcast(al1k, 5u);
+        let a14 = subgroupBroadcast(al1k, 6u);
+        let a15 = subgroupBroadcast(al1k, 7u);
+        let a16 = subgroupBroadcast(al2k, 0u);
+        let a17 = subgroupBroadcast(al2k, 1u);
+        let a18 = subgroupBroadcast(al2k, 2u);
+        let a19 = subgroupBroadcast(al2k, 3u);
+        let a20 = subgroupBroadcast(al2k, 4u);
+        let a21 = subgroupBroadcast(al2k, 5u);
+        let a22 = subgroupBroadcast(al2k, 6u);
+        let a23 = subgroupBroadcast(al2k, 7u);
+        let a24 = subgroupBroadcast(al3k, 0u);
+        let a25 = subgroupBroadcast(al3k, 1u);
+        let a26 = subgroupBroadcast(al3k, 2u);
+        let a27 = subgroupBroadcast(al3k, 3u);
+        let a28 = subgroupBroadcast(al3k, 4u);
+        let a29 = subgroupBroadcast(al3k, 5u);
+        let a30 = subgroupBroadcast(al3k, 6u);
+        let a31 = subgroupBroadcast(al3k, 7u);
+        let s0 = at.x % 4u;
+        let t0 = s0 * P.copy4 + (at.x - s0) / 4u;
+        at = next_tap(at);
+        let b0_0 = B4[t0 + bq0];
+        let b0_1 = B4[t0 + bq1];
+        let b0_2 = B4[t0 + bq2];
+        let b0_3 = B4[t0 + bq3];
+        let s1 = at.x % 4u;
+        let t1 = s1 * P.copy4 + (at.x - s1) / 4u;
+        at = next_tap(at);
+        let b1_0 = B4[t1 + bq0];
+        let b1_1 = B4[t1 + bq1];
+        let b1_2 = B4[t1 + bq2];
+        let b1_3 = B4[t1 + bq3];
+        let s2 = at.x % 4u;
+        let t2 = s2 * P.copy4 + (at.x - s2) / 4u;
+        at = next_tap(at);
+        let b2_0 = B4[t2 + bq0];
+        let b2_1 = B4[t2 + bq1];
+        let b2_2 = B4[t2 + bq2];
+        let b2_3 = B4[t2 + bq3];
+        let s3 = at.x % 4u;
+        let t3 = s3 * P.copy4 + (at.x - s3) / 4u;
+        at = next_tap(at);
+        let b3_0 = B4[t3 + bq0];
+        let b3_1 = B4[t3 + bq1];
+        let b3_2 = B4[t3 + bq2];
+        let b3_3 = B4[t3 + bq3];
+        c0_0 += a0.x * b0_0 + a0.y * b1_0 + a0.z * b2_0 + a0.w * b3_0;
+        c0_1 += a0.x * b0_1 + a0.y * b1_1 + a0.z * b2_1 + a0.w * b3_1;
+        c0_2 += a0.x * b0_2 + a0.y * b1_2 + a0.z * b2_2 + a0.w * b3_2;
+        c0_3 += a0.x * b0_3 + a0.y * b1_3 + a0.z * b2_3 + a0.w * b3_3;
+        c1_0 += a1.x * b0_0 + a1.y * b1_0 + a1.z * b2_0 + a1.w * b3_0;
+        c1_1 += a1.x * b0_1 + a1.y * b1_1 + a1.z * b2_1 + a1.w * b3_1;
+        c1_2 += a1.x * b0_2 + a1.y * b1_2 + a1.z * b2_2 + a1.w * b3_2;
+        c1_3 += a1.x * b0_3 + a1.y * b1_3 + a1.z * b2_3 + a1.w * b3_3;
+        c2_0 += a2.x * b0_0 + a2.y * b1_0 + a2.z * b2_0 + a2.w * b3_0;
+        c2_1 += a2.x * b0_1 + a2.y * b1_1 + a2.z * b2_1 + a2.w * b3_1;
+        c2_2 += a2.x * b0_2 + a2.y * b1_2 + a2.z * b2_2 + a2.w * b3_2;
+        c2_3 += a2.x * b0_3 + a2.y * b1_3 + a2.z * b2_3 + a2.w * b3_3;
+        c3_0 += a3.x * b0_0 + a3.y * b1_0 + a3.z * b2_0 + a3.w * b3_0;
+        c3_1 += a3.x * b0_1 + a3.y * b1_1 + a3.z * b2_1 + a3.w * b3_1;
+        c3_2 += a3.x * b0_2 + a3.y * b1_2 + a3.z * b2_2 + a3.w * b3_2;
+        c3_3 += a3.x * b0_3 + a3.y * b1_3 + a3.z * b2_3 + a3.w * b3_3;
+        c4_0 += a4.x * b0_0 + a4.y * b1_0 + a4.z * b2_0 + a4.w * b3_0;
+        c4_1 += a4.x * b0_1 + a4.y * b1_1 + a4.z * b2_1 + a4.w * b3_1;
+        c4_2 += a4.x * b0_2 + a4.y * b1_2 + a4.z * b2_2 + a4.w * b3_2;
+        c4_3 += a4.x * b0_3 + a4.y * b1_3 + a4.z * b2_3 + a4.w * b3_3;
+        c5_0 += a5.x * b0_0 + a5.y * b1_0 + a5.z * b2_0 + a5.w * b3_0;
+        c5_1 += a5.x * b0_1 + a5.y * b1_1 + a5.z * b2_1 + a5.w * b3_1;
+        c5_2 += a5.x * b0_2 + a5.y * b1_2 + a5.z * b2_2 + a5.w * b3_2;
+        c5_3 += a5.x * b0_3 + a5.y * b1_3 + a5.z * b2_3 + a5.w * b3_3;
+        c6_0 += a6.x * b0_0 + a6.y * b1_0 + a6.z * b2_0 + a6.w * b3_0;
+        c6_1 += a6.x * b0_1 + a6.y * b1_1 + a6.z * b2_1 + a6.w * b3_1;
+        c6_2 += a6.x * b0_2 + a6.y * b1_2 + a6.z * b2_2 + a6.w * b3_2;
+        c6_3 += a6.x * b0_3 + a6.y * b1_3 + a6.z * b2_3 + a6.w * b3_3;
+        c7_0 += a7.x * b0_0 + a7.y * b1_0 + a7.z * b2_0 + a7.w * b3_0;
+        c7_1 += a7.x * b0_1 + a7.y * b1_1 + a7.z * b2_1 + a7.w * b3_1;
+        c7_2 += a7.x * b0_2 + a7.y * b1_2 + a7.z * b2_2 + a7.w * b3_2;
+        c7_3 += a7.x * b0_3 + a7.y * b1_3 + a7.z * b2_3 + a7.w * b3_3;
+        c8_0 += a8.x * b0_0 + a8.y * b1_0 + a8.z * b2_0 + a8.w * b3_0;
+        c8_1 += a8.x * b0_1 + a8.y * b1_1 + a8.z * b2_1 + a8.w * b3_1;
+        c8_2 += a8.x * b0_2 + a8.y * b1_2 + a8.z * b2_2 + a8.w * b3_2;
+        c8_3 += a8.x * b0_3 + a8.y * b1_3 + a8.z * b2_3 + a8.w * b3_3;
+        c9_0 += a9.x * b0_0 + a9.y * b1_0 + a9.z * b2_0 + a9.w * b3_0;
+        c9_1 += a9.x * b0_1 + a9.y * b1_1 + a9.z * b2_1 + a9.w * b3_1;
+        c9_2 += a9.x * b0_2 + a9.y * b1_2 + a9.z * b2_2 + a9.w * b3_2;
+        c9_3 += a9.x * b0_3 + a9.y * b1_3 + a9.z * b2_3 + a9.w * b3_3;
+        c10_0 += a10.x * b0_0 + a10.y * b1_0 + a10.z * b2_0 + a10.w * b3_0;
+        c10_1 += a10.x * b0_1 + a10.y * b1_1 + a10.z * b2_1 + a10.w * b3_1;
+        c10_2 += a10.x * b0_2 + a10.y * b1_2 + a10.z * b2_2 + a10.w * b3_2;
+        c10_3 += a10.x * b0_3 + a10.y * b1_3 + a10.z * b2_3 + a10.w * b3_3;
+        c11_0 += a11.x * b0_0 + a11.y * b1_0 + a11.z * b2_0 + a11.w * b3_0;
+        c11_1 += a11.x * b0_1 + a11.y * b1_1 + a11.z * b2_1 + a11.w * b3_1;
+        c11_2 += a11.x * b0_2 + a11.y * b1_2 + a11.z * b2_2 + a11.w * b3_2;
+        c11_3 += a11.x * b0_3 + a11.y * b1_3 + a11.z * b2_3 + a11.w * b3_3;
+        c12_0 += a12.x * b0_0 + a12.y * b1_0 + a12.z * b2_0 + a12.w * b3_0;
+        c12_1 += a12.x * b0_1 + a12.y * b1_1 + a12.z * b2_1 + a12.w * b3_1;
+        c12_2 += a12.x * b0_2 + a12.y * b1_2 + a12.z * b2_2 + a12.w * b3_2;
+        c12_3 += a12.x * b0_3 + a12.y * b1_3 + a12.z * b2_3 + a12.w * b3_3;
+        c13_0 += a13.x * b0_0 + a13.y * b1_0 + a13.z * b2_0 + a13.w * b3_0;
+        c13_1 += a13.x * b0_1 + a13.y * b1_1 + a13.z * b2_1 + a13.w * b3_1;
+        c13_2 += a13.x * b0_2 + a13.y * b1_2 + a13.z * b2_2 + a13.w * b3_2;
+        c13_3 += a13.x * b0_3 + a13.y * b1_3 + a13.z * b2_3 + a13.w * b3_3;
+        c14_0 += a14.x * b0_0 + a14.y * b1_0 + a14.z * b2_0 + a14.w * b3_0;
+        c14_1 += a14.x * b0_1 + a14.y * b1_1 + a14.z * b2_1 + a14.w * b3_1;
+        c14_2 += a14.x * b0_2 + a14.y * b1_2 + a14.z * b2_2 + a14.w * b3_2;
+        c14_3 += a14.x * b0_3 + a14.y * b1_3 + a14.z * b2_3 + a14.w * b3_3;
+        c15_0 += a15.x * b0_0 + a15.y * b1_0 + a15.z * b2_0 + a15.w * b3_0;
+        c15_1 += a15.x * b0_1 + a15.y * b1_1 + a15.z * b2_1 + a15.w * b3_1;
+        c15_2 += a15.x * b0_2 + a15.y * b1_2 + a15.z * b2_2 + a15.w * b3_2;
+        c15_3 += a15.x * b0_3 + a15.y * b1_3 + a15.z * b2_3 + a15.w * b3_3;
+        c16_0 += a16.x * b0_0 + a16.y * b1_0 + a16.z * b2_0 + a16.w * b3_0;
+        c16_1 += a16.x * b0_1 + a16.y * b1_1 + a16.z * b2_1 + a16.w * b3_1;
+        c16_2 += a16.x * b0_2 + a16.y * b1_2 + a16.z * b2_2 + a16.w * b3_2;
+        c16_3 += a16.x * b0_3 + a16.y * b1_3 + a16.z * b2_3 + a16.w * b3_3;
+        c17_0 += a17.x * b0_0 + a17.y * b1_0 + a17.z * b2_0 + a17.w * b3_0;
+        c17_1 += a17.x * b0_1 + a17.y * b1_1 + a17.z * b2_1 + a17.w * b3_1;
+        c17_2 += a17.x * b0_2 + a17.y * b1_2 + a17.z * b2_2 + a17.w * b3_2;
+        c17_3 += a17.x * b0_3 + a17.y * b1_3 + a17.z * b2_3 + a17.w * b3_3;
+        c18_0 += a18.x * b0_0 + a18.y * b1_0 + a18.z * b2_0 + a18.w * b3_0;
+        c18_1 += a18.x * b0_1 + a18.y * b1_1 + a18.z * b2_1 + a18.w * b3_1;
+        c18_2 += a18.x * b0_2 + a18.y * b1_2 + a18.z * b2_2 + a18.w * b3_2;
+        c18_3 += a18.x * b0_3 + a18.y * b1_3 + a18.z * b2_3 + a18.w * b3_3;
+        c19_0 += a19.x * b0_0 + a19.y * b1_0 + a19.z * b2_0 + a19.w * b3_0;
+        c19_1 += a19.x * b0_1 + a19.y * b1_1 + a19.z * b2_1 + a19.w * b3_1;
+        c19_2 += a19.x * b0_2 + a19.y * b1_2 + a19.z * b2_2 + a19.w * b3_2;
+        c19_3 += a19.x * b0_3 + a19.y * b1_3 + a19.z * b2_3 + a19.w * b3_3;
+        c20_0 += a20.x * b0_0 + a20.y * b1_0 + a20.z * b2_0 + a20.w * b3_0;
+        c20_1 += a20.x * b0_1 + a20.y * b1_1 + a20.z * b2_1 + a20.w * b3_1;
+        c20_2 += a20.x * b0_2 + a20.y * b1_2 + a20.z * b2_2 + a20.w * b3_2;
+        c20_3 += a20.x * b0_3 + a20.y * b1_3 + a20.z * b2_3 + a20.w * b3_3;
+        c21_0 += a21.x * b0_0 + a21.y * b1_0 + a21.z * b2_0 + a21.w * b3_0;
+        c21_1 += a21.x * b0_1 + a21.y * b1_1 + a21.z * b2_1 + a21.w * b3_1;
+        c21_2 += a21.x * b0_2 + a21.y * b1_2 + a21.z * b2_2 + a21.w * b3_2;
+        c21_3 += a21.x * b0_3 + a21.y * b1_3 + a21.z * b2_3 + a21.w * b3_3;
+        c22_0 += a22.x * b0_0 + a22.y * b1_0 + a22.z * b2_0 + a22.w * b3_0;
+        c22_1 += a22.x * b0_1 + a22.y * b1_1 + a22.z * b2_1 + a22.w * b3_1;
+        c22_2 += a22.x * b0_2 + a22.y * b1_2 + a22.z * b2_2 + a22.w * b3_2;
+        c22_3 += a22.x * b0_3 + a22.y * b1_3 + a22.z * b2_3 + a22.w * b3_3;
+        c23_0 += a23.x * b0_0 + a23.y * b1_0 + a23.z * b2_0 + a23.w * b3_0;
+        c23_1 += a23.x * b0_1 + a23.y * b1_1 + a23.z * b2_1 + a23.w * b3_1;
+        c23_2 += a23.x * b0_2 + a23.y * b1_2 + a23.z * b2_2 + a23.w * b3_2;
+        c23_3 += a23.x * b0_3 + a23.y * b1_3 + a23.z * b2_3 + a23.w * b3_3;
+        c24_0 += a24.x * b0_0 + a24.y * b1_0 + a24.z * b2_0 + a24.w * b3_0;
+        c24_1 += a24.x * b0_1 + a24.y * b1_1 + a24.z * b2_1 + a24.w * b3_1;
+        c24_2 += a24.x * b0_2 + a24.y * b1_2 + a24.z * b2_2 + a24.w * b3_2;
+        c24_3 += a24.x * b0_3 + a24.y * b1_3 + a24.z * b2_3 + a24.w * b3_3;
+        c25_0 += a25.x * b0_0 + a25.y * b1_0 + a25.z * b2_0 + a25.w * b3_0;
+        c25_1 += a25.x * b0_1 + a25.y * b1_1 + a25.z * b2_1 + a25.w * b3_1;
+        c25_2 += a25.x * b0_2 + a25.y * b1_2 + a25.z * b2_2 + a25.w * b3_2;
+        c25_3 += a25.x * b0_3 + a25.y * b1_3 + a25.z * b2_3 + a25.w * b3_3;
+        c26_0 += a26.x * b0_0 + a26.y * b1_0 + a26.z * b2_0 + a26.w * b3_0;
+        c26_1 += a26.x * b0_1 + a26.y * b1_1 + a26.z * b2_1 + a26.w * b3_1;
+        c26_2 += a26.x * b0_2 + a26.y * b1_2 + a26.z * b2_2 + a26.w * b3_2;
+        c26_3 += a26.x * b0_3 + a26.y * b1_3 + a26.z * b2_3 + a26.w * b3_3;
+        c27_0 += a27.x * b0_0 + a27.y * b1_0 + a27.z * b2_0 + a27.w * b3_0;
+        c27_1 += a27.x * b0_1 + a27.y * b1_1 + a27.z * b2_1 + a27.w * b3_1;
+        c27_2 += a27.x * b0_2 + a27.y * b1_2 + a27.z * b2_2 + a27.w * b3_2;
+        c27_3 += a27.x * b0_3 + a27.y * b1_3 + a27.z * b2_3 + a27.w * b3_3;
+        c28_0 += a28.x * b0_0 + a28.y * b1_0 + a28.z * b2_0 + a28.w * b3_0;
+        c28_1 += a28.x * b0_1 + a28.y * b1_1 + a28.z * b2_1 + a28.w * b3_1;
+        c28_2 += a28.x * b0_2 + a28.y * b1_2 + a28.z * b2_2 + a28.w * b3_2;
+        c28_3 += a28.x * b0_3 + a28.y * b1_3 + a28.z * b2_3 + a28.w * b3_3;
+        c29_0 += a29.x * b0_0 + a29.y * b1_0 + a29.z * b2_0 + a29.w * b3_0;
+        c29_1 += a29.x * b0_1 + a29.y * b1_1 + a29.z * b2_1 + a29.w * b3_1;
+        c29_2 += a29.x * b0_2 + a29.y * b1_2 + a29.z * b2_2 + a29.w * b3_2;
+        c29_3 += a29.x * b0_3 + a29.y * b1_3 + a29.z * b2_3 + a29.w * b3_3;
+        c30_0 += a30.x * b0_0 + a30.y * b1_0 + a30.z * b2_0 + a30.w * b3_0;
+        c30_1 += a30.x * b0_1 + a30.y * b1_1 + a30.z * b2_1 + a30.w * b3_1;
+        c30_2 += a30.x * b0_2 + a30.y * b1_2 + a30.z * b2_2 + a30.w * b3_2;
+        c30_3 += a30.x * b0_3 + a30.y * b1_3 + a30.z * b2_3 + a30.w * b3_3;
+        c31_0 += a31.x * b0_0 + a31.y * b1_0 + a31.z * b2_0 + a31.w * b3_0;
+        c31_1 += a31.x * b0_1 + a31.y * b1_1 + a31.z * b2_1 + a31.w * b3_1;
+        c31_2 += a31.x * b0_2 + a31.y * b1_2 + a31.z * b2_2 + a31.w * b3_2;
+        c31_3 += a31.x * b0_3 + a31.y * b1_3 + a31.z * b2_3 + a31.w * b3_3;
+    }
+    let cq0 = quad_output(n0 + 0u);
+    let cq1 = quad_output(n0 + 4u);
+    let cq2 = quad_output(n0 + 8u);
+    let cq3 = quad_output(n0 + 12u);
+    store_quad4(m0 + 0u, n0 + 0u, cq0, c0_0);
+    store_quad4(m0 + 0u, n0 + 4u, cq1, c0_1);
+    store_quad4(m0 + 0u, n0 + 8u, cq2, c0_2);
+    store_quad4(m0 + 0u, n0 + 12u, cq3, c0_3);
+    store_quad4(m0 + 1u, n0 + 0u, cq0, c1_0);
+    store_quad4(m0 + 1u, n0 + 4u, cq1, c1_1);
+    store_quad4(m0 + 1u, n0 + 8u, cq2, c1_2);
+    store_quad4(m0 + 1u, n0 + 12u, cq3, c1_3);
+    store_quad4(m0 + 2u, n0 + 0u, cq0, c2_0);
+    store_quad4(m0 + 2u, n0 + 4u, cq1, c2_1);
+    store_quad4(m0 + 2u, n0 + 8u, cq2, c2_2);
+    store_quad4(m0 + 2u, n0 + 12u, cq3, c2_3);
+    store_quad4(m0 + 3u, n0 + 0u, cq0, c3_0);
+    store_quad4(m0 + 3u, n0 + 4u, cq1, c3_1);
+    store_quad4(m0 + 3u, n0 + 8u, cq2, c3_2);
+    store_quad4(m0 + 3u, n0 + 12u, cq3, c3_3);
+    store_quad4(m0 + 4u, n0 + 0u, cq0, c4_0);
+    store_quad4(m0 + 4u, n0 + 4u, cq1, c4_1);
+    store_quad4(m0 + 4u, n0 + 8u, cq2, c4_2);
+    store_quad4(m0 + 4u, n0 + 12u, cq3, c4_3);
+    store_quad4(m0 + 5u, n0 + 0u, cq0, c5_0);
+    store_quad4(m0 + 5u, n0 + 4u, cq1, c5_1);
+    store_quad4(m0 + 5u, n0 + 8u, cq2, c5_2);
+    store_quad4(m0 + 5u, n0 + 12u, cq3, c5_3);
+    store_quad4(m0 + 6u, n0 + 0u, cq0, c6_0);
+    store_quad4(m0 + 6u, n0 + 4u, cq1, c6_1);
+    store_quad4(m0 + 6u, n0 + 8u, cq2, c6_2);
+    store_quad4(m0 + 6u, n0 + 12u, cq3, c6_3);
+    store_quad4(m0 + 7u, n0 + 0u, cq0, c7_0);
+    store_quad4(m0 + 7u, n0 + 4u, cq1, c7_1);
+    store_quad4(m0 + 7u, n0 + 8u, cq2, c7_2);
+    store_quad4(m0 + 7u, n0 + 12u, cq3, c7_3);
+    store_quad4(m0 + 8u, n0 + 0u, cq0, c8_0);
+    store_quad4(m0 + 8u, n0 + 4u, cq1, c8_1);
+    store_quad4(m0 + 8u, n0 + 8u, cq2, c8_2);
+    store_quad4(m0 + 8u, n0 + 12u, cq3, c8_3);
+    store_quad4(m0 + 9u, n0 + 0u, cq0, c9_0);
+    store_quad4(m0 + 9u, n0 + 4u, cq1, c9_1);
+    store_quad4(m0 + 9u, n0 + 8u, cq2, c9_2);
+    store_quad4(m0 + 9u, n0 + 12u, cq3, c9_3);
+    store_quad4(m0 + 10u, n0 + 0u, cq0, c10_0);
+    store_quad4(m0 + 10u, n0 + 4u, cq1, c10_1);
+    store_quad4(m0 + 10u, n0 + 8u, cq2, c10_2);
+    store_quad4(m0 + 10u, n0 + 12u, cq3, c10_3);
+    store_quad4(m0 + 11u, n0 + 0u, cq0, c11_0);
+    store_quad4(m0 + 11u, n0 + 4u, cq1, c11_1);
+    store_quad4(m0 + 11u, n0 + 8u, cq2, c11_2);
+    store_quad4(m0 + 11u, n0 + 12u, cq3, c11_3);
+    store_quad4(m0 + 12u, n0 + 0u, cq0, c12_0);
+    store_quad4(m0 + 12u, n0 + 4u, cq1, c12_1);
+    store_quad4(m0 + 12u, n0 + 8u, cq2, c12_2);
+    store_quad4(m0 + 12u, n0 + 12u, cq3, c12_3);
+    store_quad4(m0 + 13u, n0 + 0u, cq0, c13_0);
+    store_quad4(m0 + 13u, n0 + 4u, cq1, c13_1);
+    store_quad4(m0 + 13u, n0 + 8u, cq2, c13_2);
+    store_quad4(m0 + 13u, n0 + 12u, cq3, c13_3);
+    store_quad4(m0 + 14u, n0 + 0u, cq0, c14_0);
+    store_quad4(m0 + 14u, n0 + 4u, cq1, c14_1);
+    store_quad4(m0 + 14u, n0 + 8u, cq2, c14_2);
+    store_quad4(m0 + 14u, n0 + 12u, cq3, c14_3);
+    store_quad4(m0 + 15u, n0 + 0u, cq0, c15_0);
+    store_quad4(m0 + 15u, n0 + 4u, cq1, c15_1);
+    store_quad4(m0 + 15u, n0 + 8u, cq2, c15_2);
+    store_quad4(m0 + 15u, n0 + 12u, cq3, c15_3);
+    store_quad4(m0 + 16u, n0 + 0u, cq0, c16_0);
+    store_quad4(m0 + 16u, n0 + 4u, cq1, c16_1);
+    store_quad4(m0 + 16u, n0 + 8u, cq2, c16_2);
+    store_quad4(m0 + 16u, n0 + 12u, cq3, c16_3);
+    store_quad4(m0 + 17u, n0 + 0u, cq0, c17_0);
+    store_quad4(m0 + 17u, n0 + 4u, cq1, c17_1);
+    store_quad4(m0 + 17u, n0 + 8u, cq2, c17_2);
+    store_quad4(m0 + 17u, n0 + 12u, cq3, c17_3);
+    store_quad4(m0 + 18u, n0 + 0u, cq0, c18_0);
+    store_quad4(m0 + 18u, n0 + 4u, cq1, c18_1);
+    store_quad4(m0 + 18u, n0 + 8u, cq2, c18_2);
+    store_quad4(m0 + 18u, n0 + 12u, cq3, c18_3);
+    store_quad4(m0 + 19u, n0 + 0u, cq0, c19_0);
+    store_quad4(m0 + 19u, n0 + 4u, cq1, c19_1);
+    store_quad4(m0 + 19u, n0 + 8u, cq2, c19_2);
+    store_quad4(m0 + 19u, n0 + 12u, cq3, c19_3);
+    store_quad4(m0 + 20u, n0 + 0u, cq0, c20_0);
+    store_quad4(m0 + 20u, n0 + 4u, cq1, c20_1);
+    store_quad4(m0 + 20u, n0 + 8u, cq2, c20_2);
+    store_quad4(m0 + 20u, n0 + 12u, cq3, c20_3);
+    store_quad4(m0 + 21u, n0 + 0u, cq0, c21_0);
+    store_quad4(m0 + 21u, n0 + 4u, cq1, c21_1);
+    store_quad4(m0 + 21u, n0 + 8u, cq2, c21_2);
+    store_quad4(m0 + 21u, n0 + 12u, cq3, c21_3);
+    store_quad4(m0 + 22u, n0 + 0u, cq0, c22_0);
+    store_quad4(m0 + 22u, n0 + 4u, cq1, c22_1);
+    store_quad4(m0 + 22u, n0 + 8u, cq2, c22_2);
+    store_quad4(m0 + 22u, n0 + 12u, cq3, c22_3);
+    store_quad4(m0 + 23u, n0 + 0u, cq0, c23_0);
+    store_quad4(m0 + 23u, n0 + 4u, cq1, c23_1);
+    store_quad4(m0 + 23u, n0 + 8u, cq2, c23_2);
+    store_quad4(m0 + 23u, n0 + 12u, cq3, c23_3);
+    store_quad4(m0 + 24u, n0 + 0u, cq0, c24_0);
+    store_quad4(m0 + 24u, n0 + 4u, cq1, c24_1);
+    store_quad4(m0 + 24u, n0 + 8u, cq2, c24_2);
+    store_quad4(m0 + 24u, n0 + 12u, cq3, c24_3);
+    store_quad4(m0 + 25u, n0 + 0u, cq0, c25_0);
+    store_quad4(m0 + 25u, n0 + 4u, cq1, c25_1);
+    store_quad4(m0 + 25u, n0 + 8u, cq2, c25_2);
+    store_quad4(m0 + 25u, n0 + 12u, cq3, c25_3);
+    store_quad4(m0 + 26u, n0 + 0u, cq0, c26_0);
+    store_quad4(m0 + 26u, n0 + 4u, cq1, c26_1);
+    store_quad4(m0 + 26u, n0 + 8u, cq2, c26_2);
+    store_quad4(m0 + 26u, n0 + 12u, cq3, c26_3);
+    store_quad4(m0 + 27u, n0 + 0u, cq0, c27_0);
+    store_quad4(m0 + 27u, n0 + 4u, cq1, c27_1);
+    store_quad4(m0 + 27u, n0 + 8u, cq2, c27_2);
+    store_quad4(m0 + 27u, n0 + 12u, cq3, c27_3);
+    store_quad4(m0 + 28u, n0 + 0u, cq0, c28_0);
+    store_quad4(m0 + 28u, n0 + 4u, cq1, c28_1);
+    store_quad4(m0 + 28u, n0 + 8u, cq2, c28_2);
+    store_quad4(m0 + 28u, n0 + 12u, cq3, c28_3);
+    store_quad4(m0 + 29u, n0 + 0u, cq0, c29_0);
+    store_quad4(m0 + 29u, n0 + 4u, cq1, c29_1);
+    store_quad4(m0 + 29u, n0 + 8u, cq2, c29_2);
+    store_quad4(m0 + 29u, n0 + 12u, cq3, c29_3);
+    store_quad4(m0 + 30u, n0 + 0u, cq0, c30_0);
+    store_quad4(m0 + 30u, n0 + 4u, cq1, c30_1);
+    store_quad4(m0 + 30u, n0 + 8u, cq2, c30_2);
+    store_quad4(m0 + 30u, n0 + 12u, cq3, c30_3);
+    store_quad4(m0 + 31u, n0 + 0u, cq0, c31_0);
+    store_quad4(m0 + 31u, n0 + 4u, cq1, c31_1);
+    store_quad4(m0 + 31u, n0 + 8u, cq2, c31_2);
+    store_quad4(m0 + 31u, n0 + 12u, cq3, c31_3);
 }

@@ -360,6 +360,8 @@ struct Params {{
     c_off: u32, c_rs: u32, c_img: u32,  // C(m, n) = C[c_off + image * c_img + m * c_rs + pixel]
     bias_mode: u32,             // unused: BIAS_MODE and EPILOGUE (1: bias per row, the output channel)
     epilogue: u32,
+    OWQ: u32,                   // conv_sg4: output rows rounded up to quads (columns per row)
+    copy4: u32,                 // conv_sg4: quads per shifted copy of the planes
 }}
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -367,6 +369,10 @@ struct Params {{
 @group(0) @binding(2) var<storage, read> B: array<f32>;
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
 @group(0) @binding(4) var<storage, read_write> C: array<vec4<f32>>;
+// conv_sg4's operands as quads: A (rows of K a multiple of 4) and the four shifted copies
+// of the padded planes (copy s holds plane element j + s at j; see pad_planes4).
+@group(0) @binding(5) var<storage, read> B4: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> A4: array<vec4<f32>>;
 
 // conv_sg's column part of B's offset: output pixel n's receptive field (tap 0 of channel 0).
 fn pixel_column(n: u32) -> u32 {{
@@ -436,7 +442,88 @@ fn store_quad(m: u32, n: u32, col: u32, acc: vec4<f32>) {{
         C[idx / 4u][idx % 4u] = e;
     }}
 }}
+
+// conv_sg4's columns: per image OH rows of OWQ columns (pixels = OH * OWQ); the OWQ - OW
+// columns past a row's end are computed from whatever the planes hold there and never
+// stored. (image, oh, ow) of column n, a multiple of 4.
+fn quad_pixel(n: u32) -> vec3<u32> {{
+    let image = n / P.pixels;
+    let pixel = n - image * P.pixels;
+    let oh = pixel / P.OWQ;
+    return vec3<u32>(image, oh, pixel - oh * P.OWQ);
+}}
+
+// Its B part in quads: the receptive field of the quad's first pixel (stride 1).
+fn quad_column(n: u32) -> u32 {{
+    let p = quad_pixel(n);
+    return (p.x * P.b_img + p.y * P.b_row + p.z) / 4u;
+}}
+
+// Its offset in C (row 0) and its ow.
+fn quad_output(n: u32) -> vec2<u32> {{
+    let p = quad_pixel(n);
+    return vec2<u32>(P.c_off + p.x * P.c_img + p.y * P.OW + p.z, p.z);
+}}
+
+// Row m of the quad at `out` (quad_output): one vec4 store where OW is a multiple of 4
+// (EPILOGUE bit 2), else the columns inside the row one by one. Never accumulates.
+fn store_quad4(m: u32, n: u32, out: vec2<u32>, acc: vec4<f32>) {{
+    if (m >= P.M || n >= P.N) {{ return; }}
+    var v = acc;
+    if (BIAS_MODE == 1u) {{ v += vec4<f32>(bias[m]); }}
+    if ((EPILOGUE & 2u) != 0u) {{ v = max(v, vec4<f32>(0.0)); }}
+    let idx = out.x + m * P.c_rs;
+    if ((EPILOGUE & 4u) != 0u) {{
+        C[idx / 4u] = v;
+        return;
+    }}
+    for (var c = 0u; c < 4u; c++) {{
+        if (out.y + c < P.OW) {{ C[(idx + c) / 4u][(idx + c) % 4u] = v[c]; }}
+    }}
+}}
 '''
+
+
+def kernel_conv4(name, TM):
+    """conv_sg with quad loads (stride 1, K a multiple of 4): a quad of output pixels
+    of one row reads four consecutive plane elements per tap, at an offset whose
+    remainder mod 4 is the tap's (every column quad starts 4-aligned), so the copy of
+    the planes shifted by that remainder has them as one aligned vec4. A is read four k
+    at a time. The loop is gemm_k4_n4_sg's."""
+    L = []
+    w = L.append
+    w('// Quad loads: columns are output pixels of rows padded to OWQ, k runs over taps.')
+    sg_entry(w, name)
+    block_origin(w, TM)
+    for i in range(TM // SG):
+        w(f'    let al{i} = (P.a_off + min(m0 + lane + {i * SG}u, mlast) * P.a_rs) / 4u;')
+    for q in range(TQ):
+        w(f'    let bq{q} = quad_column(min(n0 + {4 * q}u, P.N - 4u));')
+    accumulators(w, TM)
+    w('    var at = vec3<u32>(P.b_off, 0u, 0u);')
+    w('    for (var k = 0u; k < P.K; k += 4u) {')
+    for i in range(TM // SG):
+        w(f'        let al{i}k = A4[al{i} + k / 4u];')
+    for i in range(TM):
+        w(f'        let a{i} = subgroupBroadcast(al{i // SG}k, {i % SG}u);')
+    for kk in range(4):
+        w(f'        let s{kk} = at.x % 4u;')
+        w(f'        let t{kk} = s{kk} * P.copy4 + (at.x - s{kk}) / 4u;')
+        w(f'        at = next_tap(at);')
+        for q in range(TQ):
+            w(f'        let b{kk}_{q} = B4[t{kk} + bq{q}];')
+    for i in range(TM):
+        for q in range(TQ):
+            terms = ' + '.join(f'a{i}.{"xyzw"[kk]} * b{kk}_{q}' for kk in range(4))
+            w(f'        c{i}_{q} += {terms};')
+    w('    }')
+    for q in range(TQ):
+        w(f'    let cq{q} = quad_output(n0 + {4 * q}u);')
+    for i in range(TM):
+        for q in range(TQ):
+            w(f'    store_quad4(m0 + {i}u, n0 + {4 * q}u, cq{q}, c{i}_{q});')
+    w('}')
+    return '\n'.join(L)
 
 
 def kernel_conv(name, TM, columns, step, doc):
@@ -487,5 +574,6 @@ open(os.path.join(here, '..', 'gemm_vec4_sg.wgsl'), 'w').write(shared)
 conv = CONV_HEADER + '\n' + '\n\n'.join([
     kernel_conv('conv_sg', TM_SG, 'pixel_column', 'next_tap', 'Columns are output pixels, k runs over taps (R = 1).'),
     kernel_conv('conv_wgrad_sg', TM_SG, 'tap_column', 'next_pixel', 'Columns are taps, k runs over one image\'s output pixels, R over images.'),
+    kernel_conv4('conv_sg4', TM_SG),
 ]) + '\n'
 open(os.path.join(here, '..', 'conv_sg.wgsl'), 'w').write(conv)

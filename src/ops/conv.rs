@@ -93,9 +93,9 @@ fn chunk_images(gpu: &Gpu, g: &Geometry) -> Result<usize> {
     images_per_chunk(gpu, g, g.rows() * g.out_plane(), || format!("conv2d column matrix of one image ({} x {})", g.rows(), g.out_plane()))
 }
 
-fn conv_params(g: &Geometry, x_off: usize) -> Result<[u32; 11]> {
+fn conv_params(g: &Geometry, x_off: usize) -> Result<[u32; 12]> {
     let u = |v: usize| as_u32("conv2d", v);
-    Ok([u(g.o)?, u(g.c)?, u(g.h)?, u(g.w)?, u(g.k)?, u(g.k)?, u(g.stride)?, u(g.pad)?, u(g.oh)?, u(g.ow)?, u(x_off)?])
+    Ok([u(g.o)?, u(g.c)?, u(g.h)?, u(g.w)?, u(g.k)?, u(g.k)?, u(g.stride)?, u(g.pad)?, u(g.oh)?, u(g.ow)?, u(x_off)?, 0])
 }
 
 /// Lays images b0..b0+nb of x out as columns in `col` ([nb, rows, OH*OW]).

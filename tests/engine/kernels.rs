@@ -164,6 +164,10 @@ pub fn conv_cases() -> Vec<ConvShape> {
         c(2, 3, 7, 5, 4, 5, 1, 1),   // 5x5 pad 1: output smaller than the input
         c(1, 2, 5, 6, 3, 3, 1, 2),   // pad k - 1: the input gradient's padding is 0
         c(1, 2, 4, 4, 3, 3, 1, 3),   // pad >= k: the input gradient goes through col2im
+        // Stride 1 with C x K x K a multiple of 4 reads quads (conv_sg4); the cases above
+        // with 8 or 4 input channels do too, rows of 6 and 7 pixels padded to quads:
+        c(2, 4, 8, 8, 8, 3, 1, 1),   // rows of 8: whole quads, vec4 stores, both passes
+        c(1, 4, 12, 8, 6, 5, 1, 2),  // 5x5 on rows of 8 (its input gradient: 150 rows, scalar)
     ]
 }
 

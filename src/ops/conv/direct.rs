@@ -28,15 +28,45 @@ pub(super) fn applies_to_input_gradient(g: &Geometry, gpu: &Gpu) -> bool {
     applies(g, gpu) && g.stride == 1 && g.pad < g.k
 }
 
-/// Row length and plane size of the padded planes (see pad_planes in conv2d.wgsl).
-fn padded(g: &Geometry) -> (usize, usize) {
-    let row = g.w + g.pad;
-    (row, (g.h + 2 * g.pad + 1) * row)
+/// How a convolution's product reads its padded planes.
+#[derive(Clone, Copy, PartialEq)]
+enum Planes {
+    /// Scalar loads (conv_sg, conv_wgrad_sg; pad_planes).
+    Scalar,
+    /// Quads from four shifted copies (conv_sg4; pad_planes4): stride 1 with K = C x KH x
+    /// KW a multiple of 4, as every one of GoogLeNet's but conv1.
+    Quads,
 }
 
-/// Images per chunk of padded planes (the rule of im2col's chunks).
-fn chunk_images(gpu: &Gpu, g: &Geometry) -> Result<usize> {
-    images_per_chunk(gpu, g, g.c * padded(g).1, || format!("conv2d padded planes of one image ({} x {})", g.c, padded(g).1))
+impl Planes {
+    fn for_forward(g: &Geometry) -> Planes {
+        if g.stride == 1 && g.rows() % 4 == 0 {
+            Planes::Quads
+        } else {
+            Planes::Scalar
+        }
+    }
+
+    /// Row length and plane size (see pad_planes and pad_planes4 in conv2d.wgsl).
+    fn padded(self, g: &Geometry) -> (usize, usize) {
+        let row = match self {
+            Planes::Scalar => g.w + g.pad,
+            Planes::Quads => (g.w + g.pad).next_multiple_of(4),
+        };
+        (row, (g.h + 2 * g.pad + 1) * row)
+    }
+
+    /// Floats per image: the quad form keeps four copies.
+    fn per_image(self, g: &Geometry) -> usize {
+        let copies = if self == Planes::Quads { 4 } else { 1 };
+        copies * g.c * self.padded(g).1
+    }
+
+    /// Images per chunk (the rule of im2col's chunks) and the planes of one chunk.
+    fn allocate(self, gpu: &Gpu, g: &Geometry) -> Result<(usize, Tensor)> {
+        let per = images_per_chunk(gpu, g, self.per_image(g), || format!("conv2d padded planes of one image ({} x {})", g.c, self.padded(g).1))?;
+        Ok((per, Tensor::uninit(gpu, &[per * self.per_image(g)])?))
+    }
 }
 
 /// The fields of conv_sg.wgsl's Params that differ between its two kernels.
@@ -57,50 +87,67 @@ struct Product<'a> {
     epilogue: u32,
 }
 
-/// Records one conv_sg.wgsl product over the padded planes of g's input.
-fn record(g: &Geometry, planes: &Tensor, p: Product) -> Result<()> {
+/// Records one conv_sg.wgsl product over the padded planes of g's input (`per` images of
+/// them; the quad form's copies are that far apart).
+fn record(g: &Geometry, layout: Planes, planes: &Tensor, per: usize, p: Product) -> Result<()> {
     let gpu = planes.gpu();
     let u = |v: usize| as_u32("conv2d", v);
-    let (row, plane) = padded(g);
+    let (row, plane) = layout.padded(g);
     let (a, a_off, a_rs, a_img) = p.a;
     let (c, c_off, c_rs, c_img) = p.c;
-    // One vec4 store per quad where C's quads are 4-aligned and inside one image.
-    let quads = [c_off, c_rs, c_img, p.pixels, p.n].iter().all(|v| v % 4 == 0);
+    // conv_sg4's rows of columns are rounded up to quads; its quad stores need whole rows.
+    let (out_row, columns_row) = (g.ow, if layout == Planes::Quads { g.ow.next_multiple_of(4) } else { g.ow });
+    let pixels = if p.pixels == 0 { 0 } else { g.oh * columns_row };
+    // One vec4 store per quad where C's quads are 4-aligned and inside one image (one row
+    // for conv_sg4).
+    let quads = [c_off, c_rs, c_img, pixels, p.n].iter().all(|v| v % 4 == 0) && (layout == Planes::Scalar || out_row % 4 == 0);
     let params = [
         u(p.m)?, u(p.n)?, u(p.k)?, u(p.images)?,
         u(a_off)?, u(a_rs)?, u(a_img)?,
         0, u(g.c * plane)?, u(plane)?, u(row)?,
         u(g.k)?, u(g.k)?, u(g.stride)?,
-        u(g.ow)?, u(p.pixels)?,
+        u(out_row)?, u(pixels)?,
         u(c_off)?, u(c_rs)?, u(c_img)?,
         p.bias.is_some() as u32,
         p.epilogue | (quads as u32) << 2,
+        u(columns_row)?, u(per * g.c * plane / 4)?,
     ];
     let kernel = with_epilogue(Kernel::new(&CONV_SG, p.entry).with("WGX", REGISTER_WGX as f64), params[19], params[20]);
     let grid = workgroup_grid(gpu, "conv2d", [p.n.div_ceil(COLS * REGISTER_WGX), p.m.div_ceil(ROWS), 1], || format!("{} x {} outputs", p.m, p.n))?;
     let bias = p.bias.unwrap_or(a).buffer();
-    gpu.dispatch(&kernel, &params, &[(1, a.buffer()), (2, planes.buffer()), (3, bias), (4, c.buffer())], grid);
+    let (a_slot, b_slot) = if layout == Planes::Quads { (6, 5) } else { (1, 2) };
+    gpu.dispatch(&kernel, &params, &[(a_slot, a.buffer()), (b_slot, planes.buffer()), (3, bias), (4, c.buffer())], grid);
     Ok(())
 }
 
-/// Zero-padded planes of images b0..b0+nb of x (see pad_planes in conv2d.wgsl).
-fn pad(g: &Geometry, x: &Tensor, b0: usize, nb: usize, planes: &Tensor) -> Result<()> {
+/// Zero-padded planes of images b0..b0+nb of x (see pad_planes and pad_planes4 in
+/// conv2d.wgsl).
+fn pad(g: &Geometry, layout: Planes, x: &Tensor, b0: usize, nb: usize, per: usize, planes: &Tensor) -> Result<()> {
     let gpu = x.gpu();
-    let (kernel, grid) = plane_launch(gpu, "conv2d", &CONV2D, "pad_planes", padded(g).1, g.c, nb)?;
-    gpu.dispatch(&kernel, &conv_params(g, b0 * g.in_image())?, &[(1, x.buffer()), (2, planes.buffer())], grid);
+    let entry = if layout == Planes::Quads { "pad_planes4" } else { "pad_planes" };
+    // pad_planes4 writes a quad of each copy per invocation.
+    let (invocations, slot) = if layout == Planes::Quads { (layout.padded(g).1 / 4, 3) } else { (layout.padded(g).1, 2) };
+    let (kernel, grid) = plane_launch(gpu, "conv2d", &CONV2D, entry, invocations, g.c, nb)?;
+    let mut params = conv_params(g, b0 * g.in_image())?;
+    params[11] = as_u32("conv2d", per * g.c * layout.padded(g).1)?; // one copy's floats (pad_planes4)
+    gpu.dispatch(&kernel, &params, &[(1, x.buffer()), (slot, planes.buffer())], grid);
     Ok(())
 }
 
 /// y (already allocated, [batch, O, OH, OW]) = the convolution of x by weight (+ bias) (ReLU).
 pub(super) fn forward(g: &Geometry, x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, relu: bool, y: &Tensor) -> Result<()> {
-    let per = chunk_images(x.gpu(), g)?;
-    let planes = Tensor::uninit(x.gpu(), &[per, g.c, padded(g).1])?;
+    let layout = Planes::for_forward(g);
+    let (per, planes) = layout.allocate(x.gpu(), g)?;
+    let (entry, columns) = match layout {
+        Planes::Scalar => ("conv_sg", g.out_plane()),
+        Planes::Quads => ("conv_sg4", g.oh * g.ow.next_multiple_of(4)),
+    };
     for (b0, nb) in chunks(g.batch, per) {
-        pad(g, x, b0, nb, &planes)?;
-        record(g, &planes, Product {
-            entry: "conv_sg",
+        pad(g, layout, x, b0, nb, per, &planes)?;
+        record(g, layout, &planes, per, Product {
+            entry,
             m: g.o,
-            n: nb * g.out_plane(),
+            n: nb * columns,
             k: g.rows(),
             images: 1,
             a: (weight, 0, g.rows(), 0),
@@ -116,11 +163,10 @@ pub(super) fn forward(g: &Geometry, x: &Tensor, weight: &Tensor, bias: Option<&T
 /// dw (already allocated, the weight's shape) = the sum over images of dy times the
 /// columns transposed.
 pub(super) fn backward_weight(g: &Geometry, x: &Tensor, dy: &Tensor, dw: &Tensor) -> Result<()> {
-    let per = chunk_images(x.gpu(), g)?;
-    let planes = Tensor::uninit(x.gpu(), &[per, g.c, padded(g).1])?;
+    let (per, planes) = Planes::Scalar.allocate(x.gpu(), g)?;
     for (i, (b0, nb)) in chunks(g.batch, per).enumerate() {
-        pad(g, x, b0, nb, &planes)?;
-        record(g, &planes, Product {
+        pad(g, Planes::Scalar, x, b0, nb, per, &planes)?;
+        record(g, Planes::Scalar, &planes, per, Product {
             entry: "conv_wgrad_sg",
             m: g.o,
             n: g.rows(),
