@@ -119,12 +119,11 @@ def k4_body(w, TM, sg, b_mode):
     else:
         for j in range(4 * TQ):
             w(f'            let b{j} = B[bbase + bc{j} + k / 4u];')
-    for i in range(TM):
-        for q in range(TQ):
-            if b_mode == 'n4':
-                terms = ' + '.join(f'a{i}.{"xyzw"[kk]} * b{kk}_{q}' for kk in range(4))
-                w(f'            c{i}_{q} += {terms};')
-            else:
+    if b_mode == 'n4':
+        n4_fmas(w, TM, '            ')
+    else:
+        for i in range(TM):
+            for q in range(TQ):
                 comps = ', '.join(f'dot(a{i}, b{4 * q + c})' for c in range(4))
                 w(f'            c{i}_{q} += vec4<f32>({comps});')
     w('        }')
@@ -210,11 +209,7 @@ def kernel(name, a_mode, b_mode, doc, TM, sg):
         w('    }')
     else:
         k4_body(w, TM, sg, b_mode)
-    for q in range(TQ):
-        w(f'    let cb{q} = column_base(z, n0 + {4 * q}u);')
-    for i in range(TM):
-        for q in range(TQ):
-            w(f'    store4(m0 + {i}u, n0 + {4 * q}u, cb{q}, c{i}_{q});')
+    quad_stores(w, TM, 'cb', 'column_base(z, {n})', 'store4')
     w('}')
     return '\n'.join(L)
 
@@ -236,6 +231,24 @@ def accumulators(w, TM):
     """c{i}_{q} holds row i, columns 4q..4q+3."""
     for i in range(TM):
         w('    ' + ' '.join(f'var c{i}_{q} = vec4<f32>(0.0);' for q in range(TQ)))
+
+
+def quad_stores(w, TM, var, base, store):
+    """The epilogue: each column quad's base (`base` formatted with its first column n),
+    then `store` of every row of every quad."""
+    for q in range(TQ):
+        w(f'    let {var}{q} = ' + base.format(n=f'n0 + {4 * q}u') + ';')
+    for i in range(TM):
+        for q in range(TQ):
+            w(f'    {store}(m0 + {i}u, n0 + {4 * q}u, {var}{q}, c{i}_{q});')
+
+
+def n4_fmas(w, TM, indent):
+    """Four k of FMAs with A values a{i} (vec4 over k) and B quads b{kk}_{q} along n."""
+    for i in range(TM):
+        for q in range(TQ):
+            terms = ' + '.join(f'a{i}.{"xyzw"[kk]} * b{kk}_{q}' for kk in range(4))
+            w(f'{indent}c{i}_{q} += {terms};')
 
 
 def broadcast_fmas(w, TM, unroll):
@@ -512,16 +525,9 @@ def kernel_conv4(name, TM):
         w(f'        at = next_tap(at);')
         for q in range(TQ):
             w(f'        let b{kk}_{q} = B4[t{kk} + bq{q}];')
-    for i in range(TM):
-        for q in range(TQ):
-            terms = ' + '.join(f'a{i}.{"xyzw"[kk]} * b{kk}_{q}' for kk in range(4))
-            w(f'        c{i}_{q} += {terms};')
+    n4_fmas(w, TM, '        ')
     w('    }')
-    for q in range(TQ):
-        w(f'    let cq{q} = quad_output(n0 + {4 * q}u);')
-    for i in range(TM):
-        for q in range(TQ):
-            w(f'    store_quad4(m0 + {i}u, n0 + {4 * q}u, cq{q}, c{i}_{q});')
+    quad_stores(w, TM, 'cq', 'quad_output({n})', 'store_quad4')
     w('}')
     return '\n'.join(L)
 
@@ -556,11 +562,7 @@ def kernel_conv(name, TM, columns, step, doc):
         broadcast_fmas(w, TM, unroll)
         w('        }')
     w('    }')
-    for q in range(TQ):
-        w(f'    let cq{q} = c_column(n0 + {4 * q}u);')
-    for i in range(TM):
-        for q in range(TQ):
-            w(f'    store_quad(m0 + {i}u, n0 + {4 * q}u, cq{q}, c{i}_{q});')
+    quad_stores(w, TM, 'cq', 'c_column({n})', 'store_quad')
     w('}')
     return '\n'.join(L)
 

@@ -92,8 +92,8 @@ const VEC4_SG_LANES: u32 = 8;
 /// rounded up to a power of two left up to 28 of 64 idle (a 3x3 weight gradient of 576
 /// columns is 36 invocations wide); 8-wide groups leave at most 7. Measured against the
 /// best of 8..64 per product: the same time within this VM's noise, and one pipeline per
-/// entry point instead of four (each of these unrolled kernels takes LLVM up to a minute or
-/// more to compile on a cold start).
+/// entry point instead of four (each of these unrolled kernels takes LLVM seconds to
+/// compile on a cold start).
 pub(crate) const REGISTER_WGX: usize = 8;
 
 /// The generated kernels' epilogue as override constants (see gemm_vec4.wgsl): lavapipe
