@@ -307,6 +307,34 @@ fn lrn_forward_matches_reference() {
     }
 }
 
+/// A convolution whose padded planes fit one binding only as a single copy (on lavapipe's
+/// 128 MiB limit the four shifted copies of conv_sg4 would not): it still runs, on the
+/// scalar planes. Spot-checked at the corners and the middle against a direct sum (the
+/// reference over the whole 64 x 400 x 400 input would take too long).
+#[test]
+fn a_convolution_too_large_for_shifted_copies_still_runs() {
+    let (c, hw, o) = (64, 400, 4);
+    let x: Vec<f64> = (0..c * hw * hw).map(|i| ((i * 7919 % 1013) as f64 / 1013.0 - 0.5) as f32 as f64).collect();
+    let w: Vec<f64> = (0..o * c * 9).map(|i| ((i * 104729 % 997) as f64 / 997.0 - 0.5) as f32 as f64).collect();
+    let y = conv::forward(&upload(&[1, c, hw, hw], &x), &upload(&[o, c, 3, 3], &w), None, Conv2d { stride: 1, pad: 1 }).unwrap();
+    let y = download(&y);
+    for &(oc, h, wx) in &[(0, 0, 0), (1, 0, hw - 1), (2, hw - 1, 0), (3, hw - 1, hw - 1), (1, 200, 201)] {
+        let mut want = 0.0;
+        for ic in 0..c {
+            for kh in 0..3 {
+                for kw in 0..3 {
+                    let (ih, iw) = (h as isize + kh as isize - 1, wx as isize + kw as isize - 1);
+                    if ih >= 0 && iw >= 0 && (ih as usize) < hw && (iw as usize) < hw {
+                        want += w[((oc * c + ic) * 3 + kh) * 3 + kw] * x[(ic * hw + ih as usize) * hw + iw as usize];
+                    }
+                }
+            }
+        }
+        // f32 sums of 576 products of magnitude <= 0.25.
+        assert_close(&format!("output ({oc}, {h}, {wx})"), &[y[(oc * hw + h) * hw + wx]], &[want], 1e-4);
+    }
+}
+
 #[test]
 fn elementwise_ops_match_reference() {
     let mut rng = Rng::new(8);

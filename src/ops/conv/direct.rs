@@ -39,8 +39,11 @@ enum Planes {
 }
 
 impl Planes {
-    fn for_forward(g: &Geometry) -> Planes {
-        if g.stride == 1 && g.rows() % 4 == 0 {
+    /// Quads where they apply and one image's four copies can be bound (else the single
+    /// copy, which may still fit).
+    fn for_forward(gpu: &Gpu, g: &Geometry) -> Planes {
+        let fits = (Planes::Quads.per_image(g) * 4) as u64 <= gpu.max_binding_bytes();
+        if g.stride == 1 && g.rows() % 4 == 0 && fits {
             Planes::Quads
         } else {
             Planes::Scalar
@@ -136,7 +139,7 @@ fn pad(g: &Geometry, layout: Planes, x: &Tensor, b0: usize, nb: usize, per: usiz
 
 /// y (already allocated, [batch, O, OH, OW]) = the convolution of x by weight (+ bias) (ReLU).
 pub(super) fn forward(g: &Geometry, x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, relu: bool, y: &Tensor) -> Result<()> {
-    let layout = Planes::for_forward(g);
+    let layout = Planes::for_forward(x.gpu(), g);
     let (per, planes) = layout.allocate(x.gpu(), g)?;
     let (entry, columns) = match layout {
         Planes::Scalar => ("conv_sg", g.out_plane()),
