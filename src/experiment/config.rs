@@ -117,10 +117,11 @@ impl TrainConfig {
     /// (beta), because at beta 1 a net this small learns the translation and leaves the
     /// rotation at the identity floor.
     pub fn quick(variant: Variant, scene: &Path, cpu_adapter: bool) -> TrainConfig {
-        // 1500 steps on a CPU adapter fit the 10-minute budget on two replicas (README: over
-        // seeds 1-3 the test translation fell from 0.47-0.53 of the T = 0 floor at 1000 steps
-        // to 0.40-0.41, the rotation stayed at 0.37-0.41 of the identity floor).
-        let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 1500, 8) } else { (224, 1.0, 3000, 16) };
+        // 2000 steps on a CPU adapter fit the 10-minute budget on two replicas at about 40
+        // pairs/s (README: after the kernels of 2026-12-13 summed in another order, 1500
+        // steps left seeds 1 and 2 at 0.52-0.53 of the T = 0 floor; 2000 steps gave them
+        // 0.46-0.47, rotation 0.43-0.48 of the identity floor).
+        let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 2000, 8) } else { (224, 1.0, 3000, 16) };
         let mut model = ModelConfig::quick(variant, input, width);
         model.dropout = false;
         if matches!(variant, Variant::RpNet | Variant::RpNetFc) {
