@@ -120,6 +120,16 @@ fn col2im(@builtin(global_invocation_id) gid: vec3<u32>) {
     dst[P.x_off + ((b * P.C + c) * P.H + h) * P.W + w] = acc;
 }
 
+// Element (row r, column j) of image b, channel c's padded plane: x, or zero in the pad.
+fn padded_value(b: u32, c: u32, r: u32, j: u32) -> f32 {
+    let h = i32(r) - i32(P.pad);
+    let w = i32(j) - i32(P.pad);
+    if (h >= 0 && h < i32(P.H) && w >= 0 && w < i32(P.W)) {
+        return src[P.x_off + ((b * P.C + c) * P.H + u32(h)) * P.W + u32(w)];
+    }
+    return 0.0;
+}
+
 // src = x (from x_off), dst = zero-padded planes for conv_sg.wgsl: [b][c][r][j] with rows of
 // W + pad values (pad zeros on the left: a tap past a row's end reads the next row's left
 // pad) and H + 2 pad + 1 rows (pad zero rows above, pad + 1 below: the extra row catches the
@@ -133,13 +143,7 @@ fn pad_planes(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (i >= plane || c >= P.C) { return; }
     let b = gid.z;
     let r = i / row;
-    let h = i32(r) - i32(P.pad);
-    let w = i32(i - r * row) - i32(P.pad);
-    var v = 0.0;
-    if (h >= 0 && h < i32(P.H) && w >= 0) {
-        v = src[P.x_off + ((b * P.C + c) * P.H + u32(h)) * P.W + u32(w)];
-    }
-    dst[(b * P.C + c) * plane + i] = v;
+    dst[(b * P.C + c) * plane + i] = padded_value(b, c, r, i - r * row);
 }
 
 // pad_planes for conv_sg4: rows rounded up to a multiple of 4 values (the extra ones zero,
@@ -150,15 +154,6 @@ fn pad_planes(@builtin(global_invocation_id) gid: vec3<u32>) {
 // zero, not the next plane's first ones: only columns past an output row's end (computed,
 // never stored) reach them. Grid: x over the quads of a padded plane, y over channels, z
 // over images; each invocation reads the 7 values its quad's four copies need.
-fn padded_value(b: u32, c: u32, r: u32, j: u32) -> f32 {
-    let h = i32(r) - i32(P.pad);
-    let w = i32(j) - i32(P.pad);
-    if (h >= 0 && h < i32(P.H) && w >= 0 && w < i32(P.W)) {
-        return src[P.x_off + ((b * P.C + c) * P.H + u32(h)) * P.W + u32(w)];
-    }
-    return 0.0;
-}
-
 @compute @workgroup_size(WGX, WGY)
 fn pad_planes4(@builtin(global_invocation_id) gid: vec3<u32>) {
     let row = (P.W + P.pad + 3u) / 4u * 4u;

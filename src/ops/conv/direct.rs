@@ -59,6 +59,20 @@ impl Planes {
         (row, (g.h + 2 * g.pad + 1) * row)
     }
 
+    /// Columns of the product per output row: conv_sg4 computes whole quads.
+    fn row_columns(self, g: &Geometry) -> usize {
+        match self {
+            Planes::Scalar => g.ow,
+            Planes::Quads => g.ow.next_multiple_of(4),
+        }
+    }
+
+    /// Floats of one copy of the planes of a `per`-image chunk (the quad form's copies
+    /// are that far apart).
+    fn copy_floats(self, g: &Geometry, per: usize) -> usize {
+        per * g.c * self.padded(g).1
+    }
+
     /// Floats per image: the quad form keeps four copies.
     fn per_image(self, g: &Geometry) -> usize {
         let copies = if self == Planes::Quads { 4 } else { 1 };
@@ -98,22 +112,21 @@ fn record(g: &Geometry, layout: Planes, planes: &Tensor, per: usize, p: Product)
     let (row, plane) = layout.padded(g);
     let (a, a_off, a_rs, a_img) = p.a;
     let (c, c_off, c_rs, c_img) = p.c;
-    // conv_sg4's rows of columns are rounded up to quads; its quad stores need whole rows.
-    let (out_row, columns_row) = (g.ow, if layout == Planes::Quads { g.ow.next_multiple_of(4) } else { g.ow });
+    let columns_row = layout.row_columns(g);
     let pixels = if p.pixels == 0 { 0 } else { g.oh * columns_row };
-    // One vec4 store per quad where C's quads are 4-aligned and inside one image (one row
-    // for conv_sg4).
-    let quads = [c_off, c_rs, c_img, pixels, p.n].iter().all(|v| v % 4 == 0) && (layout == Planes::Scalar || out_row % 4 == 0);
+    // One vec4 store per quad where C's quads are 4-aligned and inside one image (one
+    // output row for conv_sg4, whose quad stores need whole rows).
+    let quads = [c_off, c_rs, c_img, pixels, p.n].iter().all(|v| v % 4 == 0) && (layout == Planes::Scalar || g.ow % 4 == 0);
     let params = [
         u(p.m)?, u(p.n)?, u(p.k)?, u(p.images)?,
         u(a_off)?, u(a_rs)?, u(a_img)?,
         0, u(g.c * plane)?, u(plane)?, u(row)?,
         u(g.k)?, u(g.k)?, u(g.stride)?,
-        u(out_row)?, u(pixels)?,
+        u(g.ow)?, u(pixels)?,
         u(c_off)?, u(c_rs)?, u(c_img)?,
         p.bias.is_some() as u32,
         p.epilogue | (quads as u32) << 2,
-        u(columns_row)?, u(per * g.c * plane / 4)?,
+        u(columns_row)?, u(layout.copy_floats(g, per) / 4)?,
     ];
     let kernel = with_epilogue(Kernel::new(&CONV_SG, p.entry).with("WGX", REGISTER_WGX as f64), params[19], params[20]);
     let grid = workgroup_grid(gpu, "conv2d", [p.n.div_ceil(COLS * REGISTER_WGX), p.m.div_ceil(ROWS), 1], || format!("{} x {} outputs", p.m, p.n))?;
@@ -132,7 +145,7 @@ fn pad(g: &Geometry, layout: Planes, x: &Tensor, b0: usize, nb: usize, per: usiz
     let (invocations, slot) = if layout == Planes::Quads { (layout.padded(g).1 / 4, 3) } else { (layout.padded(g).1, 2) };
     let (kernel, grid) = plane_launch(gpu, "conv2d", &CONV2D, entry, invocations, g.c, nb)?;
     let mut params = conv_params(g, b0 * g.in_image())?;
-    params[11] = as_u32("conv2d", per * g.c * layout.padded(g).1)?; // one copy's floats (pad_planes4)
+    params[11] = as_u32("conv2d", layout.copy_floats(g, per))?; // pad_planes4's copy stride
     gpu.dispatch(&kernel, &params, &[(1, x.buffer()), (slot, planes.buffer())], grid);
     Ok(())
 }
@@ -141,16 +154,13 @@ fn pad(g: &Geometry, layout: Planes, x: &Tensor, b0: usize, nb: usize, per: usiz
 pub(super) fn forward(g: &Geometry, x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, relu: bool, y: &Tensor) -> Result<()> {
     let layout = Planes::for_forward(x.gpu(), g);
     let (per, planes) = layout.allocate(x.gpu(), g)?;
-    let (entry, columns) = match layout {
-        Planes::Scalar => ("conv_sg", g.out_plane()),
-        Planes::Quads => ("conv_sg4", g.oh * g.ow.next_multiple_of(4)),
-    };
+    let entry = if layout == Planes::Quads { "conv_sg4" } else { "conv_sg" };
     for (b0, nb) in chunks(g.batch, per) {
         pad(g, layout, x, b0, nb, per, &planes)?;
         record(g, layout, &planes, per, Product {
             entry,
             m: g.o,
-            n: nb * columns,
+            n: nb * g.oh * layout.row_columns(g),
             k: g.rows(),
             images: 1,
             a: (weight, 0, g.rows(), 0),
