@@ -151,15 +151,18 @@ fn relu_and_dropout_backward() {
 #[test]
 fn concat_backward() {
     let mut rng = Rng::new(27);
-    let (batch, plane, channels) = (2, 3, [3usize, 2]);
-    let a = rng.vec_f32(batch * channels[0] * plane, 1.0);
-    let b = rng.vec_f32(batch * channels[1] * plane, 1.0);
-    let dy = rng.vec_f32(batch * 5 * plane, 1.0);
-    let split = reference::elementwise::split_channels(&dy, &channels, batch, plane);
-    let cat = |a: &[f64], b: &[f64]| reference::elementwise::concat_channels(&[(a, channels[0]), (b, channels[1])], batch, plane);
-    check_numeric("concat da", &a, &split[0], |a| dot(&dy, &cat(a, &b)));
-    check_numeric("concat db", &b, &split[1], |b| dot(&dy, &cat(&a, b)));
-    let parts = concat::split_channels(&on(&gpu(), &[batch, 5, plane], &dy), &channels).unwrap();
-    assert_close("split da", &download(&parts[0]), &split[0], 0.0);
-    assert_close("split db", &download(&parts[1]), &split[1], 0.0);
+    // Planes of 3 pixels take the scalar copy, of 4 the quad copy.
+    for plane in [3, 4] {
+        let (batch, channels) = (2, [3usize, 2]);
+        let a = rng.vec_f32(batch * channels[0] * plane, 1.0);
+        let b = rng.vec_f32(batch * channels[1] * plane, 1.0);
+        let dy = rng.vec_f32(batch * 5 * plane, 1.0);
+        let split = reference::elementwise::split_channels(&dy, &channels, batch, plane);
+        let cat = |a: &[f64], b: &[f64]| reference::elementwise::concat_channels(&[(a, channels[0]), (b, channels[1])], batch, plane);
+        check_numeric("concat da", &a, &split[0], |a| dot(&dy, &cat(a, &b)));
+        check_numeric("concat db", &b, &split[1], |b| dot(&dy, &cat(&a, b)));
+        let parts = concat::split_channels(&on(&gpu(), &[batch, 5, plane], &dy), &channels).unwrap();
+        assert_close("split da", &download(&parts[0]), &split[0], 0.0);
+        assert_close("split db", &download(&parts[1]), &split[1], 0.0);
+    }
 }
