@@ -75,7 +75,7 @@ fn synth_then_pairs_on_the_rendered_scene() {
 
 #[test]
 fn pairs_works_on_a_scene_with_only_pose_files() {
-    let shop = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/cambridge/ShopFacade");
+    let shop = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/cambridge/ShopFacade");
     let out = scratch("shop");
     let (code, stdout, err) = run(&["pairs", "--scene", shop.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
     assert_eq!(code, 0, "{err}");
