@@ -25,7 +25,9 @@ USAGE:
     rpnet-gpu params [--variant V] [--input N] [--width W]
                                    list the network's parameters (Caffe names, shapes)
     rpnet-gpu synth --out DIR [--seed N] [--frames N] [--train-seqs N] [--test-seqs N]
-                    [--width W] [--height H] [--points N] [--poses SCENE_DIR] [--builtin]
+                    [--width W] [--height H] [--test-size WxH|same] [--points N]
+                    [--step M] [--yaw-swing RAD] [--yaw-rate RAD] [--lateral M]
+                    [--poses SCENE_DIR] [--builtin]
                                    render a synthetic scene in the Cambridge layout
                                    (--builtin: the built-in job's street as the base)
     rpnet-gpu train [--scene DIR] [--variant V] [--quick] [--run DIR] [--resume RUN]
@@ -53,6 +55,12 @@ USAGE:
 The device is picked by --device (an index from `devices`, or part of the name), else by
 the RPNET_DEVICE environment variable, else the most capable adapter. RPNET_KERNELS=
 registers|tiled forces a GEMM schedule.";
+
+/// `WIDTHxHEIGHT`.
+fn parse_size(v: &str) -> Option<(u32, u32)> {
+    let (w, h) = v.split_once('x')?;
+    Some((w.parse().ok()?, h.parse().ok()?))
+}
 
 fn main() -> ExitCode {
     // Mesa's Vulkan drivers print an error on every start when XDG_RUNTIME_DIR is unset
@@ -131,7 +139,7 @@ fn run(args: &[String]) -> Result<ExitCode, String> {
             let opts = Options::new(
                 "synth",
                 &args[1..],
-                &["--out", "--seed", "--frames", "--train-seqs", "--test-seqs", "--width", "--height", "--points", "--poses"],
+                &["--out", "--seed", "--frames", "--train-seqs", "--test-seqs", "--width", "--height", "--test-size", "--points", "--poses", "--yaw-swing", "--yaw-rate", "--lateral", "--step"],
                 &["--builtin"],
             )?;
             // --builtin: the built-in job's street (landmark colours, wider turns) as the base.
@@ -145,6 +153,15 @@ fn run(args: &[String]) -> Result<ExitCode, String> {
                 frames_per_sequence: opts.number("--frames", d.frames_per_sequence)?,
                 points: opts.number("--points", d.points)?,
                 poses: opts.value("--poses").map(Into::into),
+                yaw_swing: opts.number("--yaw-swing", d.yaw_swing)?,
+                yaw_rate: opts.number("--yaw-rate", d.yaw_rate)?,
+                lateral_m: opts.number("--lateral", d.lateral_m)?,
+                step_m: opts.number("--step", d.step_m)?,
+                test_size: match opts.value("--test-size") {
+                    None => d.test_size,
+                    Some("same") => None,
+                    Some(v) => Some(parse_size(v).ok_or_else(|| format!("--test-size expects WIDTHxHEIGHT (e.g. 1920x1080) or same, got {v:?}"))?),
+                },
                 ..d
             };
             let out = std::path::PathBuf::from(opts.required("--out")?);
@@ -159,16 +176,23 @@ fn run(args: &[String]) -> Result<ExitCode, String> {
             })
             .map_err(|e| e.to_string())?;
             println!(
-                "wrote {}: {} train and {} test frames ({}x{}), {} points, in {:.1} s ({:.1} frames/s)",
+                "wrote {}: {} train frames ({}x{}) and {} test frames ({}x{}), {} points, in {:.1} s ({:.1} frames/s)",
                 out.display(),
                 summary.train_frames,
-                summary.test_frames,
                 cfg.width,
                 cfg.height,
+                summary.test_frames,
+                cfg.size(true).0,
+                cfg.size(true).1,
                 summary.points,
                 summary.seconds,
                 (summary.train_frames + summary.test_frames) as f64 / summary.seconds.max(1e-9)
             );
+            let kinds: Vec<String> = summary.test_kinds.iter().map(|(k, n)| format!("{n} {}", k.name())).collect();
+            println!("test pairs of the pair rule by kind ({}): {}", rpnet_gpu::data::synth::kinds::FILE, kinds.join(", "));
+            for f in &summary.removed_stale {
+                println!("removed {} (derived from the scene rendered there before)", f.display());
+            }
             Ok(ExitCode::SUCCESS)
         }
         Some("train") => experiment_commands::train(&args[1..]),

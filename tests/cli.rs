@@ -96,6 +96,17 @@ fn data_commands_fail_in_one_line() {
     let (code, _, err) = run(&["synth", "--out", "/tmp/x", "--frames", "many"]);
     assert_eq!(code, 2);
     assert!(err.contains("--frames expects a number, got \"many\""), "{err}");
+    for (option, value) in [("--step", "nan"), ("--yaw-swing", "-1"), ("--lateral", "inf")] {
+        let (code, _, err) = run(&["synth", "--out", "/tmp/rpnet-never-written", option, value]);
+        assert_eq!(code, 2);
+        assert!(err.contains(&format!("{option} {value} must lie in")), "{err}");
+    }
+    assert!(!std::path::Path::new("/tmp/rpnet-never-written").exists(), "a refused option still rendered");
+    for size in ["1920", "0x0", "wide"] {
+        let (code, _, err) = run(&["synth", "--out", "/tmp/rpnet-never-written", "--test-size", size]);
+        assert_eq!(code, 2);
+        assert!(err.contains("--test-size") || err.contains("too small"), "{size}: {err}");
+    }
     let (code, _, err) = run(&["synth", "--out", "/tmp/x", "--colour", "red"]);
     assert_eq!(code, 2);
     assert!(err.contains("unexpected argument \"--colour\""), "{err}");

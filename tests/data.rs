@@ -11,7 +11,7 @@ use rpnet_gpu::Error;
 use std::path::{Path, PathBuf};
 
 fn shop_facade() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/cambridge/ShopFacade")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("data/cambridge/ShopFacade")
 }
 
 /// A fresh, empty folder under the system temp dir.
@@ -414,5 +414,96 @@ mod preprocessing_and_loading {
         std::fs::remove_file(dir.join(&scene.train[0].image)).unwrap();
         let err = Loader::start(dir.clone(), pairs, mean, LoaderConfig::default()).unwrap().next().unwrap().unwrap_err().to_string();
         assert!(err.contains(&scene.train[0].image) && err.contains("cannot open image") && err.contains("pairs.txt:4"), "{err}");
+    }
+}
+
+/// The renderer does not alias: a frame of fine, distant detail agrees with the average of
+/// 8 x 8 point samples per pixel (the frame rendered 8 times larger, box-filtered down)
+/// far better than one unfiltered sample per pixel does. Compared in linear radiance,
+/// which is what a pixel averages.
+#[test]
+fn rendered_frames_are_antialiased() {
+    use rpnet_gpu::data::synth::camera::{render_radiance, Camera};
+    use rpnet_gpu::data::synth::{look, HardCases, World};
+    let world = World::street(4, true, HardCases { textureless: 0.0, repetitive: 0.0 }, false);
+    // Looking down the street: facades from a few metres to a hundred, at grazing angles.
+    let pose = look(glam::DVec3::new(-30.0, 1.0, 1.6), 0.35, 0.05);
+    let (w, h, k) = (160usize, 90usize, 8usize);
+    let cam = |w: usize, h: usize| Camera { pose, width: w as u32, height: h as u32, focal: w as f64 / 2.0 / 30f64.to_radians().tan() };
+    let filtered = render_radiance(&world, &cam(w, h), 1.0, true);
+    let unfiltered = render_radiance(&world, &cam(w, h), 1.0, false);
+    // Small-frame coordinate u is big-frame coordinate k u (both principal points at the
+    // frame centre), so small pixel x's box [x - 1/2, x + 1/2) holds big pixels
+    // k x - k/2 .. k x + k/2 - 1. The border pixels, whose boxes leave the big frame, are skipped.
+    let big = render_radiance(&world, &cam(w * k, h * k), 1.0, false);
+    let (mut good, mut aliased, mut n) = (0.0, 0.0, 0.0);
+    for y in 1..h - 1 {
+        for x in 1..w - 1 {
+            let mut mean = [0.0f64; 3];
+            for j in 0..k {
+                for i in 0..k {
+                    let c = big[(y * k - k / 2 + j) * w * k + x * k - k / 2 + i];
+                    for ch in 0..3 {
+                        mean[ch] += c[ch] / (k * k) as f64;
+                    }
+                }
+            }
+            for ch in 0..3 {
+                good += (filtered[y * w + x][ch] - mean[ch]).abs();
+                aliased += (unfiltered[y * w + x][ch] - mean[ch]).abs();
+                n += 1.0;
+            }
+        }
+    }
+    let (good, aliased) = (good / n, aliased / n);
+    eprintln!("mean abs difference from 64 samples per pixel (linear radiance): filtered {good:.4}, one point sample {aliased:.4}");
+    assert!(good < 0.5 * aliased, "filtered {good:.4} against one sample's {aliased:.4}");
+}
+
+/// Pair kinds from the geometry: a view overlaps itself fully; a camera turned around
+/// shares nothing; the kinds file lists every test pair of the pair rule, both orders.
+#[test]
+fn pair_kinds_follow_the_geometry_and_cover_every_test_pair() {
+    use rpnet_gpu::data::synth::camera::Camera;
+    use rpnet_gpu::data::synth::kinds::{self, footprint, kind_of, measure, PairKind};
+    use rpnet_gpu::data::synth::{look, HardCases, World};
+    let world = World::street(4, true, HardCases { textureless: 0.0, repetitive: 0.0 }, true);
+    let cam = |x: f64, yaw: f64| Camera { pose: look(glam::DVec3::new(x, 0.0, 1.6), yaw, 0.05), width: 160, height: 90, focal: 139.0 };
+    let (a, b) = (cam(-10.0, 1.1), cam(-10.0, 1.1 + std::f64::consts::PI));
+    let (fa, fb) = (footprint(&world, &a), footprint(&world, &b));
+    let (same, _, _) = measure(&world, (&a, &fa), (&a, &fa));
+    let (opposite, _, _) = measure(&world, (&a, &fa), (&b, &fb));
+    assert!(same > 0.99 && opposite < 0.01, "overlap with itself {same}, turned around {opposite}");
+    // The hard stretch: a bare wall stands at x = 20 on the +y side.
+    let wall = cam(17.0, 1.35);
+    let fw = footprint(&world, &wall);
+    let (_, textureless, _) = measure(&world, (&wall, &fw), (&wall, &fw));
+    assert!(textureless > 0.4, "facing the bare wall: {textureless} of the view is textureless");
+    assert_eq!(kind_of(0.8, 40.0, 0.0, 0.0), PairKind::StrongTurn);
+    assert_eq!(kind_of(0.2, 10.0, 0.9, 0.0), PairKind::LowOverlap);
+    assert_eq!(kind_of(0.8, 10.0, 0.5, 0.0), PairKind::Textureless);
+    assert_eq!(kind_of(0.8, 10.0, 0.1, 0.6), PairKind::Repetitive);
+    assert_eq!(kind_of(0.8, 10.0, 0.1, 0.1), PairKind::Easy);
+
+    // A scene with the built-in layout at a tiny size: every test pair has a kind.
+    let dir = scratch("kinds");
+    let cfg = SynthConfig { width: 64, height: 36, test_size: None, points: 10, ..SynthConfig::builtin() };
+    let summary = synth::generate(&dir, &cfg, |_, _| {}).unwrap();
+    let kinds = kinds::read(&dir).unwrap().expect("the scene writes pair_kinds.txt");
+    let scene = Scene::open(&dir).unwrap();
+    let [_, _, test] = pairs::scene_splits(&scene, 1);
+    for p in &test.pairs {
+        assert!(kinds.contains_key(&(p.image_a.clone(), p.image_b.clone())), "{} {} has no kind", p.image_a, p.image_b);
+    }
+    // The hard walk brings the hard surfaces and the strong turn, a minority of the pairs;
+    // the pair rule's longer baselines bring low overlap; easy pairs are the largest kind.
+    let count = |k: PairKind| summary.test_kinds.iter().find(|(kind, _)| *kind == k).map_or(0, |(_, n)| *n);
+    let total: usize = summary.test_kinds.iter().map(|(_, n)| n).sum();
+    eprintln!("test pairs by kind: {:?}", summary.test_kinds);
+    let hard_walk = count(PairKind::Textureless) + count(PairKind::Repetitive) + count(PairKind::StrongTurn);
+    assert!(hard_walk * 4 < total, "the hard walk's kinds are under a quarter: {:?}", summary.test_kinds);
+    assert!(summary.test_kinds.iter().all(|(_, n)| *n <= count(PairKind::Easy)), "easy pairs are the largest kind: {:?}", summary.test_kinds);
+    for k in [PairKind::Textureless, PairKind::Repetitive, PairKind::StrongTurn, PairKind::LowOverlap] {
+        assert!(count(k) > 0, "no {k:?} pair: {:?}", summary.test_kinds);
     }
 }
