@@ -2,15 +2,12 @@
 //! JSON and plots as `eval`.
 
 use crate::options::Options;
-use rpnet_gpu::baseline::evaluate::{evaluate_pairs, FeatureKind};
+use rpnet_gpu::baseline::evaluate::FeatureKind;
 use rpnet_gpu::baseline::{BaselineConfig, Mode};
-use rpnet_gpu::experiment::evaluate::Summary;
-use rpnet_gpu::experiment::progress::Progress;
-use rpnet_gpu::experiment::report::{self, Evaluation};
-use rpnet_gpu::experiment::train::ScenePairs;
-use std::path::{Path, PathBuf};
+use rpnet_gpu::experiment::keypoints;
+use rpnet_gpu::experiment::report;
+use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Mutex;
 
 fn mode_of(s: &str) -> Result<Mode, String> {
     match s {
@@ -18,57 +15,6 @@ fn mode_of(s: &str) -> Result<Mode, String> {
         "full" => Ok(Mode::Full),
         _ => Err(format!("--mode expects small or full, got {s:?}")),
     }
-}
-
-pub fn method_label(kind: FeatureKind, mode: Mode) -> String {
-    format!("{}{} (classical)", kind.name(), if mode == Mode::Small { "Small" } else { "Full" })
-}
-
-/// Runs the baseline and returns its evaluation (seconds per pair measured).
-pub fn run_baseline(scene: &Path, split: &str, kind: FeatureKind, cfg: &BaselineConfig, workers: usize, quiet: bool) -> Result<Evaluation, String> {
-    let pairs = ScenePairs::load(scene, 1).map_err(|e| e.to_string())?;
-    let list = pairs.split(split).ok_or_else(|| format!("--split expects train, validation or test, got {split:?}"))?;
-    if list.is_empty() {
-        return Err(format!("{}: the {split} split has no pairs", scene.display()));
-    }
-    let label = method_label(kind, cfg.mode);
-    let bar: Mutex<Option<(String, Progress)>> = Mutex::new(None);
-    let started = std::time::Instant::now();
-    let outcomes = evaluate_pairs(scene, list, kind, cfg, workers, &|stage, done, total| {
-        let mut b = bar.lock().unwrap();
-        if b.as_ref().is_none_or(|(s, _)| s != stage) {
-            if let Some((_, p)) = b.as_mut() {
-                p.finish();
-            }
-            *b = Some((stage.to_string(), Progress::new(&format!("{label}: {stage}"), 0, total as u64, quiet)));
-        }
-        b.as_mut().expect("set").1.update(done as u64, "");
-    })
-    .map_err(|e| e.to_string())?;
-    if let Some((_, p)) = bar.lock().unwrap().as_mut() {
-        p.finish();
-    }
-    let errors: Vec<_> = outcomes.iter().map(|o| o.errors).collect();
-    let source = format!(
-        "{} keypoints, {} best matches, RANSAC threshold {} (normalised){}",
-        kind.name(),
-        cfg.keep_matches,
-        cfg.threshold,
-        if cfg.refine { ", refined on the inliers" } else { "" }
-    );
-    let mut eval = Evaluation::new(&label, &pairs.scene.name(), split, &source, list, &errors);
-    for (p, o) in eval.pairs.iter_mut().zip(&outcomes) {
-        p.failure = o.failure.clone();
-    }
-    eval.seconds_per_pair = Some(started.elapsed().as_secs_f64() / list.len() as f64);
-    Ok(eval)
-}
-
-/// The baseline beside the built-in job's network: SURFSmall on the test pairs.
-pub fn builtin_baseline(scene: &Path, quiet: bool) -> Result<Vec<Summary>, String> {
-    let workers = rpnet_gpu::workers::default_count();
-    let eval = run_baseline(scene, "test", FeatureKind::Surf, &BaselineConfig::default(), workers, quiet)?;
-    Ok(vec![eval.summary])
 }
 
 pub fn baseline(args: &[String]) -> Result<ExitCode, String> {
@@ -95,7 +41,7 @@ pub fn baseline(args: &[String]) -> Result<ExitCode, String> {
     }
     let workers = opts.number("--workers", rpnet_gpu::workers::default_count())?;
     let quiet = opts.flag("--quiet") || opts.flag("--json");
-    let eval = run_baseline(&scene, split, kind, &cfg, workers, quiet)?;
+    let eval = keypoints::evaluate_split(&scene, split, 1, kind, &cfg, workers, quiet).map_err(|e| e.to_string())?;
     let out = PathBuf::from(opts.value("--out").unwrap_or("."));
     let prefix = format!("baseline_{}_{}_{split}_", kind.name().to_ascii_lowercase(), if mode == Mode::Small { "small" } else { "full" });
     let (json, plots) = report::write_evaluation(&out, &prefix, &eval).map_err(|e| e.to_string())?;

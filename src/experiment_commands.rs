@@ -4,15 +4,16 @@
 use crate::options::Options;
 use rpnet_gpu::checkpoint;
 use rpnet_gpu::data::preprocess::{self, MeanImage};
-use rpnet_gpu::data::synth::{self, SynthConfig};
 use rpnet_gpu::experiment::config::{short_side_for, TestCheckpoint, TrainConfig};
-use rpnet_gpu::experiment::evaluate::{evaluate, predict_relative, table_header, table_row, Summary};
-use rpnet_gpu::experiment::progress::{duration, Progress};
+use rpnet_gpu::experiment::evaluate::{predict_relative, table_header, table_row};
+use rpnet_gpu::experiment::suite::{self, Event as SuiteEvent, SuiteOptions};
+use rpnet_gpu::experiment::{assess, builtin, comparison, keypoints};
+use rpnet_gpu::experiment::progress::duration;
 use rpnet_gpu::experiment::report::{self, Evaluation};
 use rpnet_gpu::experiment::train::{self, mean_from_checkpoint, short_side_from_checkpoint, RunDir, ScenePairs, TrainOptions};
 use rpnet_gpu::geometry::{rotation_angle_deg, wxyz};
 use rpnet_gpu::gpu::Gpu;
-use rpnet_gpu::nn::googlenet::Variant;
+use rpnet_gpu::nn::googlenet::{Variant, ALL_VARIANTS};
 use rpnet_gpu::nn::model::Init;
 use rpnet_gpu::nn::optim::OptimizerKind;
 use rpnet_gpu::tensor::Tensor;
@@ -20,9 +21,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
-/// Where the built-in job keeps its synthetic scene and its runs (relative to the
-/// working directory).
-pub const DEFAULT_SCENE: &str = "rpnet-data/synthetic";
+/// Where runs go (relative to the working directory).
 pub const RUNS: &str = "runs";
 
 const TRAIN_VALUED: &[&str] = &[
@@ -40,40 +39,12 @@ fn variant_of(name: &str) -> Result<Variant, String> {
 }
 
 pub fn method_name(v: Variant) -> &'static str {
-    match v {
-        Variant::PoseNet => "PoseNet",
-        Variant::RpNet => "RPNet",
-        Variant::RpNetPlus => "RPNet+",
-        Variant::RpNetFc => "RPNetFC",
-    }
-}
-
-/// The built-in scene: rendered once, then found again by a stamp of the config it was
-/// rendered with. The stamp is written last, so a render cut short, or one from another
-/// version's config, is rendered again.
-fn ensure_default_scene(dir: &Path, quiet: bool) -> Result<(), String> {
-    let cfg = SynthConfig::builtin();
-    let stamp_path = dir.join("builtin_scene.txt");
-    let stamp = format!("{cfg:?}\n");
-    if std::fs::read_to_string(&stamp_path).is_ok_and(|s| s == stamp) {
-        return Ok(());
-    }
-    // Generated walks: the frame count is known before rendering.
-    let frames = (cfg.train_sequences + cfg.test_sequences) * cfg.frames_per_sequence;
-    let mut progress = Progress::new("rendering the built-in synthetic scene", 0, frames as u64, quiet);
-    let summary = synth::generate(dir, &cfg, |done, _| progress.update(done as u64, "frames"))
-    .map_err(|e| e.to_string())?;
-    progress.finish();
-    rpnet_gpu::fsutil::write_atomic(&stamp_path, stamp.as_bytes()).map_err(|e| e.to_string())?;
-    if !quiet {
-        eprintln!("rendered {} ({} frames in {:.1} s)", dir.display(), summary.train_frames + summary.test_frames, summary.seconds);
-    }
-    Ok(())
+    v.paper_name()
 }
 
 /// `runs/<variant>-<n>` with the first n not taken.
 fn next_run_dir(variant: Variant) -> PathBuf {
-    let stem = method_name(variant).to_ascii_lowercase().replace('+', "plus");
+    let stem = variant.file_name();
     (1..).map(|n| Path::new(RUNS).join(format!("{stem}-{n}"))).find(|p| !p.exists()).expect("an unused name")
 }
 
@@ -257,9 +228,16 @@ pub fn train(args: &[String]) -> Result<ExitCode, String> {
         }
         (run, cfg, true)
     } else {
-        let scene = PathBuf::from(opts.value("--scene").unwrap_or(DEFAULT_SCENE));
+        let scene = PathBuf::from(opts.value("--scene").unwrap_or(builtin::DEFAULT_SCENE));
         if builtin {
-            ensure_default_scene(&scene, quiet)?;
+            if !quiet {
+                eprintln!(
+                    "no --scene: the built-in job (render a synthetic street into {} once, train RPNet's quick config on it, \
+                     compare it with SURF keypoints on the test pairs); about 10 minutes on 2 CPU cores",
+                    builtin::DEFAULT_SCENE
+                );
+            }
+            builtin::ensure_scene(&scene, quiet).map_err(|e| e.to_string())?;
         } else if !scene.is_dir() {
             return Err(format!("--scene {}: no such folder", scene.display()));
         }
@@ -295,50 +273,34 @@ pub fn train(args: &[String]) -> Result<ExitCode, String> {
     let checkpoint = run.final_checkpoint(cfg.test_checkpoint);
     let eval = evaluate_checkpoint(&gpu, &checkpoint, Some(&cfg.scene), "test", quiet)?;
     let (json, plots) = report::write_evaluation(&run.0, "test_", &eval).map_err(|e| e.to_string())?;
-    let mut rows: Vec<Summary> = vec![eval.summary.clone()];
     if builtin {
-        rows.extend(crate::baseline_commands::builtin_baseline(&cfg.scene, quiet)?);
+        return builtin_comparison(eval, &cfg, &run, &json, quiet, started);
     }
     println!("{} test pairs of {} ({})", eval.summary.pairs, eval.scene, eval.source);
     println!("{}", table_header());
-    for r in &rows {
-        println!("{}", table_row(r));
-    }
+    println!("{}", table_row(&eval.summary));
     println!("{}", table_row(&eval.floor));
     println!("results: {} (plots: {})", json.display(), plots.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
-    if builtin {
-        let (t, r) = (eval.summary.median_translation_m / eval.floor.median_translation_m, eval.summary.median_rotation_deg / eval.floor.median_rotation_deg);
-        let verdict = if t <= 0.5 && r <= 0.5 { "beats both floors by at least 2x" } else { "does NOT beat both floors by 2x" };
-        println!("{}: translation {t:.2} of the T = 0 floor, rotation {r:.2} of the identity floor: {verdict}", method_name(cfg.model.variant));
-        println!("total time {}", duration(started.elapsed()));
-    }
     Ok(ExitCode::SUCCESS)
 }
 
-/// Loads a checkpoint and evaluates it on a split of a scene (the scene of its run when
-/// none is given).
+/// The built-in job's end: the paper's comparison on the same test pairs (SURFSmall and
+/// SURFFull beside the network), its split by pair kind and keypoint success, the
+/// figures in the run folder, and the verdict.
+fn builtin_comparison(eval: Evaluation, cfg: &TrainConfig, run: &RunDir, json: &Path, quiet: bool, started: std::time::Instant) -> Result<ExitCode, String> {
+    let mut evals = vec![eval];
+    evals.extend(keypoints::paper_rows(&cfg.scene, cfg.pair_seed, quiet).map_err(|e| e.to_string())?);
+    let dir = run.0.join("comparison");
+    let comparison = comparison::write(&evals, &cfg.scene, &dir).map_err(|e| e.to_string())?;
+    print!("{}", comparison.text);
+    println!("comparison: {} (Fig. 2: median_*.png, Fig. 3: cdf_*.png, report.txt, comparison.json); RPNet's results: {}", dir.display(), json.display());
+    println!("{}", builtin::Verdict::of(&evals[0]).line(method_name(cfg.model.variant), cfg.seed));
+    println!("total time {}", duration(started.elapsed()));
+    Ok(ExitCode::SUCCESS)
+}
+
 fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: &str, quiet: bool) -> Result<Evaluation, String> {
-    let loaded = checkpoint::load(path, gpu).map_err(|e| e.to_string())?;
-    let scene: PathBuf = match scene {
-        Some(s) => s.to_path_buf(),
-        None => loaded.metadata.get("scene").map(PathBuf::from).ok_or_else(|| format!("{}: the checkpoint names no scene; give --scene", path.display()))?,
-    };
-    let pair_seed = loaded.metadata.get("pair_seed").and_then(|s| s.parse().ok()).unwrap_or(1);
-    let pairs = ScenePairs::load(&scene, pair_seed).map_err(|e| e.to_string())?;
-    let list = pairs.split(split).ok_or_else(|| format!("--split expects train, validation or test, got {split:?}"))?;
-    if list.is_empty() {
-        return Err(format!("{}: the {split} split has no pairs", scene.display()));
-    }
-    let mean = mean_from_checkpoint(&loaded, path).map_err(|e| e.to_string())?;
-    let short_side = short_side_from_checkpoint(&loaded);
-    let mut progress = Progress::new(&format!("evaluating {split} pairs"), 0, list.len() as u64, quiet);
-    let started = std::time::Instant::now();
-    let errors = evaluate(&loaded.model, &scene, list, &mean, short_side, |done, _| progress.update(done as u64, "")).map_err(|e| e.to_string())?;
-    progress.finish();
-    let step = loaded.optimizer.step;
-    let mut eval = Evaluation::new(method_name(loaded.model.config.variant), &pairs.scene.name(), split, &format!("{}, step {step}", path.display()), list, &errors);
-    eval.seconds_per_pair = Some(started.elapsed().as_secs_f64() / list.len() as f64);
-    Ok(eval)
+    assess::evaluate_checkpoint(gpu, path, scene, split, quiet).map_err(|e| e.to_string())
 }
 
 pub fn eval(args: &[String]) -> Result<ExitCode, String> {
@@ -459,5 +421,54 @@ pub fn report_command(args: &[String]) -> Result<ExitCode, String> {
     let (table, files) = report::compare(&evals, &out).map_err(|e| e.to_string())?;
     print!("{table}");
     println!("written to {}: {}", out.display(), files.iter().filter_map(|f| f.file_name()).map(|f| f.to_string_lossy()).collect::<Vec<_>>().join(", "));
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn experiment(args: &[String]) -> Result<ExitCode, String> {
+    let valued = ["--scene", "--out", "--variants", "--steps", "--seed", "--device", "--replicas"];
+    let opts = Options::new("experiment", args, &valued, &["--quick", "--quiet"])?;
+    let scene = PathBuf::from(opts.required("--scene")?);
+    if !scene.is_dir() {
+        return Err(format!("--scene {}: no such folder", scene.display()));
+    }
+    let variants = match opts.value("--variants") {
+        None => ALL_VARIANTS.to_vec(),
+        Some(list) => list.split(',').map(|v| variant_of(v.trim())).collect::<Result<Vec<_>, _>>()?,
+    };
+    if variants.is_empty() {
+        return Err("--variants names no variant".into());
+    }
+    let steps: Option<u64> = opts.maybe("--steps")?;
+    if steps == Some(0) {
+        return Err("--steps must be at least 1".into());
+    }
+    let quick = opts.flag("--quick");
+    let quiet = opts.flag("--quiet");
+    let replicas = replicas_option(&opts)?;
+    if replicas != Some(1) {
+        rpnet_gpu::gpu::one_cpu_thread_per_device();
+    }
+    let gpu = Gpu::new(opts.value("--device")).map_err(|e| e.to_string())?;
+    let cpu = gpu.adapter().device_type == "Cpu";
+    let replicas = replicas.unwrap_or(if cpu { rpnet_gpu::workers::default_count() } else { 1 });
+    let name = scene.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into());
+    let out = opts.value("--out").map(PathBuf::from).unwrap_or_else(|| Path::new("experiments").join(format!("{name}-{}", if quick { "quick" } else { "paper" })));
+    let started = std::time::Instant::now();
+    let suite = SuiteOptions { scene, out: out.clone(), variants, quick, steps, seed: opts.maybe("--seed")?.unwrap_or(1), replicas, quiet };
+    let comparison = suite::run(&gpu, &suite, |event| {
+        if quiet {
+            return;
+        }
+        match event {
+            SuiteEvent::Training(v, dir) => eprintln!("training {} in {}", v.paper_name(), dir.display()),
+            SuiteEvent::Trained(v, s) => eprintln!("{} trained in {}", v.paper_name(), duration(Duration::from_secs_f64(s))),
+            SuiteEvent::Skipped(what) => eprintln!("{what}"),
+            SuiteEvent::Keypoints(label) => eprintln!("running {label}"),
+        }
+    })
+    .map_err(|e| e.to_string())?;
+    print!("{}", comparison.text);
+    println!("report: {} (Fig. 2: median_*.png, Fig. 3: cdf_*.png, report.txt, comparison.json; each run's folder beside them)", out.display());
+    println!("total time {}", duration(started.elapsed()));
     Ok(ExitCode::SUCCESS)
 }

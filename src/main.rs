@@ -51,6 +51,10 @@ USAGE:
                        [--threshold X] [--matches N] [--ratio X] [--refine] [--workers N]
                        [--out DIR] [--json]
                                    the classical keypoint + 5-point RANSAC baseline
+    rpnet-gpu experiment --scene DIR [--quick] [--out DIR] [--variants posenet,rpnet,...]
+                         [--steps N] [--seed N] [--replicas N|auto] [--device D] [--quiet]
+                                   the paper's experiment: every variant trained and
+                                   tested, SURFSmall and SURFFull, one report (resumable)
 
 The device is picked by --device (an index from `devices`, or part of the name), else by
 the RPNET_DEVICE environment variable, else the most capable adapter. RPNET_KERNELS=
@@ -200,6 +204,7 @@ fn run(args: &[String]) -> Result<ExitCode, String> {
         Some("predict") => experiment_commands::predict(&args[1..]),
         Some("baseline") => baseline_commands::baseline(&args[1..]),
         Some("report") => experiment_commands::report_command(&args[1..]),
+        Some("experiment") => experiment_commands::experiment(&args[1..]),
         Some(other) => Err(format!("unknown command {other:?}\n\n{USAGE}")),
     }
 }

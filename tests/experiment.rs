@@ -228,3 +228,40 @@ fn bad_input_fails_in_one_line() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `experiment` on the tiny scene, two steps a variant: every variant's run and results,
+/// both keypoint rows, one report with Fig. 2 and 3 and the split by pair kind; run again,
+/// it finds everything done and rewrites nothing but the report.
+#[test]
+fn the_experiment_command_compares_every_variant_with_the_keypoints() {
+    let out = scratch("suite");
+    let o = out.to_str().unwrap();
+    let args = ["experiment", "--scene", scene().to_str().unwrap(), "--quick", "--steps", "2", "--out", o];
+    let (code, stdout, err) = run(&args);
+    assert_eq!(code, 0, "{stdout}{err}");
+    for v in ["posenet", "rpnet", "rpnetplus", "rpnetfc"] {
+        assert!(out.join(v).join("test_results.json").exists(), "{v} has no test results:\n{err}");
+    }
+    for mode in ["small", "full"] {
+        assert!(out.join(format!("baseline_surf_{mode}_test_results.json")).exists(), "SURF{mode} missing");
+    }
+    let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
+    for row in ["PoseNet (quick)", "RPNet (quick)", "RPNet+ (quick)", "RPNetFC (quick)", "SURFSmall (classical)", "SURFFull (classical)", "floor (T = 0, identity R)", "medians by pair kind", "medians by whether the keypoint baseline worked"] {
+        assert!(report.contains(row), "report lacks {row:?}:\n{report}");
+    }
+    assert_eq!(stdout.trim_end().lines().filter(|l| l.starts_with("report: ")).count(), 1, "{stdout}");
+    for m in ["rotation", "translation", "direction"] {
+        assert_png(&out.join(format!("median_{m}.png")));
+        assert_png(&out.join(format!("cdf_{m}.png")));
+    }
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("comparison.json")).unwrap()).unwrap();
+    assert_eq!(json["summaries"].as_array().unwrap().len(), 6);
+    assert!(!json["by_kind"].as_array().unwrap().is_empty(), "the tiny scene's pairs have kinds");
+
+    let stamp = |f: &str| std::fs::metadata(out.join(f)).unwrap().modified().unwrap();
+    let before = (stamp("rpnet/test_results.json"), stamp("baseline_surf_full_test_results.json"));
+    let (code, stdout, err) = run(&args);
+    assert_eq!(code, 0, "{stdout}{err}");
+    assert!(err.contains("RPNet: already evaluated") && err.contains("SURFFull (classical): already evaluated"), "{err}");
+    assert_eq!((stamp("rpnet/test_results.json"), stamp("baseline_surf_full_test_results.json")), before);
+}

@@ -4,7 +4,7 @@
 //! stands on its own. A pair without an estimate counts as a failure with the worst-case
 //! errors (`PairErrors::failure`), never dropped.
 
-use super::{estimate, scenario_image, surf_features, BaselineConfig, Features, Intrinsics};
+use super::{correct_share, estimate_from, matches, scenario_image, surf_features, BaselineConfig, Features, Intrinsics};
 use crate::data::cambridge::{focal_of, read_nvm_focals};
 use crate::data::pairs::PairRecord;
 use crate::data::preprocess::decode;
@@ -39,11 +39,13 @@ impl FeatureKind {
     }
 }
 
-/// One pair's outcome: its errors and, for a failure, why.
+/// One pair's outcome: its errors and, for a failure, why; the share of its matches
+/// consistent with the true geometry (all of them, and the ones the pose was fitted to).
 pub struct PairOutcome {
     pub errors: PairErrors,
     pub failure: Option<String>,
     pub inliers: usize,
+    pub correct_share: Option<(f64, f64)>,
 }
 
 /// Evaluates the baseline on `pairs` of the scene at `root` (focals from its
@@ -87,9 +89,11 @@ pub fn evaluate_pairs(
         let (t, q) = p.relative();
         let (fa, ka) = &features[index[p.image_a.as_str()]];
         let (fb, kb) = &features[index[p.image_b.as_str()]];
-        let out = match estimate(fa, ka, fb, kb, cfg) {
-            Ok(e) => PairOutcome { errors: PairErrors::of(e.direction * t.length(), e.rotation, t, q), failure: None, inliers: e.inliers },
-            Err(why) => PairOutcome { errors: PairErrors::failure(t), failure: Some(why.to_string()), inliers: 0 },
+        let all = matches(fa, fb, cfg);
+        let correct_share = correct_share(&all, fa, ka, fb, kb, (t, q), cfg.threshold, cfg.keep_matches);
+        let out = match estimate_from(&all, fa, ka, fb, kb, cfg) {
+            Ok(e) => PairOutcome { errors: PairErrors::of(e.direction * t.length(), e.rotation, t, q), failure: None, inliers: e.inliers, correct_share },
+            Err(why) => PairOutcome { errors: PairErrors::failure(t), failure: Some(why.to_string()), inliers: 0, correct_share },
         };
         progress("pairs", done.fetch_add(1, Ordering::Relaxed) + 1, pairs.len());
         Ok(out)

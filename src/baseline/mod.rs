@@ -8,6 +8,7 @@ pub mod five_point;
 pub mod linalg;
 pub mod ransac;
 pub mod sift;
+mod simd;
 pub mod surf;
 
 use crate::data::preprocess::{resize_short_side, SHORT_SIDE};
@@ -41,26 +42,80 @@ pub struct Match {
     pub distance: f32,
 }
 
-fn l2(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f32>().sqrt()
+/// Descriptors as one row-major matrix, rows padded with zeros to a multiple of 8
+/// values (the lanes of the dot products), with their squared norms.
+struct DescriptorMatrix {
+    stride: usize,
+    data: Vec<f32>,
+    norms: Vec<f32>,
 }
 
-/// The nearest and second-nearest descriptor of `b` for each of `a`: (index, d1, d2).
-fn nearest(a: &[Vec<f32>], b: &[Vec<f32>]) -> Vec<(usize, f32, f32)> {
-    a.iter()
-        .map(|d| {
-            let (mut best, mut d1, mut d2) = (0, f32::INFINITY, f32::INFINITY);
-            for (j, e) in b.iter().enumerate() {
-                let dist = l2(d, e);
-                if dist < d1 {
-                    (best, d2, d1) = (j, d1, dist);
-                } else if dist < d2 {
-                    d2 = dist;
-                }
+use simd::LANES;
+
+impl DescriptorMatrix {
+    fn new(rows: &[Vec<f32>]) -> DescriptorMatrix {
+        let dim = rows.iter().map(Vec::len).max().unwrap_or(0);
+        let stride = dim.div_ceil(LANES).max(1) * LANES;
+        let mut data = vec![0.0f32; stride * rows.len()];
+        for (r, row) in rows.iter().enumerate() {
+            data[r * stride..r * stride + row.len()].copy_from_slice(row);
+        }
+        let norms = rows.iter().map(|r| r.iter().map(|v| v * v).sum()).collect();
+        DescriptorMatrix { stride, data, norms }
+    }
+
+    fn row(&self, r: usize) -> &[f32] {
+        &self.data[r * self.stride..(r + 1) * self.stride]
+    }
+
+    fn len(&self) -> usize {
+        self.norms.len()
+    }
+}
+
+/// The nearest and second-nearest row: (index, squared distance, second squared distance).
+#[derive(Debug, Clone, Copy)]
+struct Nearest {
+    index: usize,
+    d1: f32,
+    d2: f32,
+}
+
+impl Nearest {
+    const NONE: Nearest = Nearest { index: 0, d1: f32::INFINITY, d2: f32::INFINITY };
+
+    /// Takes a candidate; on a tie the first index seen stays.
+    #[inline(always)]
+    fn offer(&mut self, index: usize, d: f32) {
+        if d < self.d1 {
+            self.d2 = self.d1;
+            self.d1 = d;
+            self.index = index;
+        } else if d < self.d2 {
+            self.d2 = d;
+        }
+    }
+}
+
+/// Each row's nearest rows in the other matrix, both ways, from one pass over the squared
+/// distances |a|^2 + |b|^2 - 2 a.b.
+fn nearest_both(a: &DescriptorMatrix, b: &DescriptorMatrix) -> (Vec<Nearest>, Vec<Nearest>) {
+    let (na, nb) = (a.len(), b.len());
+    let (mut for_a, mut for_b) = (vec![Nearest::NONE; na], vec![Nearest::NONE; nb]);
+    let zero = vec![0.0f32; a.stride];
+    let mut dots = vec![0.0f32; 4 * nb];
+    for i0 in (0..na).step_by(4) {
+        let rows = [0, 1, 2, 3].map(|k| if i0 + k < na { a.row(i0 + k) } else { &zero[..] });
+        simd::dots4(rows, &b.data, b.stride, &mut dots);
+        for k in 0..4.min(na - i0) {
+            for j in 0..nb {
+                let d = (a.norms[i0 + k] + b.norms[j] - 2.0 * dots[k * nb + j]).max(0.0);
+                for_a[i0 + k].offer(j, d);
+                for_b[j].offer(i0 + k, d);
             }
-            (best, d1, d2)
-        })
-        .collect()
+        }
+    }
+    (for_a, for_b)
 }
 
 /// Brute-force L2 matching with cross-check (a's nearest in b has a as its nearest in a),
@@ -69,14 +124,13 @@ pub fn match_descriptors(a: &[Vec<f32>], b: &[Vec<f32>], keep: usize, ratio: Opt
     if a.is_empty() || b.is_empty() {
         return Vec::new();
     }
-    let ab = nearest(a, b);
-    let ba = nearest(b, a);
+    let (ab, ba) = nearest_both(&DescriptorMatrix::new(a), &DescriptorMatrix::new(b));
     let mut out: Vec<Match> = ab
         .iter()
         .enumerate()
-        .filter(|(i, (j, _, _))| ba[*j].0 == *i)
-        .filter(|(_, (_, d1, d2))| ratio.is_none_or(|r| *d1 < r * *d2))
-        .map(|(i, &(j, d, _))| Match { a: i, b: j, distance: d })
+        .filter(|(i, n)| ba[n.index].index == *i)
+        .filter(|(_, n)| ratio.is_none_or(|r| n.d1 < r * r * n.d2))
+        .map(|(i, n)| Match { a: i, b: n.index, distance: n.d1.sqrt() })
         .collect();
     out.sort_by(|x, y| x.distance.total_cmp(&y.distance).then(x.a.cmp(&y.a)));
     if keep > 0 {
@@ -195,9 +249,20 @@ pub fn sift_features(img: &RgbImage) -> Features {
     Features { keypoints: sift.keypoints(), descriptors: sift.descriptors() }
 }
 
+/// The matches the pipeline uses: cross-checked, ratio-tested if asked, best first; all
+/// of them (the pose takes the `keep_matches` best).
+pub fn matches(fa: &Features, fb: &Features, cfg: &BaselineConfig) -> Vec<Match> {
+    match_descriptors(&fa.descriptors, &fb.descriptors, 0, cfg.ratio)
+}
+
 /// The relative pose of two views from their features and intrinsics.
 pub fn estimate(fa: &Features, ka: &Intrinsics, fb: &Features, kb: &Intrinsics, cfg: &BaselineConfig) -> Result<Estimate, Failure> {
-    let matches = match_descriptors(&fa.descriptors, &fb.descriptors, cfg.keep_matches, cfg.ratio);
+    estimate_from(&matches(fa, fb, cfg), fa, ka, fb, kb, cfg)
+}
+
+/// The relative pose from matches (best first; the `keep_matches` best are used).
+pub fn estimate_from(all: &[Match], fa: &Features, ka: &Intrinsics, fb: &Features, kb: &Intrinsics, cfg: &BaselineConfig) -> Result<Estimate, Failure> {
+    let matches = if cfg.keep_matches > 0 { &all[..all.len().min(cfg.keep_matches)] } else { all };
     if matches.len() < 5 {
         return Err(Failure::TooFewMatches(matches.len()));
     }
@@ -217,6 +282,25 @@ pub fn estimate(fa: &Features, ka: &Intrinsics, fb: &Features, kb: &Intrinsics, 
     })
 }
 
+/// The share of matches (best first) consistent with the true relative pose (x2 = R x1 + t):
+/// squared Sampson error under the true essential matrix within the RANSAC threshold's
+/// square, over all matches and over the `keep` best. None without matches or without a
+/// translation (no epipolar geometry).
+pub fn correct_share(all: &[Match], fa: &Features, ka: &Intrinsics, fb: &Features, kb: &Intrinsics, truth: (DVec3, DQuat), threshold: f64, keep: usize) -> Option<(f64, f64)> {
+    let (t, q) = truth;
+    if all.is_empty() || t.length() < 1e-12 {
+        return None;
+    }
+    let e = five_point::essential_from_pose(DMat3::from_quat(q), t.normalize());
+    let good: Vec<bool> = all
+        .iter()
+        .map(|m| ransac::sampson_sq(&e, ka.normalise(fa.keypoints[m.a].x, fa.keypoints[m.a].y), kb.normalise(fb.keypoints[m.b].x, fb.keypoints[m.b].y)) <= threshold * threshold)
+        .collect();
+    let share = |g: &[bool]| g.iter().filter(|x| **x).count() as f64 / g.len() as f64;
+    let kept = if keep > 0 { &good[..good.len().min(keep)] } else { &good[..] };
+    Some((share(&good), share(kept)))
+}
+
 /// The nearest rotation (rounding in the SVD leaves R a hair off orthonormal).
 fn orthonormal(r: DMat3) -> DMat3 {
     let (u, _, v) = linalg::svd3(r);
@@ -225,5 +309,33 @@ fn orthonormal(r: DMat3) -> DMat3 {
         u * DMat3::from_diagonal(DVec3::new(1.0, 1.0, -1.0)) * v.transpose()
     } else {
         m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// The one-pass matcher finds what comparing every pair of descriptors directly finds.
+    #[test]
+    fn matching_agrees_with_direct_distances() {
+        let mut rng = Rng::new(5);
+        let mut random = |n: usize, dim: usize| -> Vec<Vec<f32>> { (0..n).map(|_| (0..dim).map(|_| rng.unit() as f32).collect()).collect() };
+        for (na, nb, dim) in [(37, 53, 64), (64, 30, 128), (5, 1, 12), (1, 9, 7)] {
+            let (a, b) = (random(na, dim), random(nb, dim));
+            let dist = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| ((p - q) * (p - q)) as f64).sum::<f64>().sqrt();
+            let nearest = |x: &[f32], set: &[Vec<f32>]| (0..set.len()).min_by(|&i, &j| dist(x, &set[i]).total_cmp(&dist(x, &set[j]))).unwrap();
+            let expected: Vec<(usize, usize)> = (0..na).filter_map(|i| {
+                let j = nearest(&a[i], &b);
+                (nearest(&b[j], &a) == i).then_some((i, j))
+            }).collect();
+            let mut got: Vec<(usize, usize)> = match_descriptors(&a, &b, 0, None).iter().map(|m| (m.a, m.b)).collect();
+            got.sort();
+            assert_eq!(got, expected, "{na}x{nb}, {dim}-d");
+            for m in match_descriptors(&a, &b, 0, None) {
+                assert!((m.distance as f64 - dist(&a[m.a], &b[m.b])).abs() < 1e-4);
+            }
+        }
     }
 }

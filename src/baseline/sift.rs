@@ -27,57 +27,96 @@ impl Img {
     }
 }
 
-/// Separable Gaussian blur (kernel to 3 sigma, borders reflected).
-fn blur(img: &Img, sigma: f64) -> Img {
-    let r = (sigma * 4.0).ceil().max(1.0) as isize;
-    let k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp() as f32).collect();
-    let sum: f32 = k.iter().sum();
-    let k: Vec<f32> = k.iter().map(|v| v / sum).collect();
-    let reflect = |i: isize, n: usize| -> usize {
-        let n = n as isize;
-        let mut i = i;
-        if i < 0 {
-            i = -i - 1;
+/// Reflects an index into 0..n (OpenCV's BORDER_REFLECT: ...cba|abc...).
+fn reflect(i: isize, n: usize) -> usize {
+    let n = n as isize;
+    let mut i = i;
+    if i < 0 {
+        i = -i - 1;
+    }
+    if i >= n {
+        i = 2 * n - i - 1;
+    }
+    i.clamp(0, n - 1) as usize
+}
+
+/// Separable Gaussian blur (kernel to 4 sigma, borders reflected). Each pass adds one
+/// symmetric pair of taps over a whole row at a time, so the loops vectorise.
+fn blur(img: &Img, sigma: f64, tmp: &mut Vec<f32>) -> Img {
+    let r = (sigma * 4.0).ceil().max(1.0) as usize;
+    let k: Vec<f64> = (0..=2 * r).map(|i| (-((i as f64 - r as f64).powi(2)) / (2.0 * sigma * sigma)).exp()).collect();
+    let sum: f64 = k.iter().sum();
+    let k: Vec<f32> = k.iter().map(|v| (v / sum) as f32).collect();
+    let (w, h) = (img.w, img.h);
+    tmp.resize(w * h, 0.0);
+    let mut padded = vec![0.0f32; w + 2 * r];
+    for y in 0..h {
+        let row = &img.v[y * w..(y + 1) * w];
+        padded[r..r + w].copy_from_slice(row);
+        for i in (0..r).chain(r + w..w + 2 * r) {
+            padded[i] = row[reflect(i as isize - r as isize, w)];
         }
-        if i >= n {
-            i = 2 * n - i - 1;
+        let out = &mut tmp[y * w..(y + 1) * w];
+        super::simd::scaled_into(out, k[r], &padded[r..r + w]);
+        for j in 0..r {
+            super::simd::add_scaled_pair(out, k[j], &padded[j..j + w], &padded[2 * r - j..2 * r - j + w]);
         }
-        i.clamp(0, n - 1) as usize
+    }
+    let mut out = vec![0.0f32; w * h];
+    for y in 0..h {
+        let dst = &mut out[y * w..(y + 1) * w];
+        let centre = &tmp[y * w..(y + 1) * w];
+        super::simd::scaled_into(dst, k[r], centre);
+        for j in 0..r {
+            let (up, down) = (reflect(y as isize + j as isize - r as isize, h), reflect(y as isize + r as isize - j as isize, h));
+            super::simd::add_scaled_pair(dst, k[j], &tmp[up * w..(up + 1) * w], &tmp[down * w..(down + 1) * w]);
+        }
+    }
+    Img { w, h, v: out }
+}
+
+/// atan2 in [0, 2 pi) to about 1e-4 rad (OpenCV's fastAtan2 polynomial, which its SIFT uses).
+fn fast_atan2(y: f32, x: f32) -> f32 {
+    const P1: f32 = 0.999_787_8;
+    const P3: f32 = -0.325_808_4;
+    const P5: f32 = 0.155_578_65;
+    const P7: f32 = -0.044_326_556;
+    let (ax, ay) = (x.abs(), y.abs());
+    let a = if ax >= ay {
+        let c = ay / (ax + f32::EPSILON);
+        let c2 = c * c;
+        (((P7 * c2 + P5) * c2 + P3) * c2 + P1) * c
+    } else {
+        let c = ax / (ay + f32::EPSILON);
+        let c2 = c * c;
+        std::f32::consts::FRAC_PI_2 - (((P7 * c2 + P5) * c2 + P3) * c2 + P1) * c
     };
-    let mut tmp = vec![0.0f32; img.w * img.h];
-    for y in 0..img.h {
-        for x in 0..img.w {
-            let mut s = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                s += kv * img.v[y * img.w + reflect(x as isize + j as isize - r, img.w)];
-            }
-            tmp[y * img.w + x] = s;
-        }
+    let a = if x < 0.0 { std::f32::consts::PI - a } else { a };
+    if y < 0.0 {
+        std::f32::consts::TAU - a
+    } else {
+        a
     }
-    let mut out = vec![0.0f32; img.w * img.h];
-    for y in 0..img.h {
-        for x in 0..img.w {
-            let mut s = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                s += kv * tmp[reflect(y as isize + j as isize - r, img.h) * img.w + x];
-            }
-            out[y * img.w + x] = s;
-        }
-    }
-    Img { w: img.w, h: img.h, v: out }
 }
 
 /// Twice the size, bilinear (OpenCV's INTER_LINEAR for the first octave).
 fn upsample(img: &Img) -> Img {
     let (w, h) = (img.w * 2, img.h * 2);
+    // Output pixel i samples the input at (i + 0.5) / 2 - 0.5 (clamped at the border).
+    let taps = |i: usize, n: usize| {
+        let s = ((i as f64 + 0.5) / 2.0 - 0.5).max(0.0);
+        let i0 = (s.floor() as usize).min(n - 1);
+        (i0, (i0 + 1).min(n - 1), (s - i0 as f64) as f32)
+    };
+    let columns: Vec<(usize, usize, f32)> = (0..w).map(|x| taps(x, img.w)).collect();
     let mut v = vec![0.0f32; w * h];
     for y in 0..h {
-        for x in 0..w {
-            let (sx, sy) = (((x as f64 + 0.5) / 2.0 - 0.5).max(0.0), ((y as f64 + 0.5) / 2.0 - 0.5).max(0.0));
-            let (x0, y0) = ((sx.floor() as usize).min(img.w - 1), (sy.floor() as usize).min(img.h - 1));
-            let (x1, y1) = ((x0 + 1).min(img.w - 1), (y0 + 1).min(img.h - 1));
-            let (fx, fy) = ((sx - x0 as f64) as f32, (sy - y0 as f64) as f32);
-            v[y * w + x] = img.at(x0, y0) * (1.0 - fx) * (1.0 - fy) + img.at(x1, y0) * fx * (1.0 - fy) + img.at(x0, y1) * (1.0 - fx) * fy + img.at(x1, y1) * fx * fy;
+        let (y0, y1, fy) = taps(y, img.h);
+        let (r0, r1) = (&img.v[y0 * img.w..(y0 + 1) * img.w], &img.v[y1 * img.w..(y1 + 1) * img.w]);
+        for (out, &(x0, x1, fx)) in v[y * w..(y + 1) * w].iter_mut().zip(&columns) {
+            let top = r0[x0] * (1.0 - fx) + r0[x1] * fx;
+            let bottom = r1[x0] * (1.0 - fx) + r1[x1] * fx;
+            *out = top * (1.0 - fy) + bottom * fy;
         }
     }
     Img { w, h, v }
@@ -109,7 +148,8 @@ impl Sift {
     /// Detects keypoints in a grey image (0-255, row-major).
     pub fn detect(grey: &[f32], w: usize, h: usize) -> Sift {
         let base = Img { w, h, v: grey.to_vec() };
-        let base = blur(&upsample(&base), (SIGMA * SIGMA - 4.0 * 0.25).sqrt());
+        let mut scratch = Vec::new();
+        let base = blur(&upsample(&base), (SIGMA * SIGMA - 4.0 * 0.25).sqrt(), &mut scratch);
         let octaves = ((base.w.min(base.h) as f64).log2() - 2.0).round().max(0.0) as usize + 1;
         let k = 2f64.powf(1.0 / LAYERS as f64);
         let sig: Vec<f64> = (0..LAYERS + 3)
@@ -120,7 +160,7 @@ impl Sift {
             let mut level = Vec::with_capacity(LAYERS + 3);
             level.push(if o == 0 { base.clone() } else { downsample(&gauss[o - 1][LAYERS]) });
             for s in sig.iter().skip(1) {
-                let next = blur(level.last().expect("one"), *s);
+                let next = blur(level.last().expect("one"), *s, &mut scratch);
                 level.push(next);
             }
             if level[0].w < 2 * BORDER + 2 || level[0].h < 2 * BORDER + 2 {
@@ -140,8 +180,9 @@ impl Sift {
             let (w, h) = (dog[0].w, dog[0].h);
             for l in 1..=LAYERS {
                 for y in BORDER..h - BORDER {
+                    let row = &dog[l].v[y * w..(y + 1) * w];
                     for x in BORDER..w - BORDER {
-                        let v = dog[l].at(x, y);
+                        let v = row[x];
                         if v.abs() <= threshold {
                             continue;
                         }
@@ -270,23 +311,25 @@ fn orientations(img: &Img, f: Found) -> Vec<Found> {
     let radius = (3.0 * sigma).round() as isize;
     let mut hist = [0.0f64; BINS];
     let (cx, cy) = (f.ox.round() as isize, f.oy.round() as isize);
+    // The Gaussian weight of offset (i, j) is the product of one per axis.
+    let weight: Vec<f32> = (-radius..=radius).map(|i| (-((i * i) as f64) / (2.0 * sigma * sigma)).exp() as f32).collect();
+    let to_bin = BINS as f32 / std::f32::consts::TAU;
     for i in -radius..=radius {
         let y = cy + i;
         if y <= 0 || y >= img.h as isize - 1 {
             continue;
         }
+        let wi = weight[(i + radius) as usize];
         for j in -radius..=radius {
             let x = cx + j;
             if x <= 0 || x >= img.w as isize - 1 {
                 continue;
             }
             let (xu, yu) = (x as usize, y as usize);
-            let dx = (img.at(xu + 1, yu) - img.at(xu - 1, yu)) as f64;
-            let dy = (img.at(xu, yu + 1) - img.at(xu, yu - 1)) as f64;
-            let weight = (-((i * i + j * j) as f64) / (2.0 * sigma * sigma)).exp();
-            let angle = dy.atan2(dx).rem_euclid(2.0 * std::f64::consts::PI);
-            let bin = ((angle / (2.0 * std::f64::consts::PI) * BINS as f64).round() as usize) % BINS;
-            hist[bin] += weight * (dx * dx + dy * dy).sqrt();
+            let dx = img.at(xu + 1, yu) - img.at(xu - 1, yu);
+            let dy = img.at(xu, yu + 1) - img.at(xu, yu - 1);
+            let bin = ((fast_atan2(dy, dx) * to_bin).round() as usize) % BINS;
+            hist[bin] += (wi * weight[(j + radius) as usize] * (dx * dx + dy * dy).sqrt()) as f64;
         }
     }
     let smooth: Vec<f64> = (0..BINS)
@@ -316,34 +359,51 @@ fn descriptor(img: &Img, f: &Found) -> Vec<f32> {
     const N: usize = 8;
     let hist_width = 3.0 * f.scale;
     let radius = ((hist_width * std::f64::consts::SQRT_2 * (D as f64 + 1.0) * 0.5).round() as isize).min(((img.w * img.w + img.h * img.h) as f64).sqrt() as isize);
-    let (ca, sa) = (f.kp.angle.cos() / hist_width, f.kp.angle.sin() / hist_width);
-    let mut hist = vec![0.0f64; (D + 2) * (D + 2) * (N + 2)];
+    let (ca, sa) = ((f.kp.angle.cos() / hist_width) as f32, (f.kp.angle.sin() / hist_width) as f32);
+    let angle = f.kp.angle as f32;
+    let mut hist = [0.0f32; (D + 2) * (D + 2) * (N + 2)];
     let (cx, cy) = (f.ox.round() as isize, f.oy.round() as isize);
-    let exp_scale = -1.0 / (D as f64 * D as f64 * 0.5);
+    // exp(-(c_rot^2 + r_rot^2) / (D^2 / 2)) with c_rot^2 + r_rot^2 = (i^2 + j^2) / hist_width^2:
+    // one factor per axis.
+    let exp_scale = -1.0 / (D as f64 * D as f64 * 0.5) / (hist_width * hist_width);
+    let weight: Vec<f32> = (-radius..=radius).map(|i| ((i * i) as f64 * exp_scale).exp() as f32).collect();
+    let half = D as f32 / 2.0 - 0.5;
+    let to_bin = N as f32 / std::f32::consts::TAU;
     for i in -radius..=radius {
+        let y = cy + i;
+        if y <= 0 || y >= img.h as isize - 1 {
+            continue;
+        }
+        let wi = weight[(i + radius) as usize];
         for j in -radius..=radius {
+            let x = cx + j;
             // Into the keypoint's frame (rotated by -angle), in bins.
-            let c_rot = j as f64 * ca + i as f64 * sa;
-            let r_rot = -j as f64 * sa + i as f64 * ca;
-            let (rbin, cbin) = (r_rot + D as f64 / 2.0 - 0.5, c_rot + D as f64 / 2.0 - 0.5);
-            let (y, x) = (cy + i, cx + j);
-            if rbin <= -1.0 || rbin >= D as f64 || cbin <= -1.0 || cbin >= D as f64 || y <= 0 || y >= img.h as isize - 1 || x <= 0 || x >= img.w as isize - 1 {
+            let c_rot = j as f32 * ca + i as f32 * sa;
+            let r_rot = -j as f32 * sa + i as f32 * ca;
+            let (rbin, cbin) = (r_rot + half, c_rot + half);
+            if rbin <= -1.0 || rbin >= D as f32 || cbin <= -1.0 || cbin >= D as f32 || x <= 0 || x >= img.w as isize - 1 {
                 continue;
             }
             let (xu, yu) = (x as usize, y as usize);
-            let dx = (img.at(xu + 1, yu) - img.at(xu - 1, yu)) as f64;
-            let dy = (img.at(xu, yu + 1) - img.at(xu, yu - 1)) as f64;
-            let mag = (dx * dx + dy * dy).sqrt() * ((c_rot * c_rot + r_rot * r_rot) * exp_scale).exp();
-            let obin = (dy.atan2(dx) - f.kp.angle).rem_euclid(2.0 * std::f64::consts::PI) / (2.0 * std::f64::consts::PI) * N as f64;
+            let dx = img.at(xu + 1, yu) - img.at(xu - 1, yu);
+            let dy = img.at(xu, yu + 1) - img.at(xu, yu - 1);
+            let mag = (dx * dx + dy * dy).sqrt() * wi * weight[(j + radius) as usize];
+            let mut obin = (fast_atan2(dy, dx) - angle) * to_bin;
+            if obin < 0.0 {
+                obin += N as f32;
+            }
+            if obin >= N as f32 {
+                obin -= N as f32;
+            }
             let (r0, c0, o0) = (rbin.floor(), cbin.floor(), obin.floor());
             let (dr, dc, dob) = (rbin - r0, cbin - c0, obin - o0);
-            let (r0, c0, o0) = (r0 as isize, c0 as isize, (o0 as isize).rem_euclid(N as isize));
-            for (ri, wr) in [(0, 1.0 - dr), (1, dr)] {
-                for (ci, wc) in [(0, 1.0 - dc), (1, dc)] {
-                    for (oi, wo) in [(0, 1.0 - dob), (1, dob)] {
-                        let (r, c, o) = ((r0 + 1 + ri) as usize, (c0 + 1 + ci) as usize, ((o0 + oi) as usize) % N);
-                        hist[(r * (D + 2) + c) * (N + 2) + o] += mag * wr * wc * wo;
-                    }
+            let (r0, c0, o0) = ((r0 + 1.0) as usize, (c0 + 1.0) as usize, o0 as usize % N);
+            let o1 = (o0 + 1) % N;
+            for (r, wr) in [(r0, mag * (1.0 - dr)), (r0 + 1, mag * dr)] {
+                for (c, wc) in [(c0, wr * (1.0 - dc)), (c0 + 1, wr * dc)] {
+                    let cell = (r * (D + 2) + c) * (N + 2);
+                    hist[cell + o0] += wc * (1.0 - dob);
+                    hist[cell + o1] += wc * dob;
                 }
             }
         }
@@ -352,7 +412,7 @@ fn descriptor(img: &Img, f: &Found) -> Vec<f32> {
     for r in 0..D {
         for c in 0..D {
             for o in 0..N {
-                d.push(hist[((r + 1) * (D + 2) + c + 1) * (N + 2) + o]);
+                d.push(hist[((r + 1) * (D + 2) + c + 1) * (N + 2) + o] as f64);
             }
         }
     }
@@ -361,4 +421,23 @@ fn descriptor(img: &Img, f: &Found) -> Vec<f32> {
     let d: Vec<f64> = d.iter().map(|v| v.min(clip)).collect();
     let n = d.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-12);
     d.iter().map(|v| (v / n) as f32).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_atan2_agrees_with_atan2() {
+        for k in 0..3600 {
+            let a = k as f64 * std::f64::consts::TAU / 3600.0 + 0.0001;
+            for r in [0.01f64, 1.0, 250.0] {
+                let (y, x) = ((a.sin() * r) as f32, (a.cos() * r) as f32);
+                let exact = (y as f64).atan2(x as f64).rem_euclid(std::f64::consts::TAU);
+                let mut diff = (fast_atan2(y, x) as f64 - exact).abs();
+                diff = diff.min(std::f64::consts::TAU - diff);
+                assert!(diff < 2e-4, "atan2({y}, {x}): {} vs {exact}", fast_atan2(y, x));
+            }
+        }
+    }
 }

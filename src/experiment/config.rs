@@ -77,7 +77,7 @@ pub fn short_side_for(input: usize) -> u32 {
 }
 
 impl TrainConfig {
-    /// The authors' settings for a variant (REFERENCE.md): Nesterov momentum 0.9, weight
+    /// The authors' settings for a variant (docs/REFERENCE.md): Nesterov momentum 0.9, weight
     /// decay 1e-2, lr x0.9 every 80 epochs; lr and batch per variant. `pairs` (the number of
     /// training pairs) turns epochs into steps; 400 epochs is our choice, the paper gives none.
     pub fn full(variant: Variant, scene: &Path, pairs: usize) -> TrainConfig {
@@ -117,11 +117,11 @@ impl TrainConfig {
     /// (beta), because at beta 1 a net this small learns the translation and leaves the
     /// rotation at the identity floor.
     pub fn quick(variant: Variant, scene: &Path, cpu_adapter: bool) -> TrainConfig {
-        // 2000 steps on a CPU adapter fit the 10-minute budget on two replicas at about 40
-        // pairs/s (README: after the kernels of 2026-12-13 summed in another order, 1500
-        // steps left seeds 1 and 2 at 0.52-0.53 of the T = 0 floor; 2000 steps gave them
-        // 0.46-0.47, rotation 0.43-0.48 of the identity floor).
-        let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 2000, 8) } else { (224, 1.0, 3000, 16) };
+        // On a CPU adapter 1000 steps of 32 pairs (about 90 pairs/s on two cores, 4.5
+        // minutes) fit the 10-minute budget beside the render and the baselines; against
+        // 2000 steps of 8 they see twice the pairs at less time per pair, and the test
+        // errors fell (docs/EXPERIMENTS.md: translation 0.53 against 0.63-0.74 of its floor).
+        let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 1000, 32) } else { (224, 1.0, 3000, 16) };
         let mut model = ModelConfig::quick(variant, input, width);
         model.dropout = false;
         if matches!(variant, Variant::RpNet | Variant::RpNetFc) {

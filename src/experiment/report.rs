@@ -19,6 +19,18 @@ pub struct PairResult {
     /// Why a method gave no estimate (the baseline's failures).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub failure: Option<String>,
+    /// The keypoint baseline: the share of its cross-checked matches consistent with the
+    /// true geometry, and of the best ones it fitted the pose to.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub correct_share: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub correct_share_kept: Option<f64>,
+    /// The true relative pose's size: |T| (m) and rotation angle (deg), what the no-image
+    /// floor's errors are. Older results lack them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub true_distance_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub true_rotation_deg: Option<f64>,
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -48,7 +60,19 @@ impl Evaluation {
             pairs: pairs
                 .iter()
                 .zip(errors)
-                .map(|(p, e)| PairResult { image_a: p.image_a.clone(), image_b: p.image_b.clone(), errors: *e, failure: None })
+                .map(|(p, e)| {
+                    let (t, q) = p.relative();
+                    PairResult {
+                        image_a: p.image_a.clone(),
+                        image_b: p.image_b.clone(),
+                        errors: *e,
+                        failure: None,
+                        correct_share: None,
+                        correct_share_kept: None,
+                        true_distance_m: Some(t.length()),
+                        true_rotation_deg: Some(crate::geometry::rotation_angle_deg(q)),
+                    }
+                })
                 .collect(),
             seconds_per_pair: None,
         }
@@ -58,9 +82,25 @@ impl Evaluation {
         self.pairs.iter().map(|p| p.errors).collect()
     }
 
+    /// The no-image floor's errors pair by pair (NaN where the results predate them).
+    pub fn floor_errors(&self) -> Vec<PairErrors> {
+        self.pairs
+            .iter()
+            .map(|p| PairErrors { translation_m: p.true_distance_m.unwrap_or(f64::NAN), rotation_deg: p.true_rotation_deg.unwrap_or(f64::NAN), direction_deg: 90.0, failed: false })
+            .collect()
+    }
+
     pub fn load(path: &Path) -> Result<Evaluation> {
         let text = std::fs::read_to_string(path).map_err(|e| input_err(path, None, format!("cannot read results: {e}")))?;
         serde_json::from_str(&text).map_err(|e| input_err(path, Some(e.line()), format!("not an rpnet-gpu results file: {e}")))
+    }
+
+    /// The medians over pairs of the keypoint baseline's shares of matches consistent with
+    /// the true geometry (all cross-checked, and the ones kept for the pose), when recorded.
+    pub fn correct_share_medians(&self) -> Option<(f64, f64)> {
+        let all: Vec<f64> = self.pairs.iter().filter_map(|p| p.correct_share).collect();
+        let kept: Vec<f64> = self.pairs.iter().filter_map(|p| p.correct_share_kept).collect();
+        (!all.is_empty()).then(|| (crate::data::pairs::median(all), crate::data::pairs::median(kept)))
     }
 
     /// The table of this evaluation beside its floor, and the shares under thresholds.
@@ -68,6 +108,9 @@ impl Evaluation {
         let mut out = format!("{} {} pairs of {} ({})\n{}\n", self.summary.pairs, self.split, self.scene, self.source, table_header());
         let _ = writeln!(out, "{}", table_row(&self.summary));
         let _ = writeln!(out, "{}", table_row(&self.floor));
+        if let Some((all, kept)) = self.correct_share_medians() {
+            let _ = writeln!(out, "matches consistent with the true geometry (Sampson error within the threshold), median over pairs: {:.0}% of all cross-checked matches, {:.0}% of those kept for the pose", 100.0 * all, 100.0 * kept);
+        }
         out.push('\n');
         out += &thresholds_table(&[&self.summary]);
         out

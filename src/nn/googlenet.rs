@@ -35,7 +35,25 @@ impl Variant {
             _ => None,
         }
     }
+
+    /// The paper's name.
+    pub fn paper_name(self) -> &'static str {
+        match self {
+            Variant::PoseNet => "PoseNet",
+            Variant::RpNet => "RPNet",
+            Variant::RpNetPlus => "RPNet+",
+            Variant::RpNetFc => "RPNetFC",
+        }
+    }
+
+    /// A name for files and folders ("rpnetplus" for RPNet+).
+    pub fn file_name(self) -> String {
+        self.paper_name().to_ascii_lowercase().replace('+', "plus")
+    }
 }
+
+/// Every variant, in the paper's order.
+pub const ALL_VARIANTS: [Variant; 4] = [Variant::PoseNet, Variant::RpNet, Variant::RpNetPlus, Variant::RpNetFc];
 
 /// RPNetFC's head: the paper's (branch output 256, two FC 128) or the authors' code's
 /// (branch output 2048, concatenated [second, first], one FC 128).
@@ -72,7 +90,7 @@ pub struct ModelConfig {
 }
 
 impl ModelConfig {
-    /// The paper's network and the authors' loss weights (REFERENCE.md).
+    /// The paper's network and the authors' loss weights (docs/REFERENCE.md).
     pub fn full(variant: Variant) -> ModelConfig {
         let weights = match variant {
             Variant::PoseNet => LossWeights { aux: 0.3, rel_t: 0.0, rel_q: 0.0, abs_t: 1.0, abs_q: 100.0 },

@@ -1,0 +1,38 @@
+//! A checkpoint evaluated on a split of a scene: loaded, its pairs preprocessed with the
+//! checkpoint's own mean image and frame size, predicted, and their errors gathered as an
+//! `Evaluation` (the same results files, tables and plots as every method's).
+
+use super::evaluate::evaluate;
+use super::progress::Progress;
+use super::report::Evaluation;
+use super::train::{mean_from_checkpoint, short_side_from_checkpoint, ScenePairs};
+use crate::checkpoint;
+use crate::error::{input_err, Error, Result};
+use crate::gpu::Gpu;
+use std::path::{Path, PathBuf};
+
+/// Evaluates the checkpoint at `path` on `split` of `scene` (the scene its run trained on
+/// when None), with a progress bar unless `quiet`.
+pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: &str, quiet: bool) -> Result<Evaluation> {
+    let loaded = checkpoint::load(path, gpu)?;
+    let scene: PathBuf = match scene {
+        Some(s) => s.to_path_buf(),
+        None => loaded.metadata.get("scene").map(PathBuf::from).ok_or_else(|| input_err(path, None, "the checkpoint names no scene; give --scene"))?,
+    };
+    let pair_seed = loaded.metadata.get("pair_seed").and_then(|s| s.parse().ok()).unwrap_or(1);
+    let pairs = ScenePairs::load(&scene, pair_seed)?;
+    let list = pairs.split(split).ok_or_else(|| Error::Training(format!("--split expects train, validation or test, got {split:?}")))?;
+    if list.is_empty() {
+        return Err(Error::Training(format!("{}: the {split} split has no pairs", scene.display())));
+    }
+    let mean = mean_from_checkpoint(&loaded, path)?;
+    let short_side = short_side_from_checkpoint(&loaded);
+    let mut progress = Progress::new(&format!("evaluating {split} pairs"), 0, list.len() as u64, quiet);
+    let started = std::time::Instant::now();
+    let errors = evaluate(&loaded.model, &scene, list, &mean, short_side, |done, _| progress.update(done as u64, ""))?;
+    progress.finish();
+    let step = loaded.optimizer.step;
+    let mut eval = Evaluation::new(loaded.model.config.variant.paper_name(), &pairs.scene.name(), split, &format!("{}, step {step}", path.display()), list, &errors);
+    eval.seconds_per_pair = Some(started.elapsed().as_secs_f64() / list.len() as f64);
+    Ok(eval)
+}

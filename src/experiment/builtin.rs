@@ -1,0 +1,69 @@
+//! The built-in job, `rpnet-gpu train` with no scene: the paper's comparison on a laptop.
+//! A synthetic street (`SynthConfig::builtin`) rendered once into `rpnet-data/synthetic`,
+//! RPNet trained on it with the quick config of the adapter, then its test medians beside
+//! SURFSmall, SURFFull and the floors of predictors that see no image, split by pair kind
+//! and by whether the keypoints worked, with the paper's Fig. 2 and 3, and a verdict.
+
+use super::progress::Progress;
+use super::report::Evaluation;
+use crate::data::synth::{self, SynthConfig};
+use crate::error::Result;
+use std::path::Path;
+
+/// Where the built-in job keeps its scene (relative to the working directory).
+pub const DEFAULT_SCENE: &str = "rpnet-data/synthetic";
+
+/// The job's target: RPNet's test medians at most this share of both no-image floors
+/// (the paper's RPNetFC reaches 0.27 of KingsCollege's translation floor).
+pub const TARGET_RATIO: f64 = 0.35;
+
+/// The built-in scene: rendered once, then found again by a stamp of the config it was
+/// rendered with. The stamp is written last, so a render cut short, or one from another
+/// version's config, is rendered again. Returns whether it rendered.
+pub fn ensure_scene(dir: &Path, quiet: bool) -> Result<bool> {
+    let cfg = SynthConfig::builtin();
+    let stamp_path = dir.join("builtin_scene.txt");
+    let stamp = format!("{cfg:?}\n");
+    if std::fs::read_to_string(&stamp_path).is_ok_and(|s| s == stamp) {
+        return Ok(false);
+    }
+    let frames = cfg.train_sequences * cfg.frames_per_sequence + cfg.test_sequences * cfg.test_frames_per_sequence.unwrap_or(cfg.frames_per_sequence);
+    let mut progress = Progress::new("rendering the built-in synthetic scene", 0, frames as u64, quiet);
+    let summary = synth::generate(dir, &cfg, |done, _| progress.update(done as u64, "frames"))?;
+    progress.finish();
+    crate::fsutil::write_atomic(&stamp_path, stamp.as_bytes())?;
+    if !quiet {
+        eprintln!("rendered {} ({} frames in {:.1} s)", dir.display(), summary.train_frames + summary.test_frames, summary.seconds);
+    }
+    Ok(true)
+}
+
+/// A network's test medians over the no-image floors'.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Verdict {
+    pub translation: f64,
+    pub rotation: f64,
+}
+
+impl Verdict {
+    pub fn of(eval: &Evaluation) -> Verdict {
+        Verdict {
+            translation: eval.summary.median_translation_m / eval.floor.median_translation_m,
+            rotation: eval.summary.median_rotation_deg / eval.floor.median_rotation_deg,
+        }
+    }
+
+    /// Both medians within TARGET_RATIO of their floors.
+    pub fn holds(&self) -> bool {
+        self.translation <= TARGET_RATIO && self.rotation <= TARGET_RATIO
+    }
+
+    pub fn line(&self, method: &str, seed: u64) -> String {
+        format!(
+            "{method} (seed {seed}): translation {:.2} of the T = 0 floor, rotation {:.2} of the identity floor: {}",
+            self.translation,
+            self.rotation,
+            if self.holds() { format!("within {TARGET_RATIO} of both floors (the job's target)") } else { format!("NOT within {TARGET_RATIO} of both floors (the job's target)") }
+        )
+    }
+}
