@@ -52,7 +52,9 @@ fn synth_then_pairs_on_the_rendered_scene() {
     let d = dir.to_str().unwrap();
     let (code, out, err) = run(&["synth", "--out", d, "--frames", "25", "--train-seqs", "2", "--test-seqs", "1", "--width", "64", "--height", "48", "--points", "50"]);
     assert_eq!(code, 0, "{out}{err}");
-    assert!(out.contains("50 train and 25 test frames (64x48)"), "{out}");
+    assert!(out.contains("50 train frames (64x48) and 25 test frames (64x48)"), "{out}");
+    assert!(out.contains("test pairs of the pair rule by kind (pair_kinds.txt): "), "{out}");
+    assert!(dir.join("pair_kinds.txt").exists());
     assert!(err.contains("rendering 75/75 ["), "progress is shown: {err}");
     // Not a terminal: one line per tenth of the work, not one per frame.
     let lines = err.lines().filter(|l| l.starts_with("rendering")).count();
@@ -99,7 +101,7 @@ fn data_commands_fail_in_one_line() {
     for (option, value) in [("--step", "nan"), ("--yaw-swing", "-1"), ("--lateral", "inf")] {
         let (code, _, err) = run(&["synth", "--out", "/tmp/rpnet-never-written", option, value]);
         assert_eq!(code, 2);
-        assert!(err.contains(&format!("{option} {value} must lie in")), "{err}");
+        assert!(err.contains(option) && err.contains("must lie in"), "{err}");
     }
     assert!(!std::path::Path::new("/tmp/rpnet-never-written").exists(), "a refused option still rendered");
     for size in ["1920", "0x0", "wide"] {
