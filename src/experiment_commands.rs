@@ -208,7 +208,7 @@ pub fn train(args: &[String]) -> Result<ExitCode, String> {
     }
     let replicas = replicas_option(&opts)?;
     if replicas != Some(1) {
-        // Before any device exists and any thread starts (README, "The engine").
+        // Before any device exists and any thread starts (docs/DETAILS.md, "The engine").
         rpnet_gpu::gpu::one_cpu_thread_per_device();
     }
     let gpu = Gpu::new(opts.value("--device")).map_err(|e| e.to_string())?;

@@ -137,7 +137,7 @@ impl TrainConfig {
                 // weights (on the built-in job: test rotation 7.10 deg at the end against
                 // 7.85 deg when halved, the translation alike).
                 schedule: StepSchedule { base: 1e-3, gamma: 0.25, every: steps / 3 },
-                // Measured on the built-in job (README): without it the rotation error
+                // Measured on the earlier built-in job (docs/EXPERIMENTS.md): without it the rotation error
                 // rises after ~500 steps (the net learns the training walks' headings:
                 // 1.4 deg on them against 7.9 deg on the test walks at step 1000), with it
                 // the test rotation stays near 6 deg over three seeds.
@@ -156,7 +156,7 @@ impl TrainConfig {
             checkpoint_every: 50,
             pair_seed: 1,
             // The scene's validation hold-out is one walk, and on the built-in scene its
-            // score does not follow the test error (measured in README: test errors fall
+            // score does not follow the test error (measured in docs/EXPERIMENTS.md: test errors fall
             // steadily to the last step while the best validation score can come at step
             // 100), so a minutes-long run is judged at the end of its budget.
             test_checkpoint: TestCheckpoint::Last,

@@ -6,7 +6,7 @@
 //!
 //! Why on one adapter: lavapipe runs each dispatch on a thread pool and waits for it, and
 //! the small dispatches of a small network leave a core idle; two devices with one thread
-//! each keep both cores busy (measured in README). On a real GPU one replica is the rule.
+//! each keep both cores busy (measured in docs/BENCHMARKS.md). On a real GPU one replica is the rule.
 
 use super::googlenet::Targets;
 use super::model::{read_step, Model, StepLosses};
