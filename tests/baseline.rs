@@ -333,10 +333,11 @@ fn sift_baseline_on_a_synthetic_scene_stays_under_its_measured_bound() {
     let floor = rpnet_gpu::experiment::evaluate::floor_summary(&pairs.test);
     eprintln!("{} pairs: median R {:.2} deg, dir {:.1} deg, {} failures (identity floor {:.2} deg)", s.pairs, s.median_rotation_deg, s.median_direction_deg, s.failures, floor.median_rotation_deg);
     assert_eq!(out.len(), pairs.test.len(), "every pair is counted");
-    // Measured here: 32.8 deg over 132 pairs with 16 failures (the identity floor is 24.2:
-    // headings swing +-46 deg and brick and window grids repeat, hard for matching; OpenCV
-    // does no better on such scenes, see README); a broken pipeline lands near 100 deg.
-    const BOUND_DEG: f64 = 40.0;
+    // Measured here on the photo-like scene (its one test walk is the hard one, past the
+    // bare wall, glancing aside): 0.73 deg over 83 pairs, no failures, against an identity
+    // floor of 15.7 deg (on the old, keypoint-hostile scene: 32.8 deg). A broken pipeline
+    // lands near 100 deg; a weakened one (wrong K, a bad match filter) at several degrees.
+    const BOUND_DEG: f64 = 3.0;
     assert!(s.median_rotation_deg < BOUND_DEG, "median rotation error {} deg", s.median_rotation_deg);
     let _ = std::fs::remove_dir_all(&dir);
 }
