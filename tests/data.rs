@@ -207,6 +207,11 @@ fn bad_pose_files_name_the_file_and_line() {
     expect_input_error(read_pose_file(&p), &p, Some(6), "field Z is not a number");
     let p = write("zeroq.txt", "seq1/frame00001.png 1 2 3 0 0 0 0\n");
     expect_input_error(read_pose_file(&p), &p, Some(4), "quaternion is zero");
+    let p = write("hugeq.txt", &format!("{ok}seq1/frame00002.png 1 2 3 1e200 1e200 0 0\n"));
+    expect_input_error(read_pose_file(&p), &p, Some(5), "norm overflows");
+    let p = dir.join("noheader.txt");
+    std::fs::write(&p, format!("{ok}{ok}{ok}{ok}")).unwrap();
+    expect_input_error(read_pose_file(&p), &p, Some(1), "is the header missing?");
     let p = write("noseq.txt", "frame00001.png 1 2 3 1 0 0 0\n");
     expect_input_error(read_pose_file(&p), &p, Some(4), "no sequence folder");
     let p = dir.join("empty.txt");

@@ -109,10 +109,21 @@ pub(crate) fn parse_pose(fields: &[&str], file: &Path, line: usize) -> Result<Po
         }
     }
     let q = quat_wxyz(v[3], v[4], v[5], v[6]);
+    // Finite components can still overflow the norm (1e200), and normalising would then
+    // turn the rotation into zeros or NaN.
+    if !q.length().is_finite() {
+        return Err(input_err(file, Some(line), "the quaternion's norm overflows (its components are too large)"));
+    }
     if q.length() < 1e-9 {
         return Err(input_err(file, Some(line), "the quaternion is zero"));
     }
     Ok(Pose::new(DVec3::new(v[0], v[1], v[2]), q.normalize()))
+}
+
+/// An image path and seven numbers.
+fn looks_like_pose(line: &str) -> bool {
+    let fields: Vec<&str> = line.split_whitespace().collect();
+    fields.len() == 8 && fields[1..].iter().all(|f| f.parse::<f64>().is_ok())
 }
 
 /// Reads a `dataset_*.txt` pose file. Every bad line is an error naming the file and line.
@@ -124,7 +135,16 @@ pub fn read_pose_file(path: &Path) -> Result<Vec<Frame>> {
         lines += 1;
         let line = i + 1;
         if line <= 3 {
-            continue; // "Visual Landmark Dataset V1", the column names, a blank line
+            // "Visual Landmark Dataset V1", the column names, a blank line. A header line
+            // that reads as a pose means the header is missing: skipping it would lose a frame.
+            if looks_like_pose(raw) {
+                return Err(input_err(
+                    path,
+                    Some(line),
+                    "reads as a pose, but the first three lines of a pose file are its header (\"Visual Landmark Dataset V1\", the column names, a blank line): is the header missing?",
+                ));
+            }
+            continue;
         }
         let raw = raw.trim();
         if raw.is_empty() {
