@@ -397,7 +397,10 @@ pub fn report_command(args: &[String]) -> Result<ExitCode, String> {
         let p = Path::new(run);
         let file = if p.is_dir() { p.join("test_results.json") } else { p.to_path_buf() };
         if !file.exists() {
-            return Err(format!("{run}: no results ({} is missing; evaluate the run first)", file.display()));
+            return Err(format!(
+                "{run}: no results ({} is missing: train writes it when a run ends; for a run stopped early or trained with --no-eval, give the file `rpnet-gpu eval --checkpoint RUN/last.safetensors` writes, eval_last_test_results.json)",
+                file.display()
+            ));
         }
         let mut eval = Evaluation::load(&file).map_err(|e| e.to_string())?;
         if p.is_dir() {

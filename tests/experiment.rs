@@ -213,11 +213,14 @@ fn bad_input_fails_in_one_line() {
         (vec!["eval", "--scene", scene().to_str().unwrap()], "eval needs --checkpoint"),
         (vec!["predict", "--checkpoint", junk.to_str().unwrap(), "a.png"], "predict needs two images"),
         (vec!["train", "--resume", missing.to_str().unwrap()], "cannot read the run's config"),
-        (vec!["report", missing.to_str().unwrap()], "no results"),
+        (vec!["report", missing.to_str().unwrap()], "train writes it when a run ends"),
         (vec!["baseline", "--scene", scene().to_str().unwrap(), "--features", "orb"], "unknown method"),
         (vec!["train", "--test-checkpoint", "worst"], "--test-checkpoint expects best or last"),
         (vec!["train", "--mirror", "maybe"], "--mirror expects on or off"),
         (vec!["train", "--replicas", "0"], "--replicas expects a count of at least 1 or auto"),
+        (vec!["train", "--rel-t", "-1"], "--rel-t -1 must be a non-negative number"),
+        (vec!["train", "--variant", "posenet", "--abs-q", "nan"], "--abs-q (or --beta) NaN must be a non-negative number"),
+        (vec!["train", "--beta", "-2"], "--rel-q (or --beta) -2 must be a non-negative number"),
     ];
     for (args, want) in cases {
         let (code, _, err) = run(&args);

@@ -185,7 +185,13 @@ impl TrainConfig {
         if !(lr.is_finite() && lr > 0.0) {
             return Err(format!("--lr {lr} must be a positive number"));
         }
-        for (name, w) in [("--weight-t", m.weights.rel_t), ("--beta", m.weights.rel_q), ("--aux-weight", m.weights.aux)] {
+        for (name, w) in [
+            ("--rel-t", m.weights.rel_t),
+            ("--rel-q (or --beta)", m.weights.rel_q),
+            ("--abs-t", m.weights.abs_t),
+            ("--abs-q (or --beta)", m.weights.abs_q),
+            ("--aux-weight", m.weights.aux),
+        ] {
             if !(w.is_finite() && w >= 0.0) {
                 return Err(format!("{name} {w} must be a non-negative number"));
             }
