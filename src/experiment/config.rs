@@ -114,8 +114,8 @@ impl TrainConfig {
     /// On a CPU adapter (lavapipe) a 64-pixel input at an eighth of GoogLeNet's width; on a
     /// GPU the full width at 224. Adam from Xavier's init, since the small net starts from
     /// scratch; judged at its last step (see `test_checkpoint`); rotation weighted 30x
-    /// (beta), because at beta 1 a net this small learns the translation and leaves the
-    /// rotation at the identity floor.
+    /// (beta) for RPNet and 5x for RPNetFC, because at beta 1 a net this small learns the
+    /// translation and leaves the rotation at the identity floor.
     pub fn quick(variant: Variant, scene: &Path, cpu_adapter: bool) -> TrainConfig {
         // On a CPU adapter 1000 steps of 32 pairs (about 90 pairs/s on two cores, 4.5
         // minutes) fit the 10-minute budget beside the render and the baselines; against
@@ -124,8 +124,14 @@ impl TrainConfig {
         let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 1000, 32) } else { (224, 1.0, 3000, 16) };
         let mut model = ModelConfig::quick(variant, input, width);
         model.dropout = false;
-        if matches!(variant, Variant::RpNet | Variant::RpNetFc) {
-            model.weights.rel_q = 30.0 * model.weights.rel_t;
+        // RPNetFC's FC head trades translation for rotation more steeply than RPNet's
+        // pose module: on the built-in job (seed 1) beta 30 left its translation at the
+        // floor (6.11 m, direction 91 deg), beta 1 its rotation (19.4 deg), beta 5 gave
+        // 4.49 m / 7.67 deg (docs/EXPERIMENTS.md).
+        match variant {
+            Variant::RpNet => model.weights.rel_q = 30.0 * model.weights.rel_t,
+            Variant::RpNetFc => model.weights.rel_q = 5.0 * model.weights.rel_t,
+            _ => {}
         }
         TrainConfig {
             scene: scene.to_path_buf(),
