@@ -123,30 +123,26 @@ fn blur(values: &mut [Rgb], w: usize, h: usize, sigma: f64) {
     let sum: f64 = k.iter().sum();
     let k: Vec<f64> = k.iter().map(|v| v / sum).collect();
     let mut tmp = vec![[0.0; 3]; w * h];
+    blur_pass(values, &mut tmp, w, h, &k, (1, 0));
+    blur_pass(&tmp, values, w, h, &k, (0, 1));
+}
+
+/// One pass of the separable blur along `step` ((1, 0): rows, (0, 1): columns).
+fn blur_pass(src: &[Rgb], dst: &mut [Rgb], w: usize, h: usize, k: &[f64], step: (isize, isize)) {
+    let r = (k.len() / 2) as isize;
     for y in 0..h {
         for x in 0..w {
             let mut s = [0.0; 3];
             for (j, kv) in k.iter().enumerate() {
-                let xx = (x as isize + j as isize - r).clamp(0, w as isize - 1) as usize;
-                let c = values[y * w + xx];
+                let o = j as isize - r;
+                let xx = (x as isize + o * step.0).clamp(0, w as isize - 1) as usize;
+                let yy = (y as isize + o * step.1).clamp(0, h as isize - 1) as usize;
+                let c = src[yy * w + xx];
                 for c_ in 0..3 {
                     s[c_] += kv * c[c_];
                 }
             }
-            tmp[y * w + x] = s;
-        }
-    }
-    for y in 0..h {
-        for x in 0..w {
-            let mut s = [0.0; 3];
-            for (j, kv) in k.iter().enumerate() {
-                let yy = (y as isize + j as isize - r).clamp(0, h as isize - 1) as usize;
-                let c = tmp[yy * w + x];
-                for c_ in 0..3 {
-                    s[c_] += kv * c[c_];
-                }
-            }
-            values[y * w + x] = s;
+            dst[y * w + x] = s;
         }
     }
 }

@@ -157,6 +157,16 @@ impl Grid {
     }
 }
 
+/// The face of building `k` a slab hit at normal `n` on `axis`: its roof counts as ground,
+/// its walls are numbered -x, +x, -y, +y.
+fn building_face(k: u32, n: DVec3, axis: usize) -> Object {
+    match axis {
+        2 => Object::Ground,
+        0 => Object::Wall(k, (n.x > 0.0) as u8),
+        _ => Object::Wall(k, 2 + (n.y > 0.0) as u8),
+    }
+}
+
 /// Distance from the street's centre line to the nearest facades (plus up to 3 m per
 /// building): close enough that a walk's frames are mostly facade, as on King's Parade.
 const STREET_NEAR_M: f64 = 10.0;
@@ -281,28 +291,27 @@ impl World {
         World::new(buildings, Vec::new(), Ground::Plaza, ground_z, seed)
     }
 
-    /// The nearest surface along a ray (no shading).
-    pub fn intersect(&self, origin: DVec3, dir: DVec3) -> Option<(f64, DVec3, Object)> {
-        let mut best: Option<(f64, DVec3, Object)> = None;
+    /// Where a ray meets the ground plane, if it does.
+    fn ground_hit(&self, origin: DVec3, dir: DVec3) -> Option<(f64, DVec3, Object)> {
         if dir.z < -1e-12 {
             let t = (self.ground_z - origin.z) / dir.z;
             if t > 0.0 {
-                best = Some((t, DVec3::Z, Object::Ground));
+                return Some((t, DVec3::Z, Object::Ground));
             }
         }
+        None
+    }
+
+    /// The nearest surface along a ray (no shading).
+    pub fn intersect(&self, origin: DVec3, dir: DVec3) -> Option<(f64, DVec3, Object)> {
+        let mut best = self.ground_hit(origin, dir);
         let buildings = self.buildings.len() as u32;
         self.grid.walk(origin, dir, |boxes| {
             for &k in boxes {
                 let (min, max) = if k < buildings { (self.buildings[k as usize].min, self.buildings[k as usize].max) } else { (self.posts[(k - buildings) as usize].min, self.posts[(k - buildings) as usize].max) };
                 if let Some((t, n, axis)) = slab(origin, dir, min, max) {
                     if best.is_none_or(|(bt, _, _)| t < bt) {
-                        let object = if k >= buildings {
-                            Object::Post(k - buildings)
-                        } else if axis == 2 {
-                            Object::Ground
-                        } else {
-                            Object::Wall(k, if axis == 0 { (n.x > 0.0) as u8 } else { 2 + (n.y > 0.0) as u8 })
-                        };
+                        let object = if k >= buildings { Object::Post(k - buildings) } else { building_face(k, n, axis) };
                         best = Some((t, n, object));
                     }
                 }
@@ -315,18 +324,11 @@ impl World {
     /// The nearest surface by testing every box: the grid's oracle in tests.
     #[doc(hidden)]
     pub fn intersect_brute_force(&self, origin: DVec3, dir: DVec3) -> Option<(f64, DVec3, Object)> {
-        let mut best: Option<(f64, DVec3, Object)> = None;
-        if dir.z < -1e-12 {
-            let t = (self.ground_z - origin.z) / dir.z;
-            if t > 0.0 {
-                best = Some((t, DVec3::Z, Object::Ground));
-            }
-        }
+        let mut best = self.ground_hit(origin, dir);
         for (i, b) in self.buildings.iter().enumerate() {
             if let Some((t, n, axis)) = slab(origin, dir, b.min, b.max) {
                 if best.is_none_or(|(bt, _, _)| t < bt) {
-                    let wall = if axis == 0 { (n.x > 0.0) as u8 } else { 2 + (n.y > 0.0) as u8 };
-                    best = Some((t, n, if axis == 2 { Object::Ground } else { Object::Wall(i as u32, wall) }));
+                    best = Some((t, n, building_face(i as u32, n, axis)));
                 }
             }
         }
