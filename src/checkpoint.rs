@@ -3,10 +3,12 @@
 //! the optimiser config as JSON. Written atomically; loading checks every name and shape
 //! against the config and names the first one that is wrong.
 //!
-//! The format: an 8-byte little-endian header length, a JSON header mapping each tensor
-//! name to {dtype, shape, data_offsets} (plus `__metadata__`), then the raw data.
+//! The format (read and written by the `safetensors` crate): an 8-byte little-endian header
+//! length, a JSON header mapping each tensor name to {dtype, shape, data_offsets} (plus
+//! `__metadata__`), then the raw data. What the crate checks (offsets, overlaps, sizes) is
+//! said here in words a user can act on.
 
-use crate::error::{input_err, Result};
+use crate::error::{input_err, Error, Result};
 use crate::gpu::Gpu;
 use crate::nn::googlenet::{self, ModelConfig};
 use crate::nn::model::Model;
@@ -40,30 +42,51 @@ pub fn save_with_inputs(path: &Path, model: &Model, opt: &Optimizer, extra: &Met
             }
         }
     }
+    // A checkpoint is what a run falls back on: one holding a NaN or an infinity would be
+    // a "last good" state that is not, so it is never written.
+    if let Some(bad) = first_non_finite(tensors.iter().map(|(n, _, v)| (n.as_str(), v.as_slice()))) {
+        return Err(Error::NonFinite(format!("{} not written: {bad}", path.display())));
+    }
     let mut meta = extra.clone();
     meta.insert("format".into(), FORMAT.into());
     meta.insert("step".into(), opt.step.to_string());
     meta.insert("model".into(), serde_json::to_string(&model.config).expect("config serialises"));
     meta.insert("optimizer".into(), serde_json::to_string(&opt.config).expect("config serialises"));
-    let mut header = serde_json::Map::new();
-    header.insert("__metadata__".into(), serde_json::to_value(&meta).expect("strings serialise"));
-    let mut offset = 0usize;
-    for (name, shape, data) in &tensors {
-        let end = offset + data.len() * 4;
-        header.insert(name.clone(), serde_json::json!({ "dtype": "F32", "shape": shape, "data_offsets": [offset, end] }));
-        offset = end;
-    }
-    let mut head = serde_json::to_vec(&serde_json::Value::Object(header)).expect("header serialises");
-    while head.len() % 8 != 0 {
-        head.push(b' '); // the data starts 8-byte aligned
-    }
-    let mut bytes = Vec::with_capacity(8 + head.len() + offset);
-    bytes.extend_from_slice(&(head.len() as u64).to_le_bytes());
-    bytes.extend_from_slice(&head);
-    for (_, _, data) in &tensors {
-        bytes.extend_from_slice(bytemuck::cast_slice(data));
-    }
+    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
+        .iter()
+        .map(|(name, shape, data)| {
+            let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), bytemuck::cast_slice(data)).expect("shape and data agree");
+            (name.clone(), view)
+        })
+        .collect();
+    let meta: hashbrown::HashMap<String, String> = meta.into_iter().collect();
+    let bytes = safetensors::serialize(views, Some(meta)).map_err(|e| input_err(path, None, format!("cannot encode the checkpoint: {e}")))?;
     crate::fsutil::write_atomic(path, &bytes)
+}
+
+/// The first tensor holding a NaN or an infinity, described: "tensor NAME holds NaN at index I".
+pub fn first_non_finite<'a>(tensors: impl IntoIterator<Item = (&'a str, &'a [f32])>) -> Option<String> {
+    tensors.into_iter().find_map(|(name, values)| {
+        values.iter().position(|v| !v.is_finite()).map(|i| format!("tensor {name} holds {} at index {i}", values[i]))
+    })
+}
+
+/// The first parameter or optimiser-state tensor of a model that is not finite (read back
+/// from the device).
+pub fn model_non_finite(model: &Model, opt: &Optimizer) -> Result<Option<String>> {
+    for (i, (spec, t)) in model.specs.iter().zip(&model.params).enumerate() {
+        let mut named = vec![(format!("param/{}", spec.name), t.to_vec()?)];
+        if let Some(slot) = opt.slot(i) {
+            named.push((format!("optim/{}/0", spec.name), slot.first.to_vec()?));
+            if let Some(second) = &slot.second {
+                named.push((format!("optim/{}/1", spec.name), second.to_vec()?));
+            }
+        }
+        if let Some(bad) = first_non_finite(named.iter().map(|(n, v)| (n.as_str(), v.as_slice()))) {
+            return Ok(Some(bad));
+        }
+    }
+    Ok(None)
 }
 
 /// A parsed safetensors file: metadata and tensors by name.
@@ -78,32 +101,37 @@ pub fn read_safetensors(path: &Path) -> Result<SafeTensors> {
     if bytes.len() < 8 {
         return Err(bad(format!("{} bytes, shorter than the 8-byte header length", bytes.len())));
     }
-    let head_len = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
-    let data_start = 8usize.checked_add(head_len).filter(|&e| e <= bytes.len()).ok_or_else(|| {
-        bad(format!("header of {head_len} bytes but the file has {} (truncated?)", bytes.len()))
-    })?;
-    let header: serde_json::Map<String, serde_json::Value> =
-        serde_json::from_slice(&bytes[8..data_start]).map_err(|e| bad(format!("header is not JSON: {e}")))?;
-    let data = &bytes[data_start..];
-    let mut out = SafeTensors { metadata: Metadata::new(), tensors: BTreeMap::new() };
-    for (name, v) in header {
-        if name == "__metadata__" {
-            out.metadata = serde_json::from_value(v).map_err(|e| bad(format!("metadata: {e}")))?;
-            continue;
+    let head_len = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes"));
+    if head_len > bytes.len() as u64 - 8 {
+        return Err(bad(format!("header of {head_len} bytes but the file has {} (truncated?)", bytes.len())));
+    }
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| bad(describe(e)))?;
+    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| bad(describe(e)))?;
+    let mut out = SafeTensors { metadata: header.metadata().clone().map(|m| m.into_iter().collect()).unwrap_or_default(), tensors: BTreeMap::new() };
+    for (name, view) in st.tensors() {
+        if view.dtype() != safetensors::Dtype::F32 {
+            return Err(bad(format!("tensor {name} has dtype {:?}, only F32 is read", view.dtype())));
         }
-        if v["dtype"] != "F32" {
-            return Err(bad(format!("tensor {name} has dtype {}, only F32 is read", v["dtype"])));
-        }
-        let shape: Vec<usize> = serde_json::from_value(v["shape"].clone()).map_err(|e| bad(format!("tensor {name} shape: {e}")))?;
-        let offsets: [usize; 2] = serde_json::from_value(v["data_offsets"].clone()).map_err(|e| bad(format!("tensor {name} offsets: {e}")))?;
-        let n: usize = shape.iter().product();
-        if offsets[1] < offsets[0] || offsets[1] - offsets[0] != n * 4 {
-            return Err(bad(format!("tensor {name} {shape:?} has {} data bytes", offsets[1].saturating_sub(offsets[0]))));
-        }
-        let raw = data.get(offsets[0]..offsets[1]).ok_or_else(|| bad(format!("tensor {name} lies past the end of the file (truncated?)")))?;
-        out.tensors.insert(name, (shape, bytemuck::pod_collect_to_vec(raw)));
+        out.tensors.insert(name, (view.shape().to_vec(), bytemuck::pod_collect_to_vec(view.data())));
     }
     Ok(out)
+}
+
+/// The crate's complaint in a user's words.
+fn describe(e: safetensors::SafeTensorError) -> String {
+    use safetensors::SafeTensorError as E;
+    match e {
+        E::InvalidHeaderDeserialization(_) | E::InvalidHeader(_) => "header is not JSON".into(),
+        E::MetadataIncompleteBuffer => "the data ends before the last tensor (truncated?)".into(),
+        E::HeaderTooLarge | E::HeaderTooSmall | E::InvalidHeaderLength => "the header length is wrong (truncated or not a checkpoint?)".into(),
+        E::InvalidOffset(name) => format!("tensor {name} lies past the end of the data (truncated?)"),
+        E::TensorInvalidInfo => "a tensor's shape and byte range disagree".into(),
+        other => other.to_string(),
+    }
+}
+
+fn bad_checkpoint(path: &Path, what: String) -> Error {
+    input_err(path, None, format!("{what}: the run diverged before this checkpoint was written; use an earlier one"))
 }
 
 /// What `load` gives back.
@@ -130,6 +158,11 @@ pub fn load(path: &Path, gpu: &Gpu) -> Result<Loaded> {
             .map_err(|e| bad(format!("optimiser config: {e}")))?;
     let step: u64 = st.metadata.get("step").and_then(|s| s.parse().ok()).ok_or_else(|| bad("metadata lacks the step".into()))?;
     let specs = googlenet::parameter_specs(&config)?;
+    // A diverged state is refused here too (a file written by another tool, or before this
+    // check existed), naming the first bad tensor.
+    if let Some(bad) = first_non_finite(st.tensors.iter().map(|(n, (_, v))| (n.as_str(), v.as_slice()))) {
+        return Err(bad_checkpoint(path, bad));
+    }
     let tensor = |name: &str, shape: &[usize]| -> Result<Option<Tensor>> {
         match st.tensors.get(name) {
             None => Ok(None),

@@ -14,6 +14,8 @@ pub enum Error {
     Tape(String),
     /// A file that could not be read or parsed: where, and what was wrong.
     Input { file: String, line: Option<usize>, detail: String },
+    /// Values that must be finite are not (a diverged model's parameters): what and where.
+    NonFinite(String),
     /// A training run that cannot go on (a loss that diverged, a batch that does not fit).
     Training(String),
 }
@@ -34,6 +36,7 @@ impl fmt::Display for Error {
             Error::Tape(msg) => write!(f, "autograd tape: {msg}"),
             Error::Input { file, line: Some(line), detail } => write!(f, "{file}:{line}: {detail}"),
             Error::Input { file, line: None, detail } => write!(f, "{file}: {detail}"),
+            Error::NonFinite(msg) => write!(f, "non-finite values: {msg}"),
             Error::Training(msg) => write!(f, "training: {msg}"),
         }
     }

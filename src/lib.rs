@@ -21,6 +21,10 @@ pub mod selfcheck;
 pub mod tensor;
 pub mod workers;
 
+/// The version and the git commit this build came from (build.rs), for `--version` and
+/// run folders.
+pub const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (commit ", env!("RPNET_GIT_COMMIT"), ")");
+
 pub use autograd::{Grads, Profile, Tape, Var};
 pub use error::{Error, Result};
 pub use gpu::Gpu;

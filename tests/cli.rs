@@ -1,12 +1,9 @@
 //! The command line: listing devices, the self-check, and one-line errors with a non-zero
 //! exit for bad arguments.
 
-use std::process::Command;
+mod support;
 
-fn run(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_rpnet-gpu")).args(args).output().expect("run rpnet-gpu");
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
-}
+use support::{run, scratch};
 
 #[test]
 fn devices_lists_at_least_one_adapter_with_its_limits() {
@@ -30,20 +27,14 @@ fn check_reports_every_kernel_and_passes() {
 fn bad_arguments_give_one_line_and_exit_2() {
     let (code, _, err) = run(&["frobnicate"]);
     assert_eq!(code, 2);
-    assert!(err.starts_with("error: unknown command \"frobnicate\""), "{err}");
+    assert!(err.starts_with("error: unrecognized subcommand 'frobnicate'"), "{err}");
     let (code, _, err) = run(&["check", "--device", "no-such-adapter"]);
     assert_eq!(code, 2);
     assert!(err.contains("no adapter name contains \"no-such-adapter\""), "{err}");
     assert!(!err.contains("panicked"), "{err}");
     let (code, _, err) = run(&["check", "--device"]);
     assert_eq!(code, 2);
-    assert!(err.contains("--device needs a value"), "{err}");
-}
-
-fn scratch(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("rpnet-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    assert!(err.contains("a value is required for '--device"), "{err}");
 }
 
 #[test]
@@ -90,18 +81,23 @@ fn pairs_works_on_a_scene_with_only_pose_files() {
 #[test]
 fn data_commands_fail_in_one_line() {
     let (code, _, err) = run(&["pairs", "--scene", "/no/such/scene"]);
-    assert_eq!(code, 2);
+    assert_eq!(code, 1, "a failure while running: {err}");
     assert!(err.starts_with("error: /no/such/scene: not a scene folder"), "{err}");
     let (code, _, err) = run(&["pairs"]);
     assert_eq!(code, 2);
-    assert!(err.contains("pairs needs --scene"), "{err}");
+    assert!(err.contains("the following required arguments were not provided: --scene"), "{err}");
     let (code, _, err) = run(&["synth", "--out", "/tmp/x", "--frames", "many"]);
     assert_eq!(code, 2);
-    assert!(err.contains("--frames expects a number, got \"many\""), "{err}");
-    for (option, value) in [("--step", "nan"), ("--yaw-swing", "-1"), ("--lateral", "inf")] {
+    assert!(err.contains("invalid value 'many' for '--frames"), "{err}");
+    for (option, value, want) in [
+        ("--step", "nan", "expects a finite number"),
+        ("--yaw-swing", "-1", "must lie in"),
+        ("--lateral", "inf", "expects a finite number"),
+        ("--width", "100000", "too large (8192 pixels a side at most)"),
+    ] {
         let (code, _, err) = run(&["synth", "--out", "/tmp/rpnet-never-written", option, value]);
         assert_eq!(code, 2);
-        assert!(err.contains(option) && err.contains("must lie in"), "{err}");
+        assert!(err.contains(want), "{option} {value}: {err}");
     }
     assert!(!std::path::Path::new("/tmp/rpnet-never-written").exists(), "a refused option still rendered");
     for size in ["1920", "0x0", "wide"] {
@@ -111,7 +107,7 @@ fn data_commands_fail_in_one_line() {
     }
     let (code, _, err) = run(&["synth", "--out", "/tmp/x", "--colour", "red"]);
     assert_eq!(code, 2);
-    assert!(err.contains("unexpected argument \"--colour\""), "{err}");
+    assert!(err.contains("unexpected argument '--colour'"), "{err}");
     assert!(err.lines().next().unwrap().starts_with("error: "));
 }
 
@@ -125,4 +121,59 @@ fn params_lists_caffe_names_and_shapes() {
     let (code, _, err) = run(&["params", "--variant", "resnet"]);
     assert_eq!(code, 2);
     assert!(err.contains("unknown variant \"resnet\""), "{err}");
+}
+
+#[test]
+fn every_command_answers_help_and_the_program_its_version() {
+    let (code, out, err) = run(&["--version"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.starts_with("rpnet-gpu 0.1.0 (commit "), "{out}");
+    for command in ["devices", "check", "pairs", "params", "synth", "train", "eval", "predict", "report", "baseline", "experiment"] {
+        for flag in ["--help", "-h"] {
+            let (code, out, err) = run(&[command, flag]);
+            assert_eq!(code, 0, "{command} {flag}: {err}");
+            assert!(out.contains(&format!("Usage: rpnet-gpu {command}")), "{command} {flag}: {out}");
+        }
+    }
+    // Each option with its meaning and default.
+    let (_, out, _) = run(&["train", "--help"]);
+    for want in ["--lr-gamma <LR_GAMMA>", "Factor the learning rate is multiplied by", "--variant <VARIANT>", "[default: rpnet]", "[possible values: on, off]", "built-in job"] {
+        assert!(out.contains(want), "train --help lacks {want:?}:\n{out}");
+    }
+    let (code, out, _) = run(&["help", "train"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("--lr-gamma"), "{out}");
+}
+
+#[test]
+fn options_take_the_equals_form() {
+    let (code, out, err) = run(&["params", "--input=64", "--width=0.125", "--variant=rpnetfc"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("rpnet_fc_xyz") && out.trim_end().ends_with("parameters"), "{out}");
+}
+
+/// README.md is for users: at most 200 lines, and nothing it links to or names lies
+/// outside the repository (a clone has no ../shared).
+#[test]
+fn the_readme_is_short_and_points_inside_the_repository() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    assert!(readme.lines().count() <= 200, "README.md has {} lines", readme.lines().count());
+    assert!(!readme.contains("../"), "README.md points outside the repository");
+    for link in readme.split("](").skip(1).filter_map(|rest| rest.split(')').next()) {
+        if link.starts_with("http") || link.starts_with('#') {
+            continue;
+        }
+        let target = link.split('#').next().unwrap();
+        assert!(root.join(target).exists(), "README.md links to {target}, which is not in the repository");
+    }
+    // Paths it names in code spans (`scripts/compare_opencv.py ...`).
+    for span in readme.split('`').skip(1).step_by(2) {
+        for word in span.split_whitespace() {
+            let word = word.trim_end_matches([',', '.', ';', ')']);
+            if ["docs/", "scripts/", "data/", "tests/", "src/", "benches/"].iter().any(|d| word.starts_with(d)) && !word.contains('*') {
+                assert!(root.join(word).exists(), "README.md names {word}, which is not in the repository");
+            }
+        }
+    }
 }

@@ -291,7 +291,7 @@ mod preprocessing_and_loading {
     }
 
     #[test]
-    fn the_mean_image_is_cached_beside_the_scene_and_refreshed_when_the_split_changes() {
+    fn the_mean_image_is_cached_beside_the_scene_and_refreshed_when_the_split_or_a_frame_changes() {
         let dir = scratch("mean");
         let cfg = SynthConfig { width: 64, height: 48, train_sequences: 1, test_sequences: 1, frames_per_sequence: 4, points: 5, ..Default::default() };
         synth::generate(&dir, &cfg, |_, _| {}).unwrap();
@@ -304,10 +304,19 @@ mod preprocessing_and_loading {
         let want: f64 = frames.iter().map(|f| f.as_raw()[i] as f64).sum::<f64>() / 4.0;
         assert!((mean.data[i] as f64 - want).abs() < 1e-4);
         assert!(MeanImage::cache_path(&dir, preprocess::SHORT_SIDE).exists());
-        // The cache is used: with a frame gone the mean still comes back.
+        // The cache is used while the split and its frames are unchanged: a value planted
+        // in it comes back.
+        let cache = MeanImage::cache_path(&dir, preprocess::SHORT_SIDE);
+        let mut bytes = std::fs::read(&cache).unwrap();
+        let n = bytes.len();
+        bytes[n - 4..].copy_from_slice(&7.5f32.to_le_bytes());
+        std::fs::write(&cache, &bytes).unwrap();
+        assert_eq!(MeanImage::for_scene(&dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap().data.last(), Some(&7.5));
+        // A frame gone invalidates it: recomputing meets the missing frame.
         std::fs::remove_file(dir.join(&scene.train[0].image)).unwrap();
-        assert_eq!(MeanImage::for_scene(&dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap(), mean);
-        // A changed split invalidates it: recomputing now meets the missing frame.
+        let err = MeanImage::for_scene(&dir, &scene.train, 2, preprocess::SHORT_SIDE).unwrap_err().to_string();
+        assert!(err.contains(&scene.train[0].image) && err.contains("cannot open image") && err.contains("dataset_train.txt:4"), "{err}");
+        // So does a changed split.
         let listing = dir.join("dataset_train.txt");
         let mut text = std::fs::read_to_string(&listing).unwrap();
         text.push('\n');

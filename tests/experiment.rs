@@ -2,49 +2,10 @@
 //! resume, evaluate, predict, report, the baseline; and every fault the run must survive
 //! or report in one line.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::sync::OnceLock;
+mod support;
 
-fn run(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_rpnet-gpu")).args(args).output().expect("run rpnet-gpu");
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("rpnet-exp-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
-/// One tiny scene for every test (96x64 frames, 3 training and 1 test walks).
-fn scene() -> &'static Path {
-    static SCENE: OnceLock<PathBuf> = OnceLock::new();
-    SCENE.get_or_init(|| {
-        let dir = scratch("scene");
-        let (code, out, err) =
-            run(&["synth", "--out", dir.to_str().unwrap(), "--width", "96", "--height", "64", "--frames", "24", "--train-seqs", "3", "--test-seqs", "1", "--points", "50"]);
-        assert_eq!(code, 0, "{out}{err}");
-        dir
-    })
-}
-
-/// A tiny network: 48-pixel input at 1/16 of GoogLeNet's width.
-fn train_args<'a>(run_dir: &'a str, steps: &'a str) -> Vec<&'a str> {
-    let s = scene().to_str().unwrap();
-    vec![
-        "train", "--scene", s, "--quick", "--input", "48", "--width", "0.0625", "--batch", "2", "--steps", steps, "--run", run_dir, "--checkpoint-every", "2",
-        "--validate-every", "3", "--validation-pairs", "4", "--quiet",
-    ]
-}
-
-fn metrics_steps(run_dir: &Path) -> Vec<u64> {
-    std::fs::read_to_string(run_dir.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["step"].as_u64().unwrap())
-        .collect()
-}
+use std::path::Path;
+use support::{metrics_steps, run, scene, scratch, train_args};
 
 fn assert_png(path: &Path) {
     let img = image::open(path).unwrap_or_else(|e| panic!("{}: not a readable PNG: {e}", path.display()));
@@ -62,9 +23,20 @@ fn train_resume_eval_predict_report() {
     let r = run_dir.to_str().unwrap();
     let (code, out, err) = run(&train_args(r, "6"));
     assert_eq!(code, 0, "{out}{err}");
-    for f in ["config.json", "metrics.jsonl", "validation.jsonl", "last.safetensors", "best.safetensors", "test_results.json", "test_results.txt"] {
+    for f in ["config.json", "metrics.jsonl", "validation.jsonl", "last.safetensors", "best.safetensors", "test_results.json", "test_results.txt", "train.log", "curve_loss.csv", "curve_validation.csv"] {
         assert!(run_dir.join(f).exists(), "{f} missing");
     }
+    assert_png(&run_dir.join("curve_loss.png"));
+    assert_png(&run_dir.join("curve_validation.png"));
+    // The run's story: what was typed, by which build, when, on which device.
+    let config: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("config.json")).unwrap()).unwrap();
+    let first = &config["history"][0];
+    assert!(first["command"].as_array().unwrap().iter().any(|a| a == "--steps"), "{config}");
+    assert!(first["version"].as_str().unwrap().contains("(commit "), "{config}");
+    assert!(first["started"].as_str().unwrap().ends_with('Z') && first["started"].as_str().unwrap().starts_with("20"), "{config}");
+    assert!(!first["device"].as_str().unwrap().is_empty(), "{config}");
+    let log = std::fs::read_to_string(run_dir.join("train.log")).unwrap();
+    assert!(log.contains("train 6/6") && log.contains("validation at step 3"), "{log}");
     assert_eq!(metrics_steps(&run_dir), (0..6).collect::<Vec<_>>());
     for m in ["rotation", "translation", "direction"] {
         assert_png(&run_dir.join(format!("test_cdf_{m}.png")));
@@ -77,6 +49,9 @@ fn train_resume_eval_predict_report() {
     let (code, out, err) = run(&["train", "--resume", r, "--steps", "8", "--quiet", "--no-eval"]);
     assert_eq!(code, 0, "{out}{err}");
     assert_eq!(metrics_steps(&run_dir), (0..8).collect::<Vec<_>>());
+    let config: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["history"].as_array().unwrap().len(), 2, "{config}");
+    assert_eq!(config["history"][1]["from_step"], 6, "{config}");
 
     let ckpt = run_dir.join("last.safetensors");
     let (code, out, err) = run(&["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", scene().to_str().unwrap(), "--split", "test", "--json"]);
@@ -98,6 +73,33 @@ fn train_resume_eval_predict_report() {
     let (code, out, _) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), a.to_str().unwrap(), b.to_str().unwrap()]);
     assert_eq!(code, 0);
     assert!(out.contains("rotation") && out.contains("translation"), "{out}");
+    // A list of pairs in one call gives the single calls' answers.
+    let single_t: Vec<f64> = v["translation_m"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let list = dir.join("pairs.txt");
+    let c = scene().join("seq4/frame00005.png");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(&list, format!("# a, b\n{} {}\n{} {}\n", a.display(), b.display(), b.display(), c.display())).unwrap();
+    let csv = dir.join("predictions.csv");
+    let (code, out, err) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), "--pairs", list.to_str().unwrap(), "--out", csv.to_str().unwrap()]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(err.contains("2 pairs in ") && err.contains("pairs/s"), "{err}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 3, "{text}");
+    assert_eq!(rows[0][..3], ["image_a", "image_b", "qw"]);
+    for (i, want) in single_t.iter().enumerate() {
+        let got: f64 = rows[1][7 + i].parse().unwrap();
+        assert!((got - want).abs() < 1e-3, "T[{i}]: list {got} against single {want}");
+    }
+    for (i, want) in q.iter().enumerate() {
+        let got: f64 = rows[1][2 + i].parse().unwrap();
+        assert!((got - want).abs() < 1e-5, "q[{i}]: list {got} against single {want}");
+    }
+    let json_out = dir.join("predictions.json");
+    let (code, out, err) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), "--pairs", list.to_str().unwrap(), "--out", json_out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{out}{err}");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json_out).unwrap()).unwrap();
+    assert_eq!(v["pairs"].as_array().unwrap().len(), 2);
 
     let bl = dir.join("baseline");
     let (code, out, err) = run(&["baseline", "--scene", scene().to_str().unwrap(), "--split", "test", "--mode", "full", "--out", bl.to_str().unwrap(), "--quiet"]);
@@ -110,69 +112,6 @@ fn train_resume_eval_predict_report() {
     for f in ["median_rotation.png", "median_translation.png", "median_direction.png", "cdf_rotation.png", "cdf_translation.png"] {
         assert_png(&report_dir.join(f));
     }
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// A run killed at any moment resumes from its last checkpoint and ends exactly where the
-/// uninterrupted run ends (batches and dropout depend only on the seed and the step).
-#[test]
-fn a_killed_run_resumes_to_the_same_parameters() {
-    let dir = scratch("kill");
-    let (whole, cut) = (dir.join("whole"), dir.join("cut"));
-    let (code, out, err) = run(&[train_args(whole.to_str().unwrap(), "10"), vec!["--no-eval", "--dropout", "on"]].concat());
-    assert_eq!(code, 0, "{out}{err}");
-
-    let mut child = Command::new(env!("CARGO_BIN_EXE_rpnet-gpu"))
-        .args([train_args(cut.to_str().unwrap(), "10"), vec!["--no-eval", "--dropout", "on"]].concat())
-        .spawn()
-        .unwrap();
-    // Kill it once a few steps are logged (mid-run, between checkpoints or not).
-    let started = std::time::Instant::now();
-    loop {
-        let steps = std::fs::read_to_string(cut.join("metrics.jsonl")).map(|t| t.lines().count()).unwrap_or(0);
-        if steps >= 5 || started.elapsed().as_secs() > 120 {
-            break;
-        }
-        if child.try_wait().unwrap().is_some() {
-            panic!("the run ended before it could be killed");
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
-    let logged = metrics_steps(&cut).len();
-    assert!(logged < 10, "killed after all {logged} steps");
-    // No half-written checkpoint: the last one loads.
-    let (code, out, err) = run(&["train", "--resume", cut.to_str().unwrap(), "--quiet", "--no-eval"]);
-    assert_eq!(code, 0, "{out}{err}");
-    assert_eq!(metrics_steps(&cut), (0..10).collect::<Vec<_>>());
-    let a = rpnet_gpu::checkpoint::read_safetensors(&whole.join("last.safetensors")).unwrap();
-    let b = rpnet_gpu::checkpoint::read_safetensors(&cut.join("last.safetensors")).unwrap();
-    assert_eq!(a.metadata["step"], "10");
-    assert_eq!(b.metadata["step"], "10");
-    for (name, (_, va)) in a.tensors.iter().filter(|(n, _)| n.starts_with("param/")) {
-        let vb = &b.tensors[name].1;
-        let diff = va.iter().zip(vb).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
-        assert!(diff <= 1e-6, "{name} differs by {diff} after kill and resume");
-    }
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-#[test]
-fn a_diverging_loss_stops_the_run_naming_step_and_term() {
-    let dir = scratch("nan");
-    let r = dir.join("run");
-    let args = [train_args(r.to_str().unwrap(), "20"), vec!["--lr", "1e30", "--optimizer", "sgd", "--checkpoint-every", "1", "--validate-every", "0"]].concat();
-    let (code, out, err) = run(&args);
-    assert_ne!(code, 0, "{out}{err}");
-    let line = err.lines().last().unwrap_or("");
-    assert!(line.starts_with("error: training: the loss term "), "{err}");
-    assert!(line.contains(" at step ") && line.contains("last good checkpoint"), "{err}");
-    assert!(!err.contains("panicked"), "{err}");
-    // The last good checkpoint loads, and holds finite parameters.
-    let ck = rpnet_gpu::checkpoint::read_safetensors(&r.join("last.safetensors")).unwrap();
-    let step: u64 = ck.metadata["step"].parse().unwrap();
-    assert!(line.contains(&format!("(step {step})")), "{line} vs checkpoint step {step}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -203,28 +142,34 @@ fn bad_input_fails_in_one_line() {
     let junk = dir.join("junk.safetensors");
     std::fs::write(&junk, b"not a checkpoint").unwrap();
     let missing = dir.join("no-such-scene");
-    let cases: Vec<(Vec<&str>, &str)> = vec![
-        (vec!["train", "--bogus"], "unexpected argument \"--bogus\""),
-        (vec!["train", "--scene", missing.to_str().unwrap()], "no such folder"),
-        (vec!["train", "--variant", "resnet"], "unknown variant"),
-        (vec!["train", "--steps", "many"], "--steps expects a number"),
-        (vec!["train", "--input", "24"], "too small for GoogLeNet"),
-        (vec!["eval", "--checkpoint", junk.to_str().unwrap(), "--scene", scene().to_str().unwrap()], "not a valid checkpoint"),
-        (vec!["eval", "--scene", scene().to_str().unwrap()], "eval needs --checkpoint"),
-        (vec!["predict", "--checkpoint", junk.to_str().unwrap(), "a.png"], "predict needs two images"),
-        (vec!["train", "--resume", missing.to_str().unwrap()], "cannot read the run's config"),
-        (vec!["report", missing.to_str().unwrap()], "train writes it when a run ends"),
-        (vec!["baseline", "--scene", scene().to_str().unwrap(), "--features", "orb"], "unknown method"),
-        (vec!["train", "--test-checkpoint", "worst"], "--test-checkpoint expects best or last"),
-        (vec!["train", "--mirror", "maybe"], "--mirror expects on or off"),
-        (vec!["train", "--replicas", "0"], "--replicas expects a count of at least 1 or auto"),
-        (vec!["train", "--rel-t", "-1"], "--rel-t -1 must be a non-negative number"),
-        (vec!["train", "--variant", "posenet", "--abs-q", "nan"], "--abs-q (or --beta) NaN must be a non-negative number"),
-        (vec!["train", "--beta", "-2"], "--rel-q (or --beta) -2 must be a non-negative number"),
+    // Wrong arguments exit with 2, failures while running (a file, the device) with 1.
+    let cases: Vec<(Vec<&str>, i32, &str)> = vec![
+        (vec!["train", "--bogus"], 2, "unexpected argument '--bogus'"),
+        (vec!["train", "--stpes", "3"], 2, "a similar argument exists: '--steps'"),
+        (vec!["train", "--scene", missing.to_str().unwrap()], 2, "no such folder"),
+        (vec!["train", "--variant", "resnet"], 2, "unknown variant"),
+        (vec!["train", "--steps", "many"], 2, "invalid value 'many' for '--steps"),
+        (vec!["train", "--steps", "0"], 2, "invalid value '0' for '--steps"),
+        (vec!["train", "--steps", "3", "--epochs", "2"], 2, "cannot be used with"),
+        (vec!["train", "--resume", missing.to_str().unwrap(), "--lr", "0.1"], 2, "cannot be used with"),
+        (vec!["train", "--input", "24"], 2, "too small for GoogLeNet"),
+        (vec!["eval", "--checkpoint", junk.to_str().unwrap(), "--scene", scene().to_str().unwrap()], 1, "not a valid checkpoint"),
+        (vec!["eval", "--scene", scene().to_str().unwrap()], 2, "required arguments were not provided: --checkpoint"),
+        (vec!["predict", "--checkpoint", junk.to_str().unwrap(), "a.png"], 2, "predict needs two images"),
+        (vec!["train", "--resume", missing.to_str().unwrap()], 1, "cannot read the run's config"),
+        (vec!["report", missing.to_str().unwrap()], 1, "train writes it when a run ends"),
+        (vec!["baseline", "--scene", scene().to_str().unwrap(), "--features", "orb"], 2, "invalid value 'orb' for '--features"),
+        (vec!["train", "--test-checkpoint", "worst"], 2, "invalid value 'worst' for '--test-checkpoint"),
+        (vec!["train", "--mirror", "maybe"], 2, "invalid value 'maybe' for '--mirror"),
+        (vec!["train", "--replicas", "0"], 2, "expects a count of at least 1 or auto"),
+        (vec!["train", "--rel-t", "-1"], 2, "--rel-t -1 must be a non-negative number"),
+        (vec!["train", "--variant", "posenet", "--abs-q", "nan"], 2, "invalid value 'nan' for '--abs-q <ABS_Q>': expects a finite number"),
+        (vec!["train", "--beta", "-2"], 2, "--rel-q (or --beta) -2 must be a non-negative number"),
+        (vec!["trian"], 2, "a similar subcommand exists: 'train'"),
     ];
-    for (args, want) in cases {
+    for (args, want_code, want) in cases {
         let (code, _, err) = run(&args);
-        assert_eq!(code, 2, "{args:?}: {err}");
+        assert_eq!(code, want_code, "{args:?}: {err}");
         assert!(err.contains(want), "{args:?}: {err}");
         assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: not one line: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");

@@ -4,6 +4,7 @@
 //! knows about the GPU or the network.
 
 pub mod cambridge;
+pub mod fingerprint;
 pub mod pairs;
 pub mod preprocess;
 pub mod loader;

@@ -65,10 +65,6 @@ pub struct MeanImage {
 
 const MEAN_MAGIC: &[u8; 8] = b"RPNMEAN1";
 
-/// FNV-1a of the training pose file: the cache is stale when the split changes.
-fn fingerprint(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf29ce484222325u64, |h, b| (h ^ *b as u64).wrapping_mul(0x100000001b3))
-}
 
 impl MeanImage {
     /// Where the cache of a scene's mean image at a short side lives.
@@ -119,19 +115,33 @@ impl MeanImage {
     }
 
     /// The cached mean of the scene's training split, computing and caching it when missing
-    /// or stale (the cache records a fingerprint of dataset_train.txt).
+    /// or stale (the cache records a fingerprint of dataset_train.txt and of each frame's
+    /// size and time). The cache lives in the scene folder, or in the user's cache folder
+    /// when the scene cannot be written (a read-only dataset), or nowhere.
     pub fn for_scene(scene_root: &Path, train: &[Frame], workers: usize, short: u32) -> Result<MeanImage> {
-        let pose_file = scene_root.join("dataset_train.txt");
-        let fp = fingerprint(&std::fs::read(&pose_file).map_err(|e| input_err(&pose_file, None, format!("cannot read: {e}")))?);
-        let cache = MeanImage::cache_path(scene_root, short);
-        if let Ok(bytes) = std::fs::read(&cache) {
-            if let Some(mean) = MeanImage::decode_cache(&bytes, fp) {
-                return Ok(mean);
+        let fp = crate::data::fingerprint::frames(scene_root, crate::data::cambridge::Split::Train, train)?;
+        let places: Vec<PathBuf> = [Some(MeanImage::cache_path(scene_root, short)), MeanImage::user_cache_path(scene_root, short)].into_iter().flatten().collect();
+        for cache in &places {
+            if let Ok(bytes) = std::fs::read(cache) {
+                if let Some(mean) = MeanImage::decode_cache(&bytes, fp) {
+                    return Ok(mean);
+                }
             }
         }
         let mean = MeanImage::compute(scene_root, train, workers, short)?;
-        crate::fsutil::write_atomic(&cache, &mean.encode_cache(fp))?;
+        let bytes = mean.encode_cache(fp);
+        let _cached = places.iter().any(|cache| cache.parent().is_some_and(|d| std::fs::create_dir_all(d).is_ok()) && crate::fsutil::write_atomic(cache, &bytes).is_ok());
         Ok(mean)
+    }
+
+    /// The cache's place outside the scene: $RPNET_CACHE, else $XDG_CACHE_HOME/rpnet-gpu,
+    /// else ~/.cache/rpnet-gpu; one file per scene folder and short side.
+    fn user_cache_path(scene_root: &Path, short: u32) -> Option<PathBuf> {
+        let xdg = || std::env::var_os("XDG_CACHE_HOME").map(PathBuf::from).or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")));
+        let base = std::env::var_os("RPNET_CACHE").map(PathBuf::from).or_else(|| xdg().map(|d| d.join("rpnet-gpu")))?;
+        let canonical = std::fs::canonicalize(scene_root).ok()?;
+        let key = crate::data::fingerprint::Fnv64::default().bytes(canonical.to_string_lossy().as_bytes()).hex();
+        Some(base.join(format!("mean_image_{short}_{key}.bin")))
     }
 
     fn encode_cache(&self, fingerprint: u64) -> Vec<u8> {
@@ -203,4 +213,30 @@ pub fn to_network_input(img: &RgbImage, mean: &MeanImage, w: Window, crop: u32, 
         }
     }
     Ok(())
+}
+
+/// The network input of one photo at test time: resized to `short` on its short side, its
+/// centre crop minus the centre crop of the mean image, CHW BGR into `out` (3 * crop^2).
+/// The same as training's test-time input when the photo has the training frames' shape;
+/// photos of other shapes take the mean's centre.
+pub fn centre_input(img: &RgbImage, mean: &MeanImage, short: u32, crop: u32, out: &mut [f32]) -> Result<()> {
+    let img = resize_short_side(img, short);
+    if img.width() < crop || img.height() < crop {
+        return Err(crate::Error::Shape { op: "centre_input", detail: format!("resized to {}x{}, smaller than the {crop} crop", img.width(), img.height()) });
+    }
+    let mw = centre_window(mean.width, mean.height, crop);
+    let iw = centre_window(img.width(), img.height(), crop);
+    let cropped_mean = MeanImage {
+        width: crop,
+        height: crop,
+        images: mean.images,
+        data: (0..crop as usize)
+            .flat_map(|y| {
+                let row = (mw.y as usize + y) * mean.width as usize * 3 + mw.x as usize * 3;
+                mean.data[row..row + crop as usize * 3].to_vec()
+            })
+            .collect(),
+    };
+    let cropped = image::imageops::crop_imm(&img, iw.x, iw.y, crop, crop).to_image();
+    to_network_input(&cropped, &cropped_mean, Window { x: 0, y: 0 }, crop, out)
 }

@@ -17,7 +17,16 @@ pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: 
     let loaded = checkpoint::load(path, gpu)?;
     let scene: PathBuf = match scene {
         Some(s) => s.to_path_buf(),
-        None => loaded.metadata.get("scene").map(PathBuf::from).ok_or_else(|| input_err(path, None, "the checkpoint names no scene; give --scene"))?,
+        None => {
+            let scene = loaded.metadata.get("scene").map(PathBuf::from).ok_or_else(|| input_err(path, None, "the checkpoint names no scene; give --scene"))?;
+            // The scene the checkpoint names must still be the one it trained on (a
+            // re-rendered scene or another one at the same relative path would give
+            // plausible but wrong numbers).
+            if let Some(fp) = loaded.metadata.get("scene_fingerprint") {
+                crate::data::fingerprint::check_scene(&scene, fp, &format!("the checkpoint {}", path.display()))?;
+            }
+            scene
+        }
     };
     let pair_seed = loaded.metadata.get("pair_seed").and_then(|s| s.parse().ok()).unwrap_or(1);
     let pairs = ScenePairs::load(&scene, pair_seed)?;

@@ -11,8 +11,12 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrainConfig {
-    /// The scene folder (Cambridge layout).
+    /// The scene folder (Cambridge layout); absolute once a run has started.
     pub scene: PathBuf,
+    /// The fingerprint of the scene's pose files (`data::fingerprint::scene`), recorded
+    /// when the run starts. Older configs lack it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scene_fingerprint: Option<String>,
     pub model: ModelConfig,
     /// Frames are resized so their smaller side is this before cropping `model.input`.
     pub short_side: u32,
@@ -43,6 +47,43 @@ pub struct TrainConfig {
     /// it: the best on validation.
     #[serde(default)]
     pub test_checkpoint: TestCheckpoint,
+    /// Every command that trained in the run folder: the start, then each resume.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub history: Vec<Invocation>,
+}
+
+/// One command that trained a run: what was typed, by which build, when, on what.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Invocation {
+    pub command: Vec<String>,
+    pub version: String,
+    /// UTC, ISO 8601.
+    pub started: String,
+    pub device: String,
+    /// The step it started at (0 for the run's start).
+    pub from_step: u64,
+}
+
+impl Invocation {
+    pub fn now(command: Vec<String>, device: String, from_step: u64) -> Invocation {
+        Invocation { command, version: crate::VERSION.to_string(), started: utc_now(), device, from_step }
+    }
+}
+
+/// The current time as `YYYY-MM-DDTHH:MM:SSZ` (days to civil date: Howard Hinnant's algorithm).
+pub fn utc_now() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs()) as i64;
+    let (days, rem) = (secs.div_euclid(86400), secs.rem_euclid(86400));
+    let z = days + 719468;
+    let era = z.div_euclid(146097);
+    let doe = z - era * 146097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
 }
 
 /// Which checkpoint a run is judged by.
@@ -88,6 +129,7 @@ impl TrainConfig {
         let steps_per_epoch = (pairs / batch).max(1) as u64;
         TrainConfig {
             scene: scene.to_path_buf(),
+            scene_fingerprint: None,
             model: ModelConfig::full(variant),
             short_side: SHORT_SIDE,
             optimizer: OptimizerConfig {
@@ -107,6 +149,7 @@ impl TrainConfig {
             checkpoint_every: 5 * steps_per_epoch,
             pair_seed: 1,
             test_checkpoint: TestCheckpoint::Best,
+            history: Vec::new(),
         }
     }
 
@@ -135,6 +178,7 @@ impl TrainConfig {
         }
         TrainConfig {
             scene: scene.to_path_buf(),
+            scene_fingerprint: None,
             model,
             short_side: short_side_for(input),
             optimizer: OptimizerConfig {
@@ -154,8 +198,10 @@ impl TrainConfig {
             seed: 1,
             init: Init::Xavier,
             init_onnx: None,
-            // Minutes of training on one small scene: consistent labels matter more than augmentation.
-            random_crops: false,
+            // On the built-in job random crops (the paper's augmentation) lowered both test
+            // medians on every seed tried (docs/EXPERIMENTS.md: seed 0 from 0.45 / 0.56 of
+            // the floors to 0.41 / 0.34); not measured on a GPU's config, so off there.
+            random_crops: cpu_adapter,
             mirror: false,
             validate_every: steps / 5,
             validation_pairs: 48,
@@ -166,6 +212,7 @@ impl TrainConfig {
             // steadily to the last step while the best validation score can come at step
             // 100), so a minutes-long run is judged at the end of its budget.
             test_checkpoint: TestCheckpoint::Last,
+            history: Vec::new(),
         }
     }
 
@@ -187,9 +234,26 @@ impl TrainConfig {
         if (self.short_side as usize) < m.input {
             return Err(format!("--short-side {} is smaller than the {} crop", self.short_side, m.input));
         }
-        let lr = self.optimizer.schedule.base;
+        let o = &self.optimizer;
+        let lr = o.schedule.base;
         if !(lr.is_finite() && lr > 0.0) {
             return Err(format!("--lr {lr} must be a positive number"));
+        }
+        let gamma = o.schedule.gamma;
+        if !(gamma.is_finite() && gamma > 0.0 && gamma <= 1.0) {
+            return Err(format!("--lr-gamma {gamma} must lie in (0, 1] (the factor the learning rate is multiplied by every --lr-every steps)"));
+        }
+        if !(o.weight_decay.is_finite() && o.weight_decay >= 0.0) {
+            return Err(format!("--weight-decay {} must be a non-negative number", o.weight_decay));
+        }
+        match o.kind {
+            OptimizerKind::Sgd { momentum, .. } if !(momentum.is_finite() && (0.0..1.0).contains(&momentum)) => {
+                return Err(format!("--momentum {momentum} must lie in [0, 1)"));
+            }
+            OptimizerKind::Adam { beta1, beta2, eps } if !([beta1, beta2].iter().all(|b| (0.0..1.0).contains(b)) && eps.is_finite() && eps > 0.0) => {
+                return Err(format!("Adam's beta1 {beta1} and beta2 {beta2} must lie in [0, 1) and eps {eps} be positive"));
+            }
+            _ => {}
         }
         for (name, w) in [
             ("--rel-t", m.weights.rel_t),

@@ -11,6 +11,9 @@ use std::path::Path;
 pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
+    /// The share of the values past the x axis's end (a cumulative histogram that has not
+    /// reached 1 there): marked at the right edge, so clipped errors are not hidden.
+    pub past_axis: Option<f64>,
 }
 
 pub struct LinePlot {
@@ -46,9 +49,30 @@ fn put(img: &mut RgbImage, x: i64, y: i64, c: [u8; 3]) {
     }
 }
 
+/// The ASCII the bitmap font can draw for a character: itself, a transliteration of the
+/// Latin letters and signs that scene and method names use (é -> e, ß -> ss, ° -> deg), or
+/// '?' for the rest.
+pub fn ascii_of(ch: char) -> std::borrow::Cow<'static, str> {
+    if ch.is_ascii() && !ch.is_ascii_control() {
+        return ch.to_string().into();
+    }
+    const TABLE: [(&str, &str); 24] = [
+        ("àáâãäåā", "a"), ("ÀÁÂÃÄÅĀ", "A"), ("çćč", "c"), ("ÇĆČ", "C"), ("èéêëēę", "e"), ("ÈÉÊËĒĘ", "E"),
+        ("ìíîïī", "i"), ("ÌÍÎÏĪ", "I"), ("ñń", "n"), ("ÑŃ", "N"), ("òóôõöøō", "o"), ("ÒÓÔÕÖØŌ", "O"),
+        ("ùúûüū", "u"), ("ÙÚÛÜŪ", "U"), ("ýÿ", "y"), ("Ý", "Y"), ("šś", "s"), ("ŠŚ", "S"), ("žźż", "z"),
+        ("ŽŹŻ", "Z"), ("‐‑–—−", "-"), ("‘’′", "'"), ("“”″", "\""), ("×", "x"),
+    ];
+    const WORDS: [(char, &str); 7] = [('ß', "ss"), ('æ', "ae"), ('Æ', "AE"), ('°', "deg"), ('µ', "u"), ('≤', "<="), ('≥', ">=")];
+    if let Some((_, a)) = TABLE.iter().find(|(from, _)| from.contains(ch)) {
+        return (*a).into();
+    }
+    WORDS.iter().find(|(c, _)| *c == ch).map_or("?".into(), |(_, w)| (*w).into())
+}
+
 /// Text with its top-left corner at (x, y).
 fn text(img: &mut RgbImage, x: i64, y: i64, s: &str, c: [u8; 3]) {
-    for (i, ch) in s.chars().enumerate() {
+    let ascii: String = s.chars().map(ascii_of).collect();
+    for (i, ch) in ascii.chars().enumerate() {
         let code = ch as usize;
         let glyph = if (32..127).contains(&code) { &font::GLYPHS[code - 32] } else { &font::GLYPHS['?' as usize - 32] };
         for (row, bits) in glyph.iter().enumerate() {
@@ -62,7 +86,7 @@ fn text(img: &mut RgbImage, x: i64, y: i64, s: &str, c: [u8; 3]) {
 }
 
 fn text_width(s: &str) -> i64 {
-    (s.chars().count() * font::WIDTH) as i64
+    (s.chars().map(|c| ascii_of(c).len()).sum::<usize>() * font::WIDTH) as i64
 }
 
 /// A line of `thickness` pixels from (x0, y0) to (x1, y1) (Bresenham, thickened square).
@@ -158,6 +182,11 @@ impl LinePlot {
                     line(&mut img, to_px(w[0].0, w[0].1), to_px(w[1].0, w[1].1), c, 2);
                 }
             }
+            if let (Some(share), Some(&(_, last_y))) = (s.past_axis.filter(|p| *p > 0.0), s.points.last()) {
+                let note = format!("{:.0}% past >", share * 100.0);
+                let (_, py) = to_px(x1, last_y);
+                text(&mut img, LEFT + pw - text_width(&note) - 2, py - font::HEIGHT as i64 - 3 - 12 * i as i64, &note, c);
+            }
             // Legend, bottom right inside the plot area.
             let ly = TOP + ph - 16 - 16 * (self.series.len() - 1 - i) as i64;
             let lx = LEFT + pw - 12 - text_width(&s.label) - 28;
@@ -173,7 +202,7 @@ impl LinePlot {
 }
 
 /// One bar per method (a median error each), coloured as in the line plots, the values
-/// written above the bars and the names in a legend.
+/// written above the bars and the names under them.
 pub struct BarPlot {
     pub title: String,
     pub bars: Vec<(String, f64)>,
@@ -201,11 +230,14 @@ impl BarPlot {
                 let value = tick_label((v * 100.0).round() / 100.0);
                 text(&mut img, (x0 + x1) / 2 - text_width(&value) / 2, y_px(*v) - font::HEIGHT as i64 - 2, &value, ink);
             }
-            // Legend under the axis, one entry per bar.
-            let lx = LEFT + (i as i64 % 3) * (pw / 3);
-            let ly = TOP + ph + 8 + (i as i64 / 3) * 14;
-            line(&mut img, (lx, ly + 5), (lx + 14, ly + 5), c, 5);
-            text(&mut img, lx + 20, ly, label, ink);
+            // The bar's name under it, on as many lines as its slot needs (three at most).
+            let per_line = ((slot - 4) / font::WIDTH as i64).max(3) as usize;
+            let ascii: String = label.chars().map(ascii_of).collect();
+            let chars: Vec<char> = ascii.chars().collect();
+            for (row, part) in chars.chunks(per_line).take(3).enumerate() {
+                let part: String = part.iter().collect();
+                text(&mut img, (x0 + x1) / 2 - text_width(&part) / 2, TOP + ph + 6 + row as i64 * 13, &part, ink);
+            }
         }
         img
     }
@@ -234,4 +266,48 @@ pub fn cumulative(errors: &[f64], max: f64, steps: usize) -> Vec<(f64, f64)> {
             (x, sorted.partition_point(|&e| e <= x) as f64 / n)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn inked(img: &RgbImage, x: std::ops::Range<u32>, y: std::ops::Range<u32>) -> usize {
+        x.flat_map(|px| y.clone().map(move |py| (px, py))).filter(|&(px, py)| img.get_pixel(px, py).0 != [255, 255, 255]).count()
+    }
+
+    #[test]
+    fn accented_letters_are_drawn_as_their_ascii_base() {
+        let draw = |s: &str| {
+            let mut img = RgbImage::from_pixel(200, 20, Rgb([255, 255, 255]));
+            text(&mut img, 0, 0, s, INK);
+            img
+        };
+        assert_eq!(draw("Église Saint-Étienne"), draw("Eglise Saint-Etienne"));
+        assert_eq!(draw("30°"), draw("30deg"));
+        assert_ne!(draw("é"), draw("?"));
+        assert_eq!(ascii_of('☃'), "?");
+    }
+
+    #[test]
+    fn bars_carry_their_names_under_them() {
+        let plot = BarPlot { title: "t".into(), bars: vec![("RPNet".into(), 2.0), ("SURFFull".into(), 1.0)] };
+        let img = plot.render();
+        let below_axis = (HEIGHT as i64 - BOTTOM + 6) as u32..(HEIGHT as i64 - BOTTOM + 19) as u32;
+        let slot = (WIDTH as i64 - LEFT - RIGHT) / 2;
+        for i in 0..2 {
+            let x = (LEFT + i * slot) as u32..(LEFT + (i + 1) * slot) as u32;
+            assert!(inked(&img, x, below_axis.clone()) > 20, "bar {i} has no name under it");
+        }
+    }
+
+    #[test]
+    fn values_past_the_axis_are_marked() {
+        let series = |past| Series { label: "m".into(), points: vec![(0.0, 0.0), (10.0, 0.6)], past_axis: past };
+        let plot = |past| LinePlot { title: "t".into(), x_label: "x".into(), y_label: "y".into(), x_range: (0.0, 10.0), y_range: (0.0, 1.0), series: vec![series(past)] };
+        let (marked, plain) = (plot(Some(0.4)).render(), plot(None).render());
+        let near_end = (WIDTH as i64 - RIGHT - 80) as u32..(WIDTH as i64 - RIGHT) as u32;
+        let rows = TOP as u32..(HEIGHT as i64 - BOTTOM - 40) as u32;
+        assert!(inked(&marked, near_end.clone(), rows.clone()) > inked(&plain, near_end, rows) + 30, "no mark for the 40 % past the axis");
+    }
 }

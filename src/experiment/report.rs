@@ -146,7 +146,11 @@ pub fn cumulative_plots(dir: &Path, prefix: &str, evals: &[&Evaluation]) -> Resu
         let max = if stem == "translation" { max } else { max.min(180.0) };
         let series: Vec<Series> = evals
             .iter()
-            .map(|e| Series { label: e.method.clone(), points: cumulative(&e.pairs.iter().map(|p| value(&p.errors)).collect::<Vec<_>>(), max, 200) })
+            .map(|e| {
+                let points = cumulative(&e.pairs.iter().map(|p| value(&p.errors)).collect::<Vec<_>>(), max, 200);
+                let past_axis = points.last().map(|p| 1.0 - p.1);
+                Series { label: e.method.clone(), points, past_axis }
+            })
             .collect();
         let mut csv = String::from("threshold");
         for s in &series {

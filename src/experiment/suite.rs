@@ -65,7 +65,7 @@ pub fn run(gpu: &Gpu, opts: &SuiteOptions, mut log: impl FnMut(Event)) -> Result
             cfg.steps = steps;
         }
         log(Event::Training(variant, &run.0));
-        let outcome = train::train(gpu, &run, &cfg, &TrainOptions { resume, quiet: opts.quiet, replicas: opts.replicas.min(cfg.batch).max(1) })?;
+        let outcome = train::train(gpu, &run, &cfg, &TrainOptions { resume, quiet: opts.quiet, replicas: opts.replicas.min(cfg.batch).max(1), scene: None, command: std::env::args().collect() })?;
         log(Event::Trained(variant, outcome.seconds));
         let cfg = TrainConfig::load(&run.config())?;
         let mut eval = super::assess::evaluate_checkpoint(gpu, &run.final_checkpoint(cfg.test_checkpoint), Some(&opts.scene), "test", opts.quiet)?;

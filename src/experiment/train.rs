@@ -9,7 +9,7 @@ use super::config::{TestCheckpoint, TrainConfig};
 use super::evaluate::{evaluate, floor_summary, Summary};
 use super::progress::Progress;
 use crate::checkpoint::{self, Metadata};
-use crate::data::cambridge::Scene;
+use crate::data::cambridge::{Scene, Split};
 use crate::data::loader::{Loader, LoaderConfig};
 use crate::data::pairs::{read_pair_list, scene_splits, PairRecord};
 use crate::data::preprocess::MeanImage;
@@ -45,6 +45,10 @@ impl RunDir {
     pub fn best(&self) -> PathBuf {
         self.0.join("best.safetensors")
     }
+    /// The progress log: a line every tenth of the run, validations, the stop.
+    pub fn log(&self) -> PathBuf {
+        self.0.join("train.log")
+    }
     /// The checkpoint to evaluate: the last, or the best on validation when asked and there is one.
     pub fn final_checkpoint(&self, which: TestCheckpoint) -> PathBuf {
         if which == TestCheckpoint::Best && self.best().exists() {
@@ -71,14 +75,21 @@ impl ScenePairs {
     pub fn load(scene_root: &Path, seed: u64) -> Result<ScenePairs> {
         let scene = Scene::open(scene_root)?;
         let files: Vec<PathBuf> = ["train", "validation", "test"].iter().map(|s| scene_root.join(format!("pairs_{s}.txt"))).collect();
-        if files.iter().all(|f| f.exists()) {
-            return Ok(ScenePairs {
-                train: read_pair_list(&files[0])?,
-                validation: read_pair_list(&files[1])?,
-                test: read_pair_list(&files[2])?,
-                scene,
-                source: format!("pair lists pairs_*.txt in {}", scene_root.display()),
-            });
+        let (present, missing): (Vec<&PathBuf>, Vec<&PathBuf>) = files.iter().partition(|f| f.exists());
+        if !present.is_empty() && !missing.is_empty() {
+            let names = |v: &[&PathBuf]| v.iter().map(|f| f.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect::<Vec<_>>().join(", ");
+            return Err(input_err(
+                missing[0],
+                None,
+                format!("missing beside {}: a scene's pair lists are used all three or not at all; write them with `rpnet-gpu pairs --scene {}` or remove the others", names(&present), scene_root.display()),
+            ));
+        }
+        if missing.is_empty() {
+            let (train, validation, test) = (read_pair_list(&files[0])?, read_pair_list(&files[1])?, read_pair_list(&files[2])?);
+            for (list, split) in [(&train, Split::Train), (&validation, Split::Train), (&test, Split::Test)] {
+                check_pairs_against_poses(list, &scene, split)?;
+            }
+            return Ok(ScenePairs { train, validation, test, scene, source: format!("pair lists pairs_*.txt in {}", scene_root.display()) });
         }
         let [train, validation, test] = scene_splits(&scene, seed).map(|s| s.pairs);
         Ok(ScenePairs { scene, train, validation, test, source: format!("pairs generated with seed {seed}") })
@@ -92,6 +103,33 @@ impl ScenePairs {
             _ => None,
         }
     }
+}
+
+/// Every pair of a list names frames of `split`'s pose file with the poses listed there: a
+/// list left from other poses (a re-rendered scene, another scene's lists) is an error
+/// rather than wrong labels.
+fn check_pairs_against_poses(pairs: &[PairRecord], scene: &Scene, split: Split) -> Result<()> {
+    let file = split.file_name();
+    let frames: std::collections::HashMap<&str, &crate::data::cambridge::Frame> = scene.frames(split).iter().map(|f| (f.image.as_str(), f)).collect();
+    let rebuild = format!("the pair lists were made from other poses; rebuild them with `rpnet-gpu pairs --scene {}`", scene.root.display());
+    for p in pairs {
+        for (image, pose) in [(&p.image_a, &p.pose_a), (&p.image_b, &p.pose_b)] {
+            let Some(frame) = frames.get(image.as_str()) else {
+                return Err(Error::Training(format!("{image}{} is not in {file}: {rebuild}", p.listed_at())));
+            };
+            // Both files hold 6 decimals; a quaternion and its negation are one rotation.
+            let moved = (frame.pose.centre - pose.centre).length();
+            let turned = 1.0 - frame.pose.rotation.dot(pose.rotation).abs();
+            if moved > 1e-4 || turned > 1e-6 {
+                return Err(Error::Training(format!(
+                    "{image}{}: its pose differs from {file}{} ({moved:.4} m apart): {rebuild}",
+                    p.listed_at(),
+                    frame.listed_at()
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The loss targets of a batch: absolute poses of the first images then the second ones, and
@@ -209,6 +247,9 @@ fn checkpoint_metadata(cfg: &TrainConfig, best: Option<(f64, u64)>) -> Metadata 
     let mut m = Metadata::new();
     m.insert("short_side".into(), cfg.short_side.to_string());
     m.insert("scene".into(), cfg.scene.display().to_string());
+    if let Some(fp) = &cfg.scene_fingerprint {
+        m.insert("scene_fingerprint".into(), fp.clone());
+    }
     m.insert("pair_seed".into(), cfg.pair_seed.to_string());
     if let Some((score, step)) = best {
         m.insert("best_score".into(), score.to_string());
@@ -224,20 +265,87 @@ pub struct TrainOptions {
     pub quiet: bool,
     /// Devices the batch is spread over (data-parallel replicas on the adapter; 1: none).
     pub replicas: usize,
+    /// Where a resumed run's scene is now, when it moved (checked against the fingerprint
+    /// the run recorded).
+    pub scene: Option<PathBuf>,
+    /// The command line, recorded in config.json's history.
+    pub command: Vec<String>,
+}
+
+/// The lock a training command holds on its run folder: a second writer fails at once,
+/// naming the holder. The OS drops it when the process ends, however it ends, so a killed
+/// run never leaves a lock behind.
+pub struct RunLock {
+    _file: std::fs::File,
+}
+
+impl RunDir {
+    pub fn lock_path(&self) -> PathBuf {
+        self.0.join("train.lock")
+    }
+
+    /// Takes the run folder's lock (creating the folder).
+    pub fn lock(&self) -> Result<RunLock> {
+        std::fs::create_dir_all(&self.0).map_err(|e| input_err(&self.0, None, format!("cannot create the run folder: {e}")))?;
+        let path = self.lock_path();
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(|e| input_err(&path, None, format!("cannot open the run's lock file: {e}")))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let holder = std::fs::read_to_string(&path).unwrap_or_default();
+                let holder = holder.trim();
+                return Err(input_err(
+                    &self.0,
+                    None,
+                    format!("another process is training in this run folder ({}); wait for it or choose another --run", if holder.is_empty() { "holder unknown" } else { holder }),
+                ));
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(input_err(&path, None, format!("cannot lock the run folder: {e}"))),
+        }
+        use std::io::{Seek, Write};
+        let host = std::env::var("HOSTNAME").unwrap_or_default();
+        let me = format!("pid {}{}", std::process::id(), if host.is_empty() { String::new() } else { format!(" on {host}") });
+        // Who holds it, for the message above; the lock itself is the flock, not this text.
+        let _ = file.set_len(0).and_then(|_| file.rewind()).and_then(|_| file.write_all(me.as_bytes()));
+        Ok(RunLock { _file: file })
+    }
 }
 
 /// Starts (or resumes) the run in `run`. A new run writes `cfg` as its config; a resumed
 /// run reads its own and takes only `cfg.steps` from the caller (to train longer).
 pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainOutcome> {
+    // Where the folder exists someone may be training in it: find out before anything else.
+    let early_lock = if run.0.is_dir() { Some(run.lock()?) } else { None };
+    let fresh = !opts.resume || !run.last().exists();
     let cfg = if opts.resume {
-        TrainConfig { steps: cfg.steps, ..TrainConfig::load(&run.config())? }
-    } else {
-        if run.config().exists() {
-            return Err(input_err(&run.0, None, "already holds a run (config.json); resume it with --resume or choose another --run"));
+        if !run.config().exists() {
+            return Err(input_err(&run.0, None, "holds no run to resume (no config.json)"));
         }
+        let mut saved = TrainConfig::load(&run.config())?;
+        saved.steps = cfg.steps;
+        if let Some(scene) = &opts.scene {
+            saved.scene = scene.clone();
+        }
+        if let Some(fp) = &saved.scene_fingerprint {
+            crate::data::fingerprint::check_scene(&saved.scene, fp, &format!("the run {}", run.0.display()))?;
+        }
+        saved.scene = canonical(&saved.scene)?;
+        saved
+    } else {
         cfg.check().map_err(Error::Training)?;
-        cfg.clone()
+        // A run is tied to its scene by the absolute path and the pose files' fingerprint,
+        // so eval and --resume work from any folder and notice a different scene.
+        TrainConfig { scene: canonical(&cfg.scene)?, scene_fingerprint: Some(crate::data::fingerprint::scene(&cfg.scene)?), ..cfg.clone() }
     };
+    if !opts.resume && run.config().exists() && run.last().exists() {
+        return Err(input_err(&run.0, None, "already holds a run (config.json); resume it with --resume or choose another --run"));
+    }
     // Everything that can refuse the run does so before the run folder is written.
     check_batch_fits(gpu, &cfg.model, cfg.batch)?;
     let pairs = ScenePairs::load(&cfg.scene, cfg.pair_seed)?;
@@ -245,7 +353,16 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         return Err(Error::Training(format!("{} training pairs do not fill one batch of {}", pairs.train.len(), cfg.batch)));
     }
     let mean = MeanImage::for_scene(&cfg.scene, &pairs.scene.train, LoaderConfig::default().workers, cfg.short_side)?;
-    let (model, opt, mut best) = if opts.resume && run.last().exists() {
+    let _lock = match early_lock {
+        Some(lock) => lock,
+        None => run.lock()?,
+    };
+    remove_torn_writes(&run.0);
+    let mut cfg = cfg;
+    // A folder with a config but no checkpoint is a start that failed (a bad frame found by
+    // the loader, a kill in the first steps): it holds nothing to keep, so it is started
+    // again rather than blocking a retry with the same --run.
+    let (model, opt, mut best) = if !fresh {
         let loaded = checkpoint::load(&run.last(), gpu)?;
         if loaded.model.config != cfg.model {
             return Err(input_err(&run.last(), None, "the checkpoint's model differs from the run's config.json"));
@@ -253,13 +370,16 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         let best = loaded.metadata.get("best_score").zip(loaded.metadata.get("best_step")).and_then(|(s, t)| Some((s.parse().ok()?, t.parse().ok()?)));
         (loaded.model, loaded.optimizer, best)
     } else {
-        if !opts.resume {
-            std::fs::create_dir_all(&run.0).map_err(|e| input_err(&run.0, None, format!("cannot create the run folder: {e}")))?;
-            cfg.save(&run.config())?;
-        }
         fresh_model(gpu, &cfg)?
     };
     let start = opt.step;
+    // A fresh start's history begins again (a stub's is dropped); a resume adds its line.
+    if fresh {
+        cfg.history.clear();
+    }
+    let a = gpu.adapter();
+    cfg.history.push(crate::experiment::config::Invocation::now(opts.command.clone(), format!("{} ({}, {})", a.name, a.backend, a.device_type), start));
+    cfg.save(&run.config())?;
     let mut replicas = Replicas::new(Replica { gpu: gpu.clone(), model, opt }, opts.replicas.max(1))?;
     truncate_log(&run.metrics(), start)?;
     truncate_log(&run.validation(), start)?;
@@ -281,7 +401,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         start_batch: start as usize,
         ..LoaderConfig::default()
     };
-    let mut progress = Progress::new("train", start, cfg.steps, opts.quiet);
+    let mut progress = Progress::new("train", start, cfg.steps, opts.quiet).log_to(&run.log())?;
     if start > 0 {
         progress.println(&format!("resuming {} at step {start}", run.0.display()));
     }
@@ -305,10 +425,17 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
             Error::TooLarge { .. } => Error::Training(format!("{e}; try a smaller --batch")),
             e => e,
         })?;
-        if let Some((term, v)) = losses.terms.iter().cloned().chain(std::iter::once(("total".to_string(), losses.total))).find(|(_, v)| !v.is_finite()) {
+        // Every checkpoint written is verified finite (checkpoint::save refuses others), so
+        // the one named here is one a resume or an eval can use.
+        let diverged = |what: String, progress: &mut Progress| {
             progress.finish();
             let kept = if last_saved > 0 { format!("{} (step {last_saved})", run.last().display()) } else { "none (no checkpoint was written yet)".into() };
-            return Err(Error::Training(format!("the loss term {term} is {v} at step {step}; the run stopped; the last good checkpoint is {kept}")));
+            let msg = format!("{what} at step {step}; the run stopped; the last good checkpoint is {kept}");
+            progress.log_only(&msg);
+            Error::Training(msg)
+        };
+        if let Some((term, v)) = losses.terms.iter().cloned().chain(std::iter::once(("total".to_string(), losses.total))).find(|(_, v)| !v.is_finite()) {
+            return Err(diverged(format!("the loss term {term} is {v}"), &mut progress));
         }
         last_loss = losses.total;
         let dt = t0.elapsed().as_secs_f64();
@@ -339,16 +466,24 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
                 ));
                 if improved {
                     best = Some((score, done));
-                    checkpoint::save_with_inputs(&run.best(), &replicas.primary().model, &replicas.primary().opt, &checkpoint_metadata(&cfg, best), &inputs)?;
+                    checkpoint::save_with_inputs(&run.best(), &replicas.primary().model, &replicas.primary().opt, &checkpoint_metadata(&cfg, best), &inputs)
+                        .map_err(|e| match e {
+                            Error::NonFinite(what) => diverged(format!("the parameters became non-finite ({what})"), &mut progress),
+                            e => e,
+                        })?;
                 }
             }
         }
         if done % cfg.checkpoint_every.max(1) == 0 || done == cfg.steps {
-            checkpoint::save_with_inputs(&run.last(), &replicas.primary().model, &replicas.primary().opt, &checkpoint_metadata(&cfg, best), &inputs)?;
+            checkpoint::save_with_inputs(&run.last(), &replicas.primary().model, &replicas.primary().opt, &checkpoint_metadata(&cfg, best), &inputs).map_err(|e| match e {
+                Error::NonFinite(what) => diverged(format!("the parameters became non-finite ({what})"), &mut progress),
+                e => e,
+            })?;
             last_saved = done;
         }
     }
     progress.finish();
+    write_curves(run)?;
     let seconds = started.elapsed().as_secs_f64();
     let trained = cfg.steps.saturating_sub(start);
     Ok(TrainOutcome {
@@ -367,6 +502,76 @@ fn share_images(images: &[f32], pairs: usize, range: std::ops::Range<usize>) -> 
     let per_image = images.len() / (2 * pairs);
     let part = |first: usize| &images[(first + range.start) * per_image..(first + range.end) * per_image];
     [part(0), part(pairs)].concat()
+}
+
+/// The run's curves as PNG and CSV: the training loss (averaged over windows of steps, so
+/// a long run stays readable) and the validation medians.
+pub fn write_curves(run: &RunDir) -> Result<Vec<PathBuf>> {
+    use super::plot::{LinePlot, Series};
+    let read = |path: PathBuf| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(path).unwrap_or_default().lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
+    };
+    let mut written = Vec::new();
+    let steps: Vec<(f64, f64)> = read(run.metrics()).iter().filter_map(|v| Some((v["step"].as_f64()?, v["loss"].as_f64()?))).collect();
+    if !steps.is_empty() {
+        let window = steps.len().div_ceil(200);
+        let points: Vec<(f64, f64)> = steps.chunks(window).map(|c| (c[c.len() - 1].0 + 1.0, c.iter().map(|p| p.1).sum::<f64>() / c.len() as f64)).collect();
+        let top = points.iter().map(|p| p.1).fold(0.0f64, f64::max).max(1e-9) * 1.05;
+        let last = points.last().map_or(1.0, |p| p.0);
+        let plot = LinePlot {
+            title: format!("training loss (mean of {window} step{})", if window > 1 { "s" } else { "" }),
+            x_label: "step".into(),
+            y_label: "loss".into(),
+            x_range: (0.0, last.max(1.0)),
+            y_range: (0.0, top),
+            series: vec![Series { label: "training loss".into(), points: points.clone(), past_axis: None }],
+        };
+        let png = run.0.join("curve_loss.png");
+        plot.save(&png)?;
+        let csv: String = std::iter::once("step,loss\n".to_string()).chain(points.iter().map(|(x, y)| format!("{x},{y}\n"))).collect();
+        crate::fsutil::write_atomic(&run.0.join("curve_loss.csv"), csv.as_bytes())?;
+        written.push(png);
+    }
+    let validation: Vec<(f64, f64, f64)> = read(run.validation())
+        .iter()
+        .filter_map(|v| Some((v["steps"].as_f64()?, v["summary"]["median_translation_m"].as_f64()?, v["summary"]["median_rotation_deg"].as_f64()?)))
+        .collect();
+    if !validation.is_empty() {
+        let last = validation.last().map_or(1.0, |v| v.0);
+        let top = validation.iter().map(|v| v.1.max(v.2)).fold(0.0f64, f64::max).max(1e-9) * 1.05;
+        let plot = LinePlot {
+            title: "validation medians".into(),
+            x_label: "step".into(),
+            y_label: "T (m), R (deg)".into(),
+            x_range: (0.0, last.max(1.0)),
+            y_range: (0.0, top),
+            series: vec![
+                Series { label: "translation (m)".into(), points: validation.iter().map(|v| (v.0, v.1)).collect(), past_axis: None },
+                Series { label: "rotation (deg)".into(), points: validation.iter().map(|v| (v.0, v.2)).collect(), past_axis: None },
+            ],
+        };
+        let png = run.0.join("curve_validation.png");
+        plot.save(&png)?;
+        let csv: String = std::iter::once("step,translation_m,rotation_deg\n".to_string()).chain(validation.iter().map(|(x, t, r)| format!("{x},{t},{r}\n"))).collect();
+        crate::fsutil::write_atomic(&run.0.join("curve_validation.csv"), csv.as_bytes())?;
+        written.push(png);
+    }
+    Ok(written)
+}
+
+/// Removes the temporary files of atomic writes that a kill interrupted (`.NAME.tmpPID`).
+fn remove_torn_writes(dir: &Path) {
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') && name.contains(".tmp") {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+/// The absolute path of a scene folder.
+fn canonical(scene: &Path) -> Result<PathBuf> {
+    std::fs::canonicalize(scene).map_err(|e| input_err(scene, None, format!("not a scene folder: {e}")))
 }
 
 fn fresh_model(gpu: &Gpu, cfg: &TrainConfig) -> Result<(Model, Optimizer, Option<(f64, u64)>)> {

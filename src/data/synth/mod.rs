@@ -145,6 +145,32 @@ impl SynthConfig {
         }
     }
 
+    /// Rejects settings that cannot be rendered, naming the option where there is one.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        for (what, (w, h)) in [("frame", (self.width, self.height)), ("test frame", self.size(true))] {
+            if w < 16 || h < 16 {
+                return Err(format!("{what} size {w}x{h} is too small (16x16 at least)"));
+            }
+            if w > MAX_SIDE || h > MAX_SIDE {
+                return Err(format!("{what} size {w}x{h} is too large ({MAX_SIDE} pixels a side at most)"));
+            }
+        }
+        if !(self.fov_deg > 1.0 && self.fov_deg < 170.0) {
+            return Err(format!("field of view {} deg must lie in (1, 170)", self.fov_deg));
+        }
+        for (option, value, range) in [
+            ("--step", self.step_m, (1e-3, 10.0)),
+            ("--yaw-swing", self.yaw_swing, (0.0, 1.5)),
+            ("--yaw-rate", self.yaw_rate, (0.0, 3.2)),
+            ("--lateral", self.lateral_m, (0.0, 5.0)),
+        ] {
+            if !(value >= range.0 && value <= range.1) {
+                return Err(format!("{option} {value} must lie in [{}, {}]", range.0, range.1));
+            }
+        }
+        Ok(())
+    }
+
     /// The focal length (pixels) at a frame width.
     pub fn focal_at(&self, width: u32) -> f64 {
         width as f64 / 2.0 / (self.fov_deg.to_radians() / 2.0).tan()
@@ -347,27 +373,7 @@ fn stale_files(out: &Path) -> Vec<PathBuf> {
 /// Writes a whole scene folder. Progress goes to `progress(done, total)` (frames).
 pub fn generate(out: &Path, cfg: &SynthConfig, mut progress: impl FnMut(usize, usize) + Send) -> Result<SynthSummary> {
     let started = std::time::Instant::now();
-    for (what, (w, h)) in [("frame", (cfg.width, cfg.height)), ("test frame", cfg.size(true))] {
-        if w < 16 || h < 16 {
-            return Err(input_err(out, None, format!("{what} size {w}x{h} is too small (16x16 at least)")));
-        }
-        if w > MAX_SIDE || h > MAX_SIDE {
-            return Err(input_err(out, None, format!("{what} size {w}x{h} is too large ({MAX_SIDE} pixels a side at most)")));
-        }
-    }
-    if !(cfg.fov_deg > 1.0 && cfg.fov_deg < 170.0) {
-        return Err(input_err(out, None, format!("field of view {} deg must lie in (1, 170)", cfg.fov_deg)));
-    }
-    for (option, value, range) in [
-        ("--step", cfg.step_m, (1e-3, 10.0)),
-        ("--yaw-swing", cfg.yaw_swing, (0.0, 1.5)),
-        ("--yaw-rate", cfg.yaw_rate, (0.0, 3.2)),
-        ("--lateral", cfg.lateral_m, (0.0, 5.0)),
-    ] {
-        if !(value >= range.0 && value <= range.1) {
-            return Err(input_err(out, None, format!("{option} {value} must lie in [{}, {}]", range.0, range.1)));
-        }
-    }
+    cfg.check().map_err(|e| input_err(out, None, e))?;
     let trajectories = trajectories(cfg)?;
     let all_poses: Vec<Pose> = trajectories.iter().flat_map(|(_, _, p)| p.iter().copied()).collect();
     let world = if cfg.poses.is_some() { World::around_cameras(&all_poses, cfg.seed, cfg.hard) } else { World::street(cfg.seed, cfg.landmark_hues, cfg.hard, cfg.hard_walks.0 + cfg.hard_walks.1 > 0) };

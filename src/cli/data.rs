@@ -1,0 +1,244 @@
+//! `pairs`, `params` and `synth`: a scene's pair lists, the network's parameters, a
+//! rendered scene.
+
+use super::{finite_f64, usage, Outcome};
+use clap::Args;
+use rpnet_gpu::data::cambridge::Scene;
+use rpnet_gpu::data::pairs::{pair_stats, scene_splits, write_pair_list, PairStats};
+use rpnet_gpu::data::synth::{self, SynthConfig};
+use rpnet_gpu::experiment::progress::Progress;
+use rpnet_gpu::nn::googlenet::{ModelConfig, Variant};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Args)]
+// Given twice, the last one counts (as in most tools, and in scripts that append options).
+#[command(args_override_self = true)]
+pub struct PairsArgs {
+    /// The scene folder (Cambridge layout: dataset_train.txt, dataset_test.txt, seqN/).
+    #[arg(long)]
+    scene: PathBuf,
+    /// Where the pair lists go [default: the scene folder].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Seed of the validation hold-out and of the pair rule's sampling.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Print the statistics as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(serde::Serialize)]
+struct SplitReport {
+    split: &'static str,
+    file: String,
+    images: usize,
+    stats: Option<PairStats>,
+}
+
+#[derive(serde::Serialize)]
+struct PairsReport {
+    scene: String,
+    seed: u64,
+    splits: Vec<SplitReport>,
+}
+
+pub fn pairs(a: PairsArgs) -> Outcome {
+    let out = a.out.unwrap_or_else(|| a.scene.clone());
+    let report = write_pairs(&a.scene, &out, a.seed)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report).expect("serialises"));
+    } else {
+        print!("{}", pairs_table(&report));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Generates and writes the pair lists of a scene: the validation hold-out of the training
+/// images, then the authors' pair rule inside each split.
+fn write_pairs(scene_dir: &Path, out: &Path, seed: u64) -> rpnet_gpu::Result<PairsReport> {
+    let scene = Scene::open(scene_dir)?;
+    let mut splits = Vec::new();
+    for (name, split) in ["train", "validation", "test"].into_iter().zip(scene_splits(&scene, seed)) {
+        let file = out.join(format!("pairs_{name}.txt"));
+        write_pair_list(&file, &split.pairs)?;
+        splits.push(SplitReport { split: name, file: file.display().to_string(), images: split.images, stats: pair_stats(&split.pairs) });
+    }
+    Ok(PairsReport { scene: scene.name(), seed, splits })
+}
+
+fn pairs_table(r: &PairsReport) -> String {
+    let mut s = format!("scene {} (seed {})\n\n", r.scene, r.seed);
+    let _ = writeln!(s, "{:<11} {:>7} {:>7}   {}", "split", "images", "pairs", "file");
+    for sp in &r.splits {
+        let _ = writeln!(s, "{:<11} {:>7} {:>7}   {}", sp.split, sp.images, sp.stats.as_ref().map_or(0, |st| st.pairs), sp.file);
+    }
+    let _ = writeln!(s, "\nrelative translation T12 (m, camera 2 frame) and rotation (deg):");
+    let _ = writeln!(s, "{:<11} {:<6} {:>9} {:>9} {:>9} {:>9}", "split", "axis", "min", "max", "mean", "std");
+    for sp in &r.splits {
+        let Some(st) = &sp.stats else {
+            let _ = writeln!(s, "{:<11} (no pairs)", sp.split);
+            continue;
+        };
+        for (axis, v) in [("X", st.x), ("Y", st.y), ("Z", st.z), ("|T|", st.length), ("angle", st.rotation_deg)] {
+            let _ = writeln!(s, "{:<11} {:<6} {:>9.2} {:>9.2} {:>9.2} {:>9.2}", sp.split, axis, v.min, v.max, v.mean, v.std);
+        }
+        let _ = writeln!(s, "{:<11} median |T| {:.2} m, median angle {:.1} deg", sp.split, st.median_length, st.median_rotation_deg);
+    }
+    s
+}
+
+/// `posenet`, `rpnet`, `rpnet+` (or `rpnetplus`), `rpnetfc`.
+pub fn parse_variant(s: &str) -> Result<Variant, String> {
+    Variant::parse(s).ok_or_else(|| format!("unknown variant {s:?} (posenet, rpnet, rpnet+, rpnetfc)"))
+}
+
+#[derive(Args)]
+// Given twice, the last one counts (as in most tools, and in scripts that append options).
+#[command(args_override_self = true)]
+pub struct ParamsArgs {
+    /// The network: posenet, rpnet, rpnet+ or rpnetfc.
+    #[arg(long, default_value = "rpnet", value_parser = parse_variant)]
+    variant: Variant,
+    /// The input crop's side (pixels).
+    #[arg(long, default_value_t = 224)]
+    input: usize,
+    /// Channel width as a share of GoogLeNet's.
+    #[arg(long, default_value_t = 1.0, value_parser = finite_f64, allow_negative_numbers = true)]
+    width: f64,
+}
+
+pub fn params(a: ParamsArgs) -> Outcome {
+    let cfg = ModelConfig::quick(a.variant, a.input, a.width);
+    let specs = rpnet_gpu::nn::googlenet::parameter_specs(&cfg).map_err(|e| usage(format!("--input {} / --width {}: {e}", a.input, a.width)))?;
+    let mut total = 0;
+    for s in &specs {
+        let n: usize = s.shape.iter().product();
+        total += n;
+        println!("{:<36} {:<20} {:>10}", s.name, format!("{:?}", s.shape), n);
+    }
+    println!("{} tensors, {total} parameters", specs.len());
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(Args)]
+// Given twice, the last one counts (as in most tools, and in scripts that append options).
+#[command(args_override_self = true)]
+pub struct SynthArgs {
+    /// The scene folder to write (created; a scene already there is replaced, and the files
+    /// derived from it removed).
+    #[arg(long)]
+    out: PathBuf,
+    /// Start from the built-in job's street (32 training and 4 test walks, test frames at
+    /// 1920x1080) instead of the small default; the options below change it.
+    #[arg(long)]
+    builtin: bool,
+    /// Seed of the street and the walks.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Frames per walk.
+    #[arg(long)]
+    frames: Option<usize>,
+    /// Training walks.
+    #[arg(long = "train-seqs")]
+    train_seqs: Option<usize>,
+    /// Test walks.
+    #[arg(long = "test-seqs")]
+    test_seqs: Option<usize>,
+    /// Frame width (pixels).
+    #[arg(long)]
+    width: Option<u32>,
+    /// Frame height (pixels).
+    #[arg(long)]
+    height: Option<u32>,
+    /// Test frames' size, WIDTHxHEIGHT (e.g. 1920x1080), or `same` as the training frames.
+    #[arg(long = "test-size", value_parser = parse_test_size)]
+    test_size: Option<TestSize>,
+    /// 3-D points written to reconstruction.nvm.
+    #[arg(long)]
+    points: Option<usize>,
+    /// Distance between frames along a walk (m).
+    #[arg(long, value_parser = finite_f64, allow_negative_numbers = true)]
+    step: Option<f64>,
+    /// Amplitude of the heading's swing along a walk (rad).
+    #[arg(long = "yaw-swing", value_parser = finite_f64, allow_negative_numbers = true)]
+    yaw_swing: Option<f64>,
+    /// Rate of the heading's swing (rad per frame).
+    #[arg(long = "yaw-rate", value_parser = finite_f64, allow_negative_numbers = true)]
+    yaw_rate: Option<f64>,
+    /// Sideways wander of a walk (m).
+    #[arg(long, value_parser = finite_f64, allow_negative_numbers = true)]
+    lateral: Option<f64>,
+    /// Render along the trajectories of a Cambridge scene's pose files instead of walks.
+    #[arg(long)]
+    poses: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy)]
+pub enum TestSize {
+    Same,
+    Size(u32, u32),
+}
+
+fn parse_test_size(v: &str) -> Result<TestSize, String> {
+    if v == "same" {
+        return Ok(TestSize::Same);
+    }
+    let size = v.split_once('x').and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)));
+    size.map(|(w, h)| TestSize::Size(w, h)).ok_or_else(|| "expects WIDTHxHEIGHT (e.g. 1920x1080) or same".into())
+}
+
+pub fn synth(a: SynthArgs) -> Outcome {
+    let d = if a.builtin { SynthConfig::builtin() } else { SynthConfig::default() };
+    let cfg = SynthConfig {
+        seed: a.seed.unwrap_or(d.seed),
+        width: a.width.unwrap_or(d.width),
+        height: a.height.unwrap_or(d.height),
+        train_sequences: a.train_seqs.unwrap_or(d.train_sequences),
+        test_sequences: a.test_seqs.unwrap_or(d.test_sequences),
+        frames_per_sequence: a.frames.unwrap_or(d.frames_per_sequence),
+        points: a.points.unwrap_or(d.points),
+        poses: a.poses.clone(),
+        yaw_swing: a.yaw_swing.unwrap_or(d.yaw_swing),
+        yaw_rate: a.yaw_rate.unwrap_or(d.yaw_rate),
+        lateral_m: a.lateral.unwrap_or(d.lateral_m),
+        step_m: a.step.unwrap_or(d.step_m),
+        test_size: match a.test_size {
+            None => d.test_size,
+            Some(TestSize::Same) => None,
+            Some(TestSize::Size(w, h)) => Some((w, h)),
+        },
+        ..d.clone()
+    };
+    cfg.check().map_err(usage)?;
+    // The shared progress line: redrawn on a terminal, one line per tenth in a log.
+    let mut bar: Option<Progress> = None;
+    let summary = synth::generate(&a.out, &cfg, |done, total| {
+        let bar = bar.get_or_insert_with(|| Progress::new("rendering", 0, total as u64, false));
+        bar.update(done as u64, "frames");
+        if done == total {
+            bar.finish();
+        }
+    })?;
+    println!(
+        "wrote {}: {} train frames ({}x{}) and {} test frames ({}x{}), {} points, in {:.1} s ({:.1} frames/s)",
+        a.out.display(),
+        summary.train_frames,
+        cfg.width,
+        cfg.height,
+        summary.test_frames,
+        cfg.size(true).0,
+        cfg.size(true).1,
+        summary.points,
+        summary.seconds,
+        (summary.train_frames + summary.test_frames) as f64 / summary.seconds.max(1e-9)
+    );
+    let kinds: Vec<String> = summary.test_kinds.iter().map(|(k, n)| format!("{n} {}", k.name())).collect();
+    println!("test pairs of the pair rule by kind ({}): {}", synth::kinds::FILE, kinds.join(", "));
+    for f in &summary.removed_stale {
+        println!("removed {} (derived from the scene rendered there before)", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}

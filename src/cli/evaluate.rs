@@ -1,0 +1,292 @@
+//! `eval`, `predict` and `report`: a checkpoint on a scene's split, on photos, and results
+//! side by side.
+
+use super::{open_gpu, usage, Failure, Outcome};
+use clap::Args;
+use glam::{DQuat, DVec3};
+use rpnet_gpu::checkpoint;
+use rpnet_gpu::data::pairs::scene_relative;
+use rpnet_gpu::data::preprocess;
+use rpnet_gpu::experiment::assess;
+use rpnet_gpu::experiment::evaluate::predict_relative;
+use rpnet_gpu::experiment::report::{self, Evaluation};
+use rpnet_gpu::experiment::train::{mean_from_checkpoint, short_side_from_checkpoint};
+use rpnet_gpu::geometry::{rotation_angle_deg, wxyz};
+use rpnet_gpu::tensor::Tensor;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Args)]
+// Given twice, the last one counts (as in most tools, and in scripts that append options).
+#[command(args_override_self = true)]
+pub struct EvalArgs {
+    /// The checkpoint (a run's last.safetensors or best.safetensors).
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// The scene [default: the one the checkpoint was trained on, checked by fingerprint].
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// The split: test, validation or train.
+    #[arg(long, default_value = "test", value_parser = ["test", "validation", "train"])]
+    split: String,
+    /// Where the results and plots go [default: the checkpoint's folder].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// The adapter: an index from `devices`, or part of its name.
+    #[arg(long)]
+    device: Option<String>,
+    /// Print the summary as JSON (implies --quiet).
+    #[arg(long)]
+    json: bool,
+    /// No progress output.
+    #[arg(long)]
+    quiet: bool,
+}
+
+pub fn eval(a: EvalArgs) -> Outcome {
+    let gpu = open_gpu(a.device.as_deref())?;
+    let eval = assess::evaluate_checkpoint(&gpu, &a.checkpoint, a.scene.as_deref(), &a.split, a.quiet || a.json)?;
+    let out = a.out.clone().unwrap_or_else(|| a.checkpoint.parent().map(Path::to_path_buf).unwrap_or_default());
+    let stem = a.checkpoint.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let (json, plots) = report::write_evaluation(&out, &format!("eval_{stem}_{}_", a.split), &eval)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "summary": eval.summary, "floor": eval.floor, "results": json, "plots": plots })).expect("serialises"));
+    } else {
+        print!("{}", eval.table());
+        println!("results: {}", json.display());
+        for p in plots {
+            println!("plot: {}", p.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(Args)]
+#[command(after_help = "Give two photos, or --pairs with a list. A list holds one pair a line: two image paths, or the \
+    authors' 16-column format (path and 7 pose numbers, twice; its three header lines are skipped). Relative paths are \
+    taken from the list's folder; a 16-column path that is not found there is looked up as its trailing seqN/frame.png. \
+    Results go to --out (.json: JSON, else CSV) or, as CSV, to stdout.")]
+pub struct PredictArgs {
+    /// The checkpoint (a run's last.safetensors or best.safetensors).
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Two photos: camera A's, then camera B's.
+    #[arg(value_name = "IMAGE")]
+    images: Vec<PathBuf>,
+    /// A list of pairs to predict in one go.
+    #[arg(long, value_name = "LIST", conflicts_with = "images")]
+    pairs: Option<PathBuf>,
+    /// Where a list's results go (.json or .csv) [default: CSV on stdout].
+    #[arg(long, requires = "pairs")]
+    out: Option<PathBuf>,
+    /// Pairs per forward pass.
+    #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..=256))]
+    batch: u64,
+    /// The adapter: an index from `devices`, or part of its name.
+    #[arg(long)]
+    device: Option<String>,
+    /// Print one pair's result as JSON.
+    #[arg(long, conflicts_with = "pairs")]
+    json: bool,
+}
+
+/// One predicted pair.
+struct Prediction {
+    a: PathBuf,
+    b: PathBuf,
+    t: DVec3,
+    q: DQuat,
+}
+
+impl Prediction {
+    fn json(&self) -> serde_json::Value {
+        let dir = if self.t.length() > 0.0 { self.t / self.t.length() } else { self.t };
+        serde_json::json!({
+            "image_a": self.a, "image_b": self.b,
+            "rotation_wxyz": wxyz(self.q), "rotation_deg": rotation_angle_deg(self.q),
+            "translation_m": self.t.to_array(), "distance_m": self.t.length(), "direction": dir.to_array(),
+        })
+    }
+}
+
+const CSV_HEADER: &str = "image_a,image_b,qw,qx,qy,qz,rotation_deg,tx_m,ty_m,tz_m,distance_m";
+
+fn csv_field(p: &Path) -> String {
+    let s = p.display().to_string();
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s
+    }
+}
+
+pub fn predict(a: PredictArgs) -> Outcome {
+    let pairs: Vec<(PathBuf, PathBuf)> = match (&a.pairs, a.images.as_slice()) {
+        (Some(list), _) => read_image_pairs(list)?,
+        (None, [x, y]) => vec![(x.clone(), y.clone())],
+        (None, other) => return Err(usage(format!("predict needs two images (A.png B.png) or --pairs LIST, got {} image(s)", other.len()))),
+    };
+    if pairs.is_empty() {
+        return Err(usage("the pair list holds no pair"));
+    }
+    let gpu = open_gpu(a.device.as_deref())?;
+    let loaded = checkpoint::load(&a.checkpoint, &gpu)?;
+    let mean = mean_from_checkpoint(&loaded, &a.checkpoint)?;
+    let short = short_side_from_checkpoint(&loaded);
+    let crop = loaded.model.config.input;
+    let per_image = 3 * crop * crop;
+    let started = std::time::Instant::now();
+    let mut results = Vec::with_capacity(pairs.len());
+    for chunk in pairs.chunks(a.batch as usize) {
+        let n = chunk.len();
+        let mut input = vec![0.0f32; 2 * n * per_image];
+        for (i, (x, y)) in chunk.iter().enumerate() {
+            // First images, then second ones: the Siamese batch layout.
+            for (slot, path) in [(i, x), (n + i, y)] {
+                let img = preprocess::decode(path, "")?;
+                preprocess::centre_input(&img, &mean, short, crop as u32, &mut input[slot * per_image..(slot + 1) * per_image])
+                    .map_err(|e| Failure::Runtime(format!("{}: {e}", path.display())))?;
+            }
+        }
+        let tensor = Tensor::from_slice(&gpu, &[2 * n, 3, crop, crop], &input)?;
+        for ((x, y), (t, q)) in chunk.iter().zip(predict_relative(&loaded.model, &tensor)?) {
+            let q = if q.w < 0.0 { -q } else { q };
+            results.push(Prediction { a: x.clone(), b: y.clone(), t, q });
+        }
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    if a.pairs.is_none() {
+        let p = &results[0];
+        if a.json {
+            let mut v = p.json();
+            v["checkpoint"] = serde_json::json!(a.checkpoint);
+            println!("{}", serde_json::to_string_pretty(&v).expect("serialises"));
+        } else {
+            let w = wxyz(p.q);
+            let dir = if p.t.length() > 0.0 { p.t / p.t.length() } else { p.t };
+            println!("camera B relative to camera A (in B's frame, x_B = R x_A + T):");
+            println!("  rotation      q = [{:.5}, {:.5}, {:.5}, {:.5}] (w x y z), {:.2} deg", w[0], w[1], w[2], w[3], rotation_angle_deg(p.q));
+            println!("  translation   T = [{:.3}, {:.3}, {:.3}] m, |T| = {:.3} m", p.t.x, p.t.y, p.t.z, p.t.length());
+            println!("  direction     [{:.4}, {:.4}, {:.4}]", dir.x, dir.y, dir.z);
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let text = match &a.out {
+        Some(out) if out.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) => {
+            let v = serde_json::json!({ "checkpoint": a.checkpoint, "pairs": results.iter().map(Prediction::json).collect::<Vec<_>>() });
+            serde_json::to_string_pretty(&v).expect("serialises") + "\n"
+        }
+        _ => {
+            let mut s = format!("{CSV_HEADER}\n");
+            for p in &results {
+                let w = wxyz(p.q);
+                let _ = writeln!(
+                    s,
+                    "{},{},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4},{:.4}",
+                    csv_field(&p.a),
+                    csv_field(&p.b),
+                    w[0],
+                    w[1],
+                    w[2],
+                    w[3],
+                    rotation_angle_deg(p.q),
+                    p.t.x,
+                    p.t.y,
+                    p.t.z,
+                    p.t.length()
+                );
+            }
+            s
+        }
+    };
+    match &a.out {
+        Some(out) => rpnet_gpu::fsutil::write_atomic(out, text.as_bytes())?,
+        None => print!("{text}"),
+    }
+    eprintln!(
+        "{} pairs in {:.1} s ({:.1} pairs/s){}",
+        results.len(),
+        seconds,
+        results.len() as f64 / seconds.max(1e-9),
+        a.out.as_ref().map(|o| format!("; written to {}", o.display())).unwrap_or_default()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// A list of image pairs: two paths a line, or the authors' 16-column format.
+fn read_image_pairs(list: &Path) -> Result<Vec<(PathBuf, PathBuf)>, Failure> {
+    let text = std::fs::read_to_string(list).map_err(|e| Failure::Runtime(format!("{}: cannot read: {e}", list.display())))?;
+    let base = list.parent().unwrap_or(Path::new(""));
+    let authors = text.starts_with("Visual Landmark Dataset");
+    let mut pairs = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        if (authors && i < 3) || fields.is_empty() || line.trim_start().starts_with('#') {
+            continue;
+        }
+        let resolve = |s: &str, authors_path: bool| -> PathBuf {
+            let p = base.join(s);
+            if authors_path && !p.exists() {
+                if let Some(r) = scene_relative(s) {
+                    return base.join(r);
+                }
+            }
+            p
+        };
+        match fields.len() {
+            2 => pairs.push((resolve(fields[0], false), resolve(fields[1], false))),
+            16 => pairs.push((resolve(fields[0], true), resolve(fields[8], true))),
+            n => {
+                return Err(Failure::Runtime(format!(
+                    "{}:{}: expected two image paths or the 16-column format, found {n} fields",
+                    list.display(),
+                    i + 1
+                )))
+            }
+        }
+    }
+    Ok(pairs)
+}
+
+#[derive(Args)]
+pub struct ReportArgs {
+    /// Run folders (their test_results.json) or results files (eval's, baseline's).
+    #[arg(value_name = "RUN|RESULTS.json", required = true)]
+    runs: Vec<PathBuf>,
+    /// A baseline's results file to add (repeatable).
+    #[arg(long, value_name = "RESULTS.json")]
+    baseline: Vec<PathBuf>,
+    /// Where the table and the figures go.
+    #[arg(long, default_value = "report")]
+    out: PathBuf,
+}
+
+pub fn report(a: ReportArgs) -> Outcome {
+    let mut evals = Vec::new();
+    for p in &a.runs {
+        let file = if p.is_dir() { p.join("test_results.json") } else { p.to_path_buf() };
+        if !file.exists() {
+            return Err(Failure::Runtime(format!(
+                "{}: no results ({} is missing: train writes it when a run ends; for a run stopped early or trained with --no-eval, give the file `rpnet-gpu eval --checkpoint RUN/last.safetensors` writes, eval_last_test_results.json)",
+                p.display(),
+                file.display()
+            )));
+        }
+        let mut eval = Evaluation::load(&file)?;
+        if p.is_dir() {
+            // Runs of one variant would share a name: label each by its folder.
+            let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            eval.method = format!("{} ({name})", eval.method);
+            eval.summary.method = eval.method.clone();
+        }
+        evals.push(eval);
+    }
+    for file in &a.baseline {
+        evals.push(Evaluation::load(file)?);
+    }
+    let (table, files) = report::compare(&evals, &a.out)?;
+    print!("{table}");
+    println!("written to {}: {}", a.out.display(), files.iter().filter_map(|f| f.file_name()).map(|f| f.to_string_lossy()).collect::<Vec<_>>().join(", "));
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,441 @@
+//! `train`: a run in its folder from the options, or the built-in job with none; the
+//! paper's comparison at its end.
+
+use super::data::parse_variant;
+use super::{finite_f32, open_gpu, usage, Failure, Outcome, Switch};
+use clap::{Args, ValueEnum};
+use rpnet_gpu::experiment::config::{short_side_for, TestCheckpoint, TrainConfig};
+use rpnet_gpu::experiment::evaluate::{table_header, table_row};
+use rpnet_gpu::experiment::progress::duration;
+use rpnet_gpu::experiment::report::{self, Evaluation};
+use rpnet_gpu::experiment::train::{self, RunDir, ScenePairs, TrainOptions};
+use rpnet_gpu::experiment::{assess, builtin, comparison, keypoints};
+use rpnet_gpu::nn::googlenet::Variant;
+use rpnet_gpu::nn::model::Init;
+use rpnet_gpu::nn::optim::OptimizerKind;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Where runs go (relative to the working directory).
+pub const RUNS: &str = "runs";
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum OptimizerChoice {
+    /// SGD with momentum.
+    Sgd,
+    /// SGD with Nesterov momentum (the authors').
+    Nesterov,
+    /// Adam (the quick config's).
+    Adam,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum InitScheme {
+    Xavier,
+    He,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum WhichCheckpoint {
+    /// The best on validation.
+    Best,
+    /// The end of the training budget.
+    Last,
+}
+
+/// Options of `train`. Those that change a new run's config.json
+/// conflict with --resume (a resumed run keeps its own).
+#[derive(Args)]
+// Given twice, the last one counts (as in most tools, and in scripts that append options).
+#[command(args_override_self = true)]
+#[command(after_help = "Without --scene (and without --resume) this is the built-in job: it renders a synthetic street into \
+    rpnet-data/synthetic once, trains RPNet's quick config on it and prints the paper's comparison; about 10 minutes on \
+    2 CPU cores. Defaults not shown are the config's: the authors' settings for the variant with --scene, the quick \
+    config with --quick or without a scene (input 64, width 1/8, 1000 steps of 32 pairs, Adam 1e-3 on a CPU adapter).")]
+pub struct TrainArgs {
+    /// The scene folder (Cambridge layout). Given with --resume: where the run's scene is now.
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// The network: posenet, rpnet, rpnet+ or rpnetfc.
+    #[arg(long, default_value = "rpnet", value_parser = parse_variant, conflicts_with = "resume")]
+    variant: Variant,
+    /// The small network of the built-in job instead of the authors' settings.
+    #[arg(long, conflicts_with = "resume")]
+    quick: bool,
+    /// The run folder [default: runs/VARIANT-N, the first N free].
+    #[arg(long, conflicts_with = "resume")]
+    run: Option<PathBuf>,
+    /// Continue the run in this folder from its last checkpoint, bit for bit.
+    #[arg(long, value_name = "RUN")]
+    resume: Option<PathBuf>,
+    /// The adapter: an index from `devices`, or part of its name.
+    #[arg(long)]
+    device: Option<String>,
+    /// Training steps (batches); with --resume, the run's new total.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    steps: Option<u64>,
+    /// Training epochs, converted to steps over the scene's training pairs.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "steps", conflicts_with = "resume")]
+    epochs: Option<u64>,
+    /// Pairs per step.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "resume")]
+    batch: Option<u64>,
+    /// Base learning rate.
+    #[arg(long, value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    lr: Option<f32>,
+    /// Factor the learning rate is multiplied by every --lr-every steps, in (0, 1].
+    #[arg(long = "lr-gamma", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    lr_gamma: Option<f32>,
+    /// Steps between learning-rate decays (0: constant).
+    #[arg(long = "lr-every", conflicts_with = "resume")]
+    lr_every: Option<u64>,
+    /// The optimiser.
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    optimizer: Option<OptimizerChoice>,
+    /// SGD momentum, in [0, 1) [default: 0.9].
+    #[arg(long, value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    momentum: Option<f32>,
+    /// Weight decay (L2 on the weights, not the biases).
+    #[arg(long = "weight-decay", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    weight_decay: Option<f32>,
+    /// Rotation weight over translation weight in the pose loss (the paper's beta).
+    #[arg(long, value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    beta: Option<f32>,
+    /// Weight of the relative translation loss.
+    #[arg(long = "rel-t", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    rel_t: Option<f32>,
+    /// Weight of the relative rotation (quaternion) loss.
+    #[arg(long = "rel-q", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    rel_q: Option<f32>,
+    /// Weight of the absolute position loss (PoseNet, RPNet+).
+    #[arg(long = "abs-t", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    abs_t: Option<f32>,
+    /// Weight of the absolute rotation loss (PoseNet, RPNet+).
+    #[arg(long = "abs-q", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    abs_q: Option<f32>,
+    /// Weight of GoogLeNet's two auxiliary heads.
+    #[arg(long = "aux-weight", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    aux_weight: Option<f32>,
+    /// Seed of the initialisation, the batches and dropout [default: 1].
+    #[arg(long, conflicts_with = "resume")]
+    seed: Option<u64>,
+    /// Seed of generated pair lists (when the scene has no pairs_*.txt) [default: 1].
+    #[arg(long = "pair-seed", conflicts_with = "resume")]
+    pair_seed: Option<u64>,
+    /// The input crop's side (pixels); frames are resized in proportion (256 for 224).
+    #[arg(long, conflicts_with = "resume")]
+    input: Option<usize>,
+    /// Channel width as a share of GoogLeNet's, in (0, 4].
+    #[arg(long, value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    width: Option<f32>,
+    /// The short side frames are resized to before cropping (pixels).
+    #[arg(long = "short-side", conflicts_with = "resume")]
+    short_side: Option<u32>,
+    /// Random crops in training (the paper's augmentation); else centre crops.
+    #[arg(long = "random-crops", value_enum, conflicts_with = "resume")]
+    random_crops: Option<Switch>,
+    /// Dropout before the pose heads.
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    dropout: Option<Switch>,
+    /// Flip half the training pairs left to right, poses mirrored to match.
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    mirror: Option<Switch>,
+    /// An ONNX GoogLeNet (bvlc_googlenet.onnx) whose ImageNet weights the trunk starts from.
+    #[arg(long, value_name = "FILE.onnx", conflicts_with = "resume")]
+    init: Option<PathBuf>,
+    /// Initialisation of the weights not taken from --init.
+    #[arg(long = "init-scheme", value_enum, conflicts_with = "resume")]
+    init_scheme: Option<InitScheme>,
+    /// Steps between validations (0: none).
+    #[arg(long = "validate-every", conflicts_with = "resume")]
+    validate_every: Option<u64>,
+    /// Validation pairs used each time (0: all).
+    #[arg(long = "validation-pairs", conflicts_with = "resume")]
+    validation_pairs: Option<usize>,
+    /// Steps between checkpoints (the last step always writes one).
+    #[arg(long = "checkpoint-every", value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "resume")]
+    checkpoint_every: Option<u64>,
+    /// The checkpoint evaluated on the test pairs at the end.
+    #[arg(long = "test-checkpoint", value_enum, conflicts_with = "resume")]
+    test_checkpoint: Option<WhichCheckpoint>,
+    /// Data-parallel replicas on the adapter, or auto (one per core on a CPU adapter).
+    #[arg(long, default_value = "auto", value_parser = parse_replicas)]
+    replicas: Replicas,
+    /// Train only: no evaluation on the test pairs at the end.
+    #[arg(long = "no-eval")]
+    no_eval: bool,
+    /// No progress output.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub enum Replicas {
+    Auto,
+    Count(usize),
+}
+
+pub fn parse_replicas(v: &str) -> Result<Replicas, String> {
+    match v {
+        "auto" => Ok(Replicas::Auto),
+        _ => match v.parse::<usize>() {
+            Ok(n) if n >= 1 => Ok(Replicas::Count(n)),
+            _ => Err("expects a count of at least 1 or auto".into()),
+        },
+    }
+}
+
+impl Replicas {
+    /// Before any device exists and any thread starts (docs/DETAILS.md, "The engine").
+    pub fn prepare(self) {
+        if !matches!(self, Replicas::Count(1)) {
+            rpnet_gpu::gpu::one_cpu_thread_per_device();
+        }
+    }
+
+    pub fn resolve(self, cpu_adapter: bool) -> usize {
+        match self {
+            Replicas::Count(n) => n,
+            Replicas::Auto if cpu_adapter => rpnet_gpu::workers::default_count(),
+            Replicas::Auto => 1,
+        }
+    }
+}
+
+/// `runs/<variant>-<n>` with the first n not taken.
+fn next_run_dir(variant: Variant) -> PathBuf {
+    let stem = variant.file_name();
+    (1..).map(|n| Path::new(RUNS).join(format!("{stem}-{n}"))).find(|p| !p.exists()).expect("an unused name")
+}
+
+impl TrainArgs {
+    /// The options that change a config, applied on top of the defaults; then the config's
+    /// own checks (ranges that depend on each other), as usage errors.
+    fn apply(&self, cfg: &mut TrainConfig, train_pairs: usize) -> Result<(), Failure> {
+        let m = &mut cfg.model;
+        if let Some(v) = self.input {
+            m.input = v;
+            cfg.short_side = short_side_for(v);
+        }
+        if let Some(v) = self.width {
+            m.width = v as f64;
+        }
+        if let Some(v) = self.short_side {
+            cfg.short_side = v;
+        }
+        if let Some(v) = self.test_checkpoint {
+            cfg.test_checkpoint = match v {
+                WhichCheckpoint::Best => TestCheckpoint::Best,
+                WhichCheckpoint::Last => TestCheckpoint::Last,
+            };
+        }
+        for (switch, slot) in [(self.dropout, &mut m.dropout), (self.random_crops, &mut cfg.random_crops), (self.mirror, &mut cfg.mirror)] {
+            if let Some(s) = switch {
+                *slot = s.on();
+            }
+        }
+        if let Some(beta) = self.beta {
+            if m.variant == Variant::PoseNet {
+                m.weights.abs_q = beta * m.weights.abs_t;
+            } else {
+                m.weights.rel_q = beta * m.weights.rel_t;
+            }
+        }
+        for (value, slot) in [
+            (self.rel_t, &mut m.weights.rel_t),
+            (self.rel_q, &mut m.weights.rel_q),
+            (self.abs_t, &mut m.weights.abs_t),
+            (self.abs_q, &mut m.weights.abs_q),
+            (self.aux_weight, &mut m.weights.aux),
+        ] {
+            if let Some(v) = value {
+                *slot = v;
+            }
+        }
+        if let Some(v) = self.batch {
+            cfg.batch = v as usize;
+        }
+        let default_steps = cfg.steps;
+        if let Some(v) = self.steps {
+            cfg.steps = v;
+        }
+        if let Some(e) = self.epochs {
+            cfg.steps = e * (train_pairs / cfg.batch.max(1)).max(1) as u64;
+        }
+        // The schedule, validation and checkpoints keep their place in a longer or shorter run.
+        let rescale = |v: u64| if v == 0 { 0 } else { (v * cfg.steps / default_steps.max(1)).max(1) };
+        cfg.optimizer.schedule.every = rescale(cfg.optimizer.schedule.every);
+        cfg.validate_every = rescale(cfg.validate_every);
+        let o = &mut cfg.optimizer;
+        match self.optimizer {
+            None => {}
+            Some(OptimizerChoice::Sgd) => o.kind = OptimizerKind::Sgd { momentum: 0.9, nesterov: false },
+            Some(OptimizerChoice::Nesterov) => o.kind = OptimizerKind::Sgd { momentum: 0.9, nesterov: true },
+            Some(OptimizerChoice::Adam) => o.kind = OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 },
+        }
+        if let Some(mom) = self.momentum {
+            match &mut o.kind {
+                OptimizerKind::Sgd { momentum, .. } => *momentum = mom,
+                OptimizerKind::Adam { .. } => return Err(usage("--momentum applies to sgd and nesterov, not adam")),
+            }
+        }
+        if let Some(v) = self.lr {
+            o.schedule.base = v;
+        }
+        if let Some(v) = self.lr_gamma {
+            o.schedule.gamma = v;
+        }
+        if let Some(v) = self.lr_every {
+            o.schedule.every = v;
+        }
+        if let Some(v) = self.weight_decay {
+            o.weight_decay = v;
+        }
+        if let Some(v) = self.seed {
+            cfg.seed = v;
+        }
+        if let Some(v) = self.pair_seed {
+            cfg.pair_seed = v;
+        }
+        if let Some(p) = &self.init {
+            if !p.is_file() {
+                return Err(usage(format!("--init {}: no such file", p.display())));
+            }
+            cfg.init_onnx = Some(p.clone());
+        }
+        match self.init_scheme {
+            None => {}
+            Some(InitScheme::Xavier) => cfg.init = Init::Xavier,
+            Some(InitScheme::He) => cfg.init = Init::He,
+        }
+        if let Some(v) = self.validate_every {
+            cfg.validate_every = v;
+        }
+        if let Some(v) = self.checkpoint_every {
+            cfg.checkpoint_every = v;
+        }
+        if let Some(v) = self.validation_pairs {
+            cfg.validation_pairs = v;
+        }
+        cfg.check().map_err(usage)
+    }
+}
+
+fn describe(cfg: &TrainConfig) -> String {
+    let m = &cfg.model;
+    let opt = match cfg.optimizer.kind {
+        OptimizerKind::Sgd { momentum, nesterov } => format!("{} momentum {momentum}", if nesterov { "nesterov" } else { "sgd" }),
+        OptimizerKind::Adam { .. } => "adam".into(),
+    };
+    format!(
+        "{} on {}: input {} (frames resized to {}), width {}, batch {} pairs, {} steps, {opt} lr {} (x{} every {}), weight decay {}, tested at the {} checkpoint",
+        m.variant.paper_name(),
+        cfg.scene.display(),
+        m.input,
+        cfg.short_side,
+        m.width,
+        cfg.batch,
+        cfg.steps,
+        cfg.optimizer.schedule.base,
+        cfg.optimizer.schedule.gamma,
+        cfg.optimizer.schedule.every,
+        cfg.optimizer.weight_decay,
+        cfg.test_checkpoint.name()
+    )
+}
+
+pub fn train(a: TrainArgs) -> Outcome {
+    let quiet = a.quiet;
+    // Every option is checked before anything is rendered, trained or written.
+    if a.resume.is_none() {
+        a.apply(&mut TrainConfig::quick(a.variant, Path::new("."), true), 1)?;
+    }
+    a.replicas.prepare();
+    let gpu = open_gpu(a.device.as_deref())?;
+    let adapter = gpu.adapter();
+    let cpu = adapter.device_type == "Cpu";
+    let started = std::time::Instant::now();
+    let builtin = a.scene.is_none() && a.resume.is_none();
+
+    let (run, cfg, resume) = if let Some(dir) = &a.resume {
+        let run = RunDir(dir.clone());
+        let mut cfg = TrainConfig::load(&run.config())?;
+        if let Some(s) = a.steps {
+            cfg.steps = s;
+        }
+        if let Some(s) = &a.scene {
+            cfg.scene = s.clone();
+        }
+        (run, cfg, true)
+    } else {
+        let scene = a.scene.clone().unwrap_or_else(|| PathBuf::from(builtin::DEFAULT_SCENE));
+        if builtin {
+            if !quiet {
+                eprintln!(
+                    "no --scene: the built-in job (render a synthetic street into {} once, train RPNet's quick config on it, \
+                     compare it with SURF keypoints on the test pairs); about 10 minutes on 2 CPU cores",
+                    builtin::DEFAULT_SCENE
+                );
+            }
+            builtin::ensure_scene(&scene, quiet)?;
+        } else if !scene.is_dir() {
+            return Err(usage(format!("--scene {}: no such folder", scene.display())));
+        }
+        let pairs = ScenePairs::load(&scene, a.pair_seed.unwrap_or(1))?;
+        let mut cfg = if builtin || a.quick { TrainConfig::quick(a.variant, &scene, cpu) } else { TrainConfig::full(a.variant, &scene, pairs.train.len()) };
+        a.apply(&mut cfg, pairs.train.len())?;
+        let run = RunDir(a.run.clone().unwrap_or_else(|| next_run_dir(a.variant)));
+        (run, cfg, false)
+    };
+    let replicas = a.replicas.resolve(cpu).min(cfg.batch);
+    if !quiet {
+        let spread = if replicas > 1 { format!(", {replicas} data-parallel replicas") } else { String::new() };
+        eprintln!("device: {} ({}, {}){spread}", adapter.name, adapter.backend, adapter.device_type);
+        eprintln!("{}", describe(&cfg));
+        eprintln!("run folder: {}", run.0.display());
+    }
+    let moved_scene = a.scene.clone().filter(|_| resume);
+    let outcome = train::train(&gpu, &run, &cfg, &TrainOptions { resume, quiet, replicas, scene: moved_scene, command: std::env::args().collect() })?;
+    if !quiet {
+        eprintln!(
+            "trained steps {}..{} in {} ({:.2} pairs/s), final loss {:.3}{}",
+            outcome.resumed_from,
+            outcome.steps,
+            duration(Duration::from_secs_f64(outcome.seconds)),
+            outcome.pairs_per_second,
+            outcome.final_loss,
+            outcome.best.map(|(s, at)| format!(", best validation score {s:.3} at step {at}")).unwrap_or_default()
+        );
+    }
+    if a.no_eval {
+        return Ok(ExitCode::SUCCESS);
+    }
+    let checkpoint = run.final_checkpoint(cfg.test_checkpoint);
+    let eval = assess::evaluate_checkpoint(&gpu, &checkpoint, Some(&cfg.scene), "test", quiet)?;
+    let (json, plots) = report::write_evaluation(&run.0, "test_", &eval)?;
+    if builtin {
+        return builtin_comparison(eval, &cfg, &run, &json, quiet, started);
+    }
+    println!("{} test pairs of {} ({})", eval.summary.pairs, eval.scene, eval.source);
+    println!("{}", table_header());
+    println!("{}", table_row(&eval.summary));
+    println!("{}", table_row(&eval.floor));
+    println!("results: {} (plots: {})", json.display(), plots.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The built-in job's end: the paper's comparison on the same test pairs (SURFSmall and
+/// SURFFull beside the network), its split by pair kind and keypoint success, the
+/// figures in the run folder, and the verdict.
+fn builtin_comparison(eval: Evaluation, cfg: &TrainConfig, run: &RunDir, json: &Path, quiet: bool, started: std::time::Instant) -> Outcome {
+    let mut evals = vec![eval];
+    evals.extend(keypoints::paper_rows(&cfg.scene, cfg.pair_seed, quiet)?);
+    let dir = run.0.join("comparison");
+    let comparison = comparison::write(&evals, &cfg.scene, &dir)?;
+    print!("{}", comparison.text);
+    println!("comparison: {} (Fig. 2: median_*.png, Fig. 3: cdf_*.png, report.txt, comparison.json); RPNet's results: {}", dir.display(), json.display());
+    println!("{}", builtin::Verdict::of(&evals[0]).line(cfg.model.variant.paper_name(), cfg.seed));
+    println!("total time {}", duration(started.elapsed()));
+    Ok(ExitCode::SUCCESS)
+}

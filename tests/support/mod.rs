@@ -1,0 +1,48 @@
+//! What the command-line tests share: running the binary, scratch folders, one tiny
+//! synthetic scene per test binary, the tiny network's training arguments.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+pub fn run(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_rpnet-gpu")).args(args).output().expect("run rpnet-gpu");
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+}
+
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("rpnet-{}-{name}-{}", env!("CARGO_CRATE_NAME"), std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// One tiny scene for every test (96x64 frames, 3 training and 1 test walks).
+pub fn scene() -> &'static Path {
+    static SCENE: OnceLock<PathBuf> = OnceLock::new();
+    SCENE.get_or_init(|| {
+        let dir = scratch("scene");
+        let (code, out, err) =
+            run(&["synth", "--out", dir.to_str().unwrap(), "--width", "96", "--height", "64", "--frames", "24", "--train-seqs", "3", "--test-seqs", "1", "--points", "50"]);
+        assert_eq!(code, 0, "{out}{err}");
+        dir
+    })
+}
+
+/// A tiny network: 48-pixel input at 1/16 of GoogLeNet's width.
+pub fn train_args<'a>(run_dir: &'a str, steps: &'a str) -> Vec<&'a str> {
+    let s = scene().to_str().unwrap();
+    vec![
+        "train", "--scene", s, "--quick", "--input", "48", "--width", "0.0625", "--batch", "2", "--steps", steps, "--run", run_dir, "--checkpoint-every", "2",
+        "--validate-every", "3", "--validation-pairs", "4", "--quiet",
+    ]
+}
+
+pub fn metrics_steps(run_dir: &Path) -> Vec<u64> {
+    std::fs::read_to_string(run_dir.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["step"].as_u64().unwrap())
+        .collect()
+}
+
