@@ -198,9 +198,10 @@ impl TrainConfig {
             seed: 1,
             init: Init::Xavier,
             init_onnx: None,
-            // On the built-in job random crops (the paper's augmentation) lowered both test
-            // medians on every seed tried (docs/EXPERIMENTS.md: seed 0 from 0.45 / 0.56 of
-            // the floors to 0.41 / 0.34); not measured on a GPU's config, so off there.
+            // On the built-in job random crops (the paper's augmentation) lowered the test
+            // medians over seeds 0-4 (docs/EXPERIMENTS.md: the worst seed's ratios to the
+            // floors from 0.53 / 0.56 to 0.51 / 0.39); not measured on a GPU's config, so
+            // off there.
             random_crops: cpu_adapter,
             mirror: false,
             validate_every: steps / 5,
