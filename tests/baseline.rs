@@ -322,7 +322,7 @@ fn sift_baseline_on_a_synthetic_scene_stays_under_its_measured_bound() {
     use rpnet_gpu::data::synth::{generate, SynthConfig};
     use rpnet_gpu::experiment::evaluate::Summary;
     use rpnet_gpu::experiment::train::ScenePairs;
-    let dir = std::env::temp_dir().join(format!("rpnet-baseline-scene-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("rpnet-baseline-scene-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let cfg = SynthConfig { width: 320, height: 180, train_sequences: 1, test_sequences: 1, frames_per_sequence: 30, points: 20, ..SynthConfig::builtin() };
     generate(&dir, &cfg, |_, _| {}).unwrap();

@@ -43,7 +43,7 @@ fn a_file_for_another_width_is_refused_with_the_shapes() {
     let mut model = Model::new(&g, ModelConfig::quick(Variant::PoseNet, 64, 1.0 / 8.0), Init::Xavier, 1).unwrap();
     let err = import(&mut model, &g, &fixture()).unwrap_err().to_string();
     assert!(err.contains("conv1/7x7_s2_w_0 is [4, 3, 7, 7] but the model's conv1/7x7_s2.weight is [8, 3, 7, 7]"), "{err}");
-    let junk = std::env::temp_dir().join(format!("rpnet-junk-{}.onnx", std::process::id()));
+    let junk = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("rpnet-junk-{}.onnx", std::process::id()));
     std::fs::write(&junk, b"\xff\xff\xff").unwrap();
     let err = import(&mut model, &g, &junk).unwrap_err().to_string();
     assert!(err.contains("not a readable ONNX model"), "{err}");

@@ -11,8 +11,10 @@ pub fn run(args: &[&str]) -> (i32, String, String) {
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
 }
 
+/// A fresh folder under cargo's temporary folder for tests (target/tmp): what a test leaves
+/// there, such as the shared scene, goes with `cargo clean` instead of piling up in /tmp.
 pub fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("rpnet-{}-{name}-{}", env!("CARGO_CRATE_NAME"), std::process::id()));
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("rpnet-{}-{name}-{}", env!("CARGO_CRATE_NAME"), std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }
