@@ -9,7 +9,7 @@ use rpnet_gpu::experiment::evaluate::{table_header, table_row};
 use rpnet_gpu::experiment::progress::duration;
 use rpnet_gpu::experiment::report::{self, Evaluation};
 use rpnet_gpu::experiment::train::{self, RunDir, ScenePairs, TrainOptions};
-use rpnet_gpu::experiment::{assess, builtin, comparison, keypoints};
+use rpnet_gpu::experiment::{assess, builtin};
 use rpnet_gpu::nn::googlenet::Variant;
 use rpnet_gpu::nn::model::Init;
 use rpnet_gpu::nn::optim::OptimizerKind;
@@ -197,8 +197,7 @@ impl Replicas {
     pub fn resolve(self, cpu_adapter: bool) -> usize {
         match self {
             Replicas::Count(n) => n,
-            Replicas::Auto if cpu_adapter => rpnet_gpu::workers::default_count(),
-            Replicas::Auto => 1,
+            Replicas::Auto => rpnet_gpu::nn::replicas::default_count(cpu_adapter),
         }
     }
 }
@@ -425,17 +424,14 @@ pub fn train(a: TrainArgs) -> Outcome {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The built-in job's end: the paper's comparison on the same test pairs (SURFSmall and
-/// SURFFull beside the network), its split by pair kind and keypoint success, the
-/// figures in the run folder, and the verdict.
+/// The built-in job's end: the comparison (experiment::builtin::compare), its files, the
+/// verdict.
 fn builtin_comparison(eval: Evaluation, cfg: &TrainConfig, run: &RunDir, json: &Path, quiet: bool, started: std::time::Instant) -> Outcome {
-    let mut evals = vec![eval];
-    evals.extend(keypoints::paper_rows(&cfg.scene, cfg.pair_seed, quiet)?);
     let dir = run.0.join("comparison");
-    let comparison = comparison::write(&evals, &cfg.scene, &dir)?;
+    let (comparison, verdict) = builtin::compare(eval, &cfg.scene, cfg.pair_seed, &dir, quiet)?;
     print!("{}", comparison.text);
     println!("comparison: {} (Fig. 2: median_*.png, Fig. 3: cdf_*.png, report.txt, comparison.json); RPNet's results: {}", dir.display(), json.display());
-    println!("{}", builtin::Verdict::of(&evals[0]).line(cfg.model.variant.paper_name(), cfg.seed));
+    println!("{}", verdict.line(cfg.model.variant.paper_name(), cfg.seed));
     println!("total time {}", duration(started.elapsed()));
     Ok(ExitCode::SUCCESS)
 }

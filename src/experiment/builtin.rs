@@ -4,6 +4,7 @@
 //! SURFSmall, SURFFull and the floors of predictors that see no image, split by pair kind
 //! and by whether the keypoints worked, with the paper's Fig. 2 and 3, and a verdict.
 
+use super::comparison::Comparison;
 use super::progress::Progress;
 use super::report::Evaluation;
 use crate::data::synth::{self, SynthConfig};
@@ -66,4 +67,14 @@ impl Verdict {
             if self.holds() { format!("within {TARGET_RATIO} of both floors (the job's target)") } else { format!("NOT within {TARGET_RATIO} of both floors (the job's target)") }
         )
     }
+}
+
+/// The paper's comparison on the network's test pairs: SURFSmall and SURFFull on the same
+/// pairs, the table split by pair kind and keypoint success, Figs. 2-3 and comparison.json
+/// written to `dir`; and the network's verdict.
+pub fn compare(network: Evaluation, scene: &Path, pair_seed: u64, dir: &Path, quiet: bool) -> Result<(Comparison, Verdict)> {
+    let verdict = Verdict::of(&network);
+    let mut evals = vec![network];
+    evals.extend(super::keypoints::paper_rows(scene, pair_seed, quiet)?);
+    Ok((super::comparison::write(&evals, scene, dir)?, verdict))
 }

@@ -35,6 +35,17 @@ struct Share {
 
 /// Splits `pairs` into `parts` contiguous ranges whose lengths differ by at most one (the
 /// first ones longer); ranges may be empty when there are fewer pairs than parts.
+/// How many data-parallel replicas to train on by default: one per core on a CPU adapter
+/// (lavapipe runs one device per thread, so replicas are how a CPU's cores are used),
+/// one on a GPU.
+pub fn default_count(cpu_adapter: bool) -> usize {
+    if cpu_adapter {
+        crate::workers::default_count()
+    } else {
+        1
+    }
+}
+
 pub fn split_pairs(pairs: usize, parts: usize) -> Vec<Range<usize>> {
     let (base, extra) = (pairs / parts, pairs % parts);
     let mut start = 0;
