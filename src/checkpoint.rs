@@ -71,24 +71,6 @@ pub fn first_non_finite<'a>(tensors: impl IntoIterator<Item = (&'a str, &'a [f32
     })
 }
 
-/// The first parameter or optimiser-state tensor of a model that is not finite (read back
-/// from the device).
-pub fn model_non_finite(model: &Model, opt: &Optimizer) -> Result<Option<String>> {
-    for (i, (spec, t)) in model.specs.iter().zip(&model.params).enumerate() {
-        let mut named = vec![(format!("param/{}", spec.name), t.to_vec()?)];
-        if let Some(slot) = opt.slot(i) {
-            named.push((format!("optim/{}/0", spec.name), slot.first.to_vec()?));
-            if let Some(second) = &slot.second {
-                named.push((format!("optim/{}/1", spec.name), second.to_vec()?));
-            }
-        }
-        if let Some(bad) = first_non_finite(named.iter().map(|(n, v)| (n.as_str(), v.as_slice()))) {
-            return Ok(Some(bad));
-        }
-    }
-    Ok(None)
-}
-
 /// A parsed safetensors file: metadata and tensors by name.
 pub struct SafeTensors {
     pub metadata: Metadata,

@@ -8,8 +8,11 @@ pub enum Error {
     Shape { op: &'static str, detail: String },
     /// A tensor or binding is larger than the device allows.
     TooLarge { what: String, bytes: u64, limit_name: &'static str, limit: u64 },
-    /// No adapter matched, the device could not be created, a map failed, ...
+    /// The device could not be created, a map failed, ...
     Device(String),
+    /// The adapter asked for (--device, RPNET_DEVICE) is not there: the caller's choice is
+    /// wrong, not the device.
+    NoSuchAdapter(String),
     /// Misuse of the autograd tape (unknown variable, backward from a non-scalar, ...).
     Tape(String),
     /// A file that could not be read or parsed: where, and what was wrong.
@@ -32,7 +35,7 @@ impl fmt::Display for Error {
                 *bytes as f64 / 1048576.0,
                 *limit as f64 / 1048576.0
             ),
-            Error::Device(msg) => write!(f, "device: {msg}"),
+            Error::Device(msg) | Error::NoSuchAdapter(msg) => write!(f, "device: {msg}"),
             Error::Tape(msg) => write!(f, "autograd tape: {msg}"),
             Error::Input { file, line: Some(line), detail } => write!(f, "{file}:{line}: {detail}"),
             Error::Input { file, line: None, detail } => write!(f, "{file}: {detail}"),

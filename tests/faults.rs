@@ -6,7 +6,7 @@ mod support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use support::{metrics_steps, run, scene, scratch, train_args};
+use support::{metrics_steps, run, scene, scratch, train_args, train_args_on};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_rpnet-gpu"))
@@ -216,10 +216,7 @@ fn a_run_finds_its_scene_from_anywhere_and_refuses_a_changed_one() {
     let dir = scratch("scenepath");
     let work = dir.join("work");
     copy_scene(scene(), &work.join("street"));
-    let args: Vec<String> = train_args("run", "2").iter().map(|a| a.to_string()).collect();
-    let i = args.iter().position(|a| a == "--scene").unwrap();
-    let mut args = args;
-    args[i + 1] = "street".into(); // relative to the working folder
+    let args = train_args_on("street", "run", "2"); // both relative to the working folder
     let out = bin().args(&args).arg("--no-eval").current_dir(&work).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let run_dir = work.join("run");
@@ -276,12 +273,7 @@ fn stale_or_partial_pair_lists_are_errors() {
     let (code, out, err) = run(&["pairs", "--scene", s]);
     assert_eq!(code, 0, "{out}{err}");
     let r = dir.join("run");
-    let with_scene = |steps| {
-        let mut a = train_args(Box::leak(r.to_str().unwrap().to_string().into_boxed_str()), steps);
-        let i = a.iter().position(|x| *x == "--scene").unwrap();
-        a[i + 1] = Box::leak(s.to_string().into_boxed_str());
-        [a, vec!["--no-eval"]].concat()
-    };
+    let with_scene = |steps| [train_args_on(s, r.to_str().unwrap(), steps), vec!["--no-eval"]].concat();
     let validation = street.join("pairs_validation.txt");
     let kept = std::fs::read(&validation).unwrap();
     std::fs::remove_file(&validation).unwrap();
@@ -341,12 +333,8 @@ fn the_mean_image_cache_follows_the_frames_and_falls_back_when_unwritable() {
     let _ = std::fs::remove_file(&squat);
     std::fs::create_dir_all(squat.join("x")).unwrap();
     let cache_home = dir.join("cache");
-    let mut a = train_args("unused", "1");
-    let i = a.iter().position(|x| *x == "--scene").unwrap();
-    a[i + 1] = street.to_str().unwrap();
     let r = dir.join("run");
-    let i = a.iter().position(|x| *x == "--run").unwrap();
-    a[i + 1] = r.to_str().unwrap();
+    let a = train_args_on(street.to_str().unwrap(), r.to_str().unwrap(), "1");
     let out = bin().args(&a).arg("--no-eval").env("RPNET_CACHE", &cache_home).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let cached: Vec<_> = std::fs::read_dir(&cache_home).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();

@@ -1,7 +1,7 @@
 //! `baseline`: the classical pipeline on a scene's pairs, with the same table, JSON and
 //! plots as `eval`.
 
-use super::{finite_f32, finite_f64, usage, Outcome};
+use super::{finite, usage, Outcome};
 use clap::{Args, ValueEnum};
 use rpnet_gpu::baseline::evaluate::FeatureKind;
 use rpnet_gpu::baseline::{BaselineConfig, Mode};
@@ -41,13 +41,13 @@ pub struct BaselineArgs {
     #[arg(long, value_enum, default_value = "small")]
     mode: ModeChoice,
     /// RANSAC inlier threshold on normalised image coordinates.
-    #[arg(long, default_value_t = 1e-3, value_parser = finite_f64, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 1e-3, value_parser = finite::<f64>, allow_negative_numbers = true)]
     threshold: f64,
     /// Cross-checked matches kept, the best first.
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(5..))]
     matches: u64,
     /// Lowe's ratio test on top of the cross-check (e.g. 0.8) [default: none].
-    #[arg(long, value_parser = finite_f32, allow_negative_numbers = true)]
+    #[arg(long, value_parser = finite::<f32>, allow_negative_numbers = true)]
     ratio: Option<f32>,
     /// Refine the pose on the inliers.
     #[arg(long)]

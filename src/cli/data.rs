@@ -1,7 +1,7 @@
 //! `pairs`, `params` and `synth`: a scene's pair lists, the network's parameters, a
 //! rendered scene.
 
-use super::{finite_f64, usage, Outcome};
+use super::{finite, usage, Outcome};
 use clap::Args;
 use rpnet_gpu::data::cambridge::Scene;
 use rpnet_gpu::data::pairs::{pair_stats, scene_splits, write_pair_list, PairStats};
@@ -106,7 +106,7 @@ pub struct ParamsArgs {
     #[arg(long, default_value_t = 224)]
     input: usize,
     /// Channel width as a share of GoogLeNet's.
-    #[arg(long, default_value_t = 1.0, value_parser = finite_f64, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 1.0, value_parser = finite::<f64>, allow_negative_numbers = true)]
     width: f64,
 }
 
@@ -160,16 +160,16 @@ pub struct SynthArgs {
     #[arg(long)]
     points: Option<usize>,
     /// Distance between frames along a walk (m).
-    #[arg(long, value_parser = finite_f64, allow_negative_numbers = true)]
+    #[arg(long, value_parser = finite::<f64>, allow_negative_numbers = true)]
     step: Option<f64>,
     /// Amplitude of the heading's swing along a walk (rad).
-    #[arg(long = "yaw-swing", value_parser = finite_f64, allow_negative_numbers = true)]
+    #[arg(long = "yaw-swing", value_parser = finite::<f64>, allow_negative_numbers = true)]
     yaw_swing: Option<f64>,
     /// Rate of the heading's swing (rad per frame).
-    #[arg(long = "yaw-rate", value_parser = finite_f64, allow_negative_numbers = true)]
+    #[arg(long = "yaw-rate", value_parser = finite::<f64>, allow_negative_numbers = true)]
     yaw_rate: Option<f64>,
     /// Sideways wander of a walk (m).
-    #[arg(long, value_parser = finite_f64, allow_negative_numbers = true)]
+    #[arg(long, value_parser = finite::<f64>, allow_negative_numbers = true)]
     lateral: Option<f64>,
     /// Render along the trajectories of a Cambridge scene's pose files instead of walks.
     #[arg(long)]

@@ -100,17 +100,9 @@ impl Switch {
 
 /// A number that must be finite: Rust's parser takes "nan", "inf" and "1e999", none of
 /// which is a setting.
-pub fn finite_f32(s: &str) -> Result<f32, String> {
-    match s.parse::<f32>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        Ok(_) => Err("expects a finite number".into()),
-        Err(_) => Err("expects a number".into()),
-    }
-}
-
-pub fn finite_f64(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(v),
+pub fn finite<T: std::str::FromStr + Copy + Into<f64>>(s: &str) -> Result<T, String> {
+    match s.parse::<T>() {
+        Ok(v) if v.into().is_finite() => Ok(v),
         Ok(_) => Err("expects a finite number".into()),
         Err(_) => Err("expects a number".into()),
     }
@@ -205,13 +197,9 @@ fn devices() -> Outcome {
 /// The device of `--device`, or the default one. Picking a device that is not there is a
 /// usage error (the argument names no adapter), failing to start one a run-time failure.
 pub fn open_gpu(device: Option<&str>) -> Result<Gpu, Failure> {
-    Gpu::new(device).map_err(|e| {
-        let msg = e.to_string();
-        if msg.contains("no adapter name contains") || msg.contains("no adapter with index") {
-            Failure::Usage(msg)
-        } else {
-            Failure::Runtime(msg)
-        }
+    Gpu::new(device).map_err(|e| match e {
+        rpnet_gpu::Error::NoSuchAdapter(_) => Failure::Usage(e.to_string()),
+        e => Failure::Runtime(e.to_string()),
     })
 }
 

@@ -2,7 +2,7 @@
 //! paper's comparison at its end.
 
 use super::data::parse_variant;
-use super::{finite_f32, open_gpu, usage, Failure, Outcome, Switch};
+use super::{finite, open_gpu, usage, Failure, Outcome, Switch};
 use clap::{Args, ValueEnum};
 use rpnet_gpu::experiment::config::{short_side_for, TestCheckpoint, TrainConfig};
 use rpnet_gpu::experiment::evaluate::{table_header, table_row};
@@ -82,10 +82,10 @@ pub struct TrainArgs {
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "resume")]
     batch: Option<u64>,
     /// Base learning rate.
-    #[arg(long, value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    #[arg(long, value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     lr: Option<f32>,
     /// Factor the learning rate is multiplied by every --lr-every steps, in (0, 1].
-    #[arg(long = "lr-gamma", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    #[arg(long = "lr-gamma", value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     lr_gamma: Option<f32>,
     /// Steps between learning-rate decays (0: constant).
     #[arg(long = "lr-every", conflicts_with = "resume")]
@@ -94,28 +94,28 @@ pub struct TrainArgs {
     #[arg(long, value_enum, conflicts_with = "resume")]
     optimizer: Option<OptimizerChoice>,
     /// SGD momentum, in [0, 1) [default: 0.9].
-    #[arg(long, value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    #[arg(long, value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     momentum: Option<f32>,
     /// Weight decay (L2 on the weights, not the biases).
-    #[arg(long = "weight-decay", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    #[arg(long = "weight-decay", value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     weight_decay: Option<f32>,
     /// Rotation weight over translation weight in the pose loss (the paper's beta).
-    #[arg(long, value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    #[arg(long, value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     beta: Option<f32>,
     /// Weight of the relative translation loss.
-    #[arg(long = "rel-t", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    #[arg(long = "rel-t", value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     rel_t: Option<f32>,
     /// Weight of the relative rotation (quaternion) loss.
-    #[arg(long = "rel-q", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    #[arg(long = "rel-q", value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     rel_q: Option<f32>,
     /// Weight of the absolute position loss (PoseNet, RPNet+).
-    #[arg(long = "abs-t", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    #[arg(long = "abs-t", value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     abs_t: Option<f32>,
     /// Weight of the absolute rotation loss (PoseNet, RPNet+).
-    #[arg(long = "abs-q", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    #[arg(long = "abs-q", value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     abs_q: Option<f32>,
     /// Weight of GoogLeNet's two auxiliary heads.
-    #[arg(long = "aux-weight", value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    #[arg(long = "aux-weight", value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     aux_weight: Option<f32>,
     /// Seed of the initialisation, the batches and dropout [default: 1].
     #[arg(long, conflicts_with = "resume")]
@@ -127,7 +127,7 @@ pub struct TrainArgs {
     #[arg(long, conflicts_with = "resume")]
     input: Option<usize>,
     /// Channel width as a share of GoogLeNet's, in (0, 4].
-    #[arg(long, value_parser = finite_f32, allow_negative_numbers = true, conflicts_with = "resume")]
+    #[arg(long, value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     width: Option<f32>,
     /// The short side frames are resized to before cropping (pixels).
     #[arg(long = "short-side", conflicts_with = "resume")]

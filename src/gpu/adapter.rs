@@ -94,12 +94,12 @@ pub(crate) fn choose(adapters: Vec<wgpu::Adapter>, selector: Option<&str>) -> Re
             if let Ok(index) = sel.parse::<usize>() {
                 let n = adapters.len();
                 return adapters.into_iter().nth(index).ok_or_else(|| {
-                    Error::Device(format!("device index {index} out of range: {n} adapter(s): {}", names.join(", ")))
+                    Error::NoSuchAdapter(format!("device index {index} out of range: {n} adapter(s): {}", names.join(", ")))
                 });
             }
             let wanted = sel.to_lowercase();
             adapters.into_iter().find(|a| a.get_info().name.to_lowercase().contains(&wanted)).ok_or_else(|| {
-                Error::Device(format!("no adapter name contains {sel:?}; adapters: {}", names.join(", ")))
+                Error::NoSuchAdapter(format!("no adapter name contains {sel:?}; adapters: {}", names.join(", ")))
             })
         }
         None => {

@@ -31,9 +31,13 @@ pub fn scene() -> &'static Path {
     })
 }
 
-/// A tiny network: 48-pixel input at 1/16 of GoogLeNet's width.
+/// A tiny network: 48-pixel input at 1/16 of GoogLeNet's width, on the shared scene.
 pub fn train_args<'a>(run_dir: &'a str, steps: &'a str) -> Vec<&'a str> {
-    let s = scene().to_str().unwrap();
+    train_args_on(scene().to_str().unwrap(), run_dir, steps)
+}
+
+/// The tiny network on another scene.
+pub fn train_args_on<'a>(s: &'a str, run_dir: &'a str, steps: &'a str) -> Vec<&'a str> {
     vec![
         "train", "--scene", s, "--quick", "--input", "48", "--width", "0.0625", "--batch", "2", "--steps", steps, "--run", run_dir, "--checkpoint-every", "2",
         "--validate-every", "3", "--validation-pairs", "4", "--quiet",
