@@ -245,7 +245,7 @@ fn pair_records_from_frames_keep_their_poses() {
 mod preprocessing_and_loading {
     use super::*;
     use rpnet_gpu::data::loader::{Loader, LoaderConfig};
-    use rpnet_gpu::data::preprocess::{self, centre_window, random_window, resized_size, to_network_input, MeanImage, Window};
+    use rpnet_gpu::data::preprocess::{self, centre_window, random_window, resized_size, to_network_input, window_along, MeanImage, Window};
 
     fn pairs_of(scene: &Scene, n: usize) -> Vec<PairRecord> {
         let all: Vec<usize> = (0..scene.train.len()).collect();
@@ -266,6 +266,14 @@ mod preprocessing_and_loading {
         assert_eq!(resized_size(1080, 1920, 256), (256, 455));
         assert_eq!(resized_size(96, 64, 256), (384, 256));
         assert_eq!(centre_window(455, 256, 224), Window { x: 115, y: 16 });
+        // Crops along the long side: 0.5 is the centre crop exactly (odd slack included),
+        // the ends touch the frame's edges, a portrait frame moves along y.
+        assert_eq!(window_along(455, 256, 224, 0.5), centre_window(455, 256, 224));
+        assert_eq!(window_along(130, 73, 64, 0.5), centre_window(130, 73, 64));
+        assert_eq!(window_along(455, 256, 224, 0.0), Window { x: 0, y: 16 });
+        assert_eq!(window_along(455, 256, 224, 1.0), Window { x: 231, y: 16 });
+        assert_eq!(window_along(256, 455, 224, 1.0), Window { x: 16, y: 231 });
+        assert_eq!(window_along(455, 256, 224, 2.0), Window { x: 231, y: 16 }, "clamped");
         let mut rng = Rng::new(5);
         let windows: Vec<Window> = (0..200).map(|_| random_window(455, 256, 224, &mut rng)).collect();
         assert!(windows.iter().all(|w| w.x <= 231 && w.y <= 32));

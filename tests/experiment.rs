@@ -62,6 +62,18 @@ fn train_resume_eval_predict_report() {
     for p in v["plots"].as_array().unwrap() {
         assert_png(Path::new(p.as_str().unwrap()));
     }
+    // Dense test-time crops judge the same pairs; `--crops 1` is the centre crop's result.
+    let eval_json = |extra: &[&str]| {
+        let mut args = vec!["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", scene().to_str().unwrap(), "--json"];
+        args.extend_from_slice(extra);
+        let (code, out, err) = run(&args);
+        assert_eq!(code, 0, "{out}{err}");
+        serde_json::from_str::<serde_json::Value>(&out).unwrap()["summary"].clone()
+    };
+    assert_eq!(eval_json(&["--crops", "1"]), v["summary"]);
+    let dense = eval_json(&["--crops", "3"]);
+    assert_eq!(dense["pairs"], v["summary"]["pairs"]);
+    assert!(dense["median_rotation_deg"].as_f64().unwrap().is_finite());
 
     let (a, b) = (scene().join("seq4/frame00001.png"), scene().join("seq4/frame00009.png"));
     let (code, out, err) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), a.to_str().unwrap(), b.to_str().unwrap(), "--json"]);
@@ -113,6 +125,21 @@ fn train_resume_eval_predict_report() {
         assert_png(&report_dir.join(f));
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn averaged_poses_respect_the_quaternion_double_cover() {
+    use glam::{DQuat, DVec3};
+    use rpnet_gpu::experiment::evaluate::average_pose;
+    let (a, b) = (DQuat::from_rotation_y(0.2), DQuat::from_rotation_y(0.4));
+    // b given as -b (the same rotation): the mean is still the rotation halfway.
+    let (t, q) = average_pose(&[(DVec3::X, a), (DVec3::new(3.0, 2.0, 0.0), -b)]);
+    assert!((t - DVec3::new(2.0, 1.0, 0.0)).length() < 1e-12, "{t}");
+    assert!(q.angle_between(DQuat::from_rotation_y(0.3)) < 1e-9, "{q}");
+    // A zero output (no rotation predicted) is left out of the mean, and one pose is itself.
+    let zero = DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0);
+    assert!(average_pose(&[(DVec3::X, zero), (DVec3::X, a)]).1.angle_between(a) < 1e-12);
+    assert_eq!(average_pose(&[(DVec3::Y, zero)]), (DVec3::Y, zero));
 }
 
 #[test]

@@ -30,6 +30,10 @@ pub struct EvalArgs {
     /// The split: test, validation or train.
     #[arg(long, default_value = "test", value_parser = ["test", "validation", "train"])]
     split: String,
+    /// Crops per frame: 1 judges the centre crop; more average the poses predicted from
+    /// that many crops spaced evenly along the frame's long side.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
+    crops: u32,
     /// Where the results and plots go [default: the checkpoint's folder].
     #[arg(long)]
     out: Option<PathBuf>,
@@ -46,7 +50,7 @@ pub struct EvalArgs {
 
 pub fn eval(a: EvalArgs) -> Outcome {
     let gpu = open_gpu(a.device.as_deref())?;
-    let eval = assess::evaluate_checkpoint(&gpu, &a.checkpoint, a.scene.as_deref(), &a.split, a.quiet || a.json)?;
+    let eval = assess::evaluate_checkpoint(&gpu, &a.checkpoint, a.scene.as_deref(), &a.split, a.crops as usize, a.quiet || a.json)?;
     let out = a.out.clone().unwrap_or_else(|| a.checkpoint.parent().map(Path::to_path_buf).unwrap_or_default());
     let stem = a.checkpoint.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let (json, plots) = report::write_evaluation(&out, &format!("eval_{stem}_{}_", a.split), &eval)?;

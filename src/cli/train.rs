@@ -411,7 +411,7 @@ pub fn train(a: TrainArgs) -> Outcome {
         return Ok(ExitCode::SUCCESS);
     }
     let checkpoint = run.final_checkpoint(cfg.test_checkpoint);
-    let eval = assess::evaluate_checkpoint(&gpu, &checkpoint, Some(&cfg.scene), "test", quiet)?;
+    let eval = assess::evaluate_checkpoint(&gpu, &checkpoint, Some(&cfg.scene), "test", 1, quiet)?;
     let (json, plots) = report::write_evaluation(&run.0, "test_", &eval)?;
     if builtin {
         return builtin_comparison(eval, &cfg, &run, &json, quiet, started);

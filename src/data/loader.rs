@@ -4,7 +4,7 @@
 //! finish out of order; the loader puts them back in order).
 
 use super::pairs::{PairRecord, Rng};
-use super::preprocess::{centre_window, load_resized, random_window, to_network_input, MeanImage, Window, CROP, SHORT_SIDE};
+use super::preprocess::{load_resized, window_along, random_window, to_network_input, MeanImage, Window, CROP, SHORT_SIDE};
 use crate::error::{input_err, Error, Result};
 use image::RgbImage;
 use std::collections::{BTreeMap, HashMap};
@@ -28,6 +28,9 @@ pub struct LoaderConfig {
     pub random_crops: bool,
     /// The same crop window for both images of a pair (the authors' choice).
     pub same_window: bool,
+    /// Where the crop sits along a frame's long side when not training at random: 0 at
+    /// its start, 0.5 centred, 1 at its end (the short side is always centred).
+    pub long_side_at: f64,
     /// When training, flip each pair left to right with probability 1/2, its poses mirrored
     /// to match (`PairRecord::mirrored`): twice the distinct pairs, labels still exact.
     pub mirror: bool,
@@ -54,6 +57,7 @@ impl Default for LoaderConfig {
             train: true,
             random_crops: true,
             same_window: true,
+            long_side_at: 0.5,
             mirror: false,
             seed: 1,
             epochs: Some(1),
@@ -123,7 +127,7 @@ impl Shared {
                 if self.cfg.train && self.cfg.random_crops {
                     random_window(img.width(), img.height(), crop, rng)
                 } else {
-                    centre_window(img.width(), img.height(), crop)
+                    window_along(img.width(), img.height(), crop, self.cfg.long_side_at)
                 }
             };
             let wa = window(&ia, &mut rng);

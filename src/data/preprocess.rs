@@ -183,6 +183,20 @@ pub fn centre_window(width: u32, height: u32, crop: u32) -> Window {
     Window { x: width.saturating_sub(crop) / 2, y: height.saturating_sub(crop) / 2 }
 }
 
+/// A crop at `at` (0 to 1) along the frame's long side, centred on its short side:
+/// `at` 0.5 is the centre crop, and evenly spaced values tile the frame's width (the
+/// dense crops PoseNet averaged at test time).
+pub fn window_along(width: u32, height: u32, crop: u32, at: f64) -> Window {
+    let centre = centre_window(width, height, crop);
+    // Rounded down as centre_window does, so 0.5 is exactly the centre crop.
+    let along = |slack: u32| (at.clamp(0.0, 1.0) * slack as f64 + 1e-9).floor() as u32;
+    if width >= height {
+        Window { x: along(width.saturating_sub(crop)), ..centre }
+    } else {
+        Window { y: along(height.saturating_sub(crop)), ..centre }
+    }
+}
+
 pub fn random_window(width: u32, height: u32, crop: u32, rng: &mut Rng) -> Window {
     Window { x: rng.below((width.saturating_sub(crop) + 1) as usize) as u32, y: rng.below((height.saturating_sub(crop) + 1) as usize) as u32 }
 }

@@ -12,8 +12,8 @@ use crate::gpu::Gpu;
 use std::path::{Path, PathBuf};
 
 /// Evaluates the checkpoint at `path` on `split` of `scene` (the scene its run trained on
-/// when None), with a progress bar unless `quiet`.
-pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: &str, quiet: bool) -> Result<Evaluation> {
+/// when None), from `crops` crops per frame (see `evaluate`), with a progress bar unless `quiet`.
+pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: &str, crops: usize, quiet: bool) -> Result<Evaluation> {
     let loaded = checkpoint::load(path, gpu)?;
     let scene: PathBuf = match scene {
         Some(s) => s.to_path_buf(),
@@ -36,9 +36,9 @@ pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: 
     }
     let mean = mean_from_checkpoint(&loaded, path)?;
     let short_side = short_side_from_checkpoint(&loaded);
-    let mut progress = Progress::new(&format!("evaluating {split} pairs"), 0, list.len() as u64, quiet);
+    let mut progress = Progress::new(&format!("evaluating {split} pairs"), 0, (crops.max(1) * list.len()) as u64, quiet);
     let started = std::time::Instant::now();
-    let errors = evaluate(&loaded.model, &scene, list, &mean, short_side, |done, _| progress.update(done as u64, ""))?;
+    let errors = evaluate(&loaded.model, &scene, list, &mean, short_side, crops, |done, _| progress.update(done as u64, ""))?;
     progress.finish();
     let step = loaded.optimizer.step;
     let mut eval = Evaluation::new(loaded.model.config.variant.paper_name(), &pairs.scene.name(), split, &format!("{}, step {step}", path.display()), list, &errors);

@@ -136,31 +136,83 @@ pub fn eval_loader_config(model: &Model, short_side: u32, batch: usize) -> Loade
     }
 }
 
-/// Predicts every pair and returns its errors, in the list's order. `progress(done, total)`.
+/// Predicts every pair and returns its errors, in the list's order. `crops` 1 judges the
+/// centre crop; more average the relative poses predicted from that many crops spaced
+/// evenly along the frames' long side (PoseNet's dense test-time cropping: a centre crop
+/// of a wide frame sees half of it). `progress(done, total)` counts pairs times crops.
 pub fn evaluate(
     model: &Model,
     scene_root: &Path,
     pairs: &[PairRecord],
     mean: &MeanImage,
     short_side: u32,
+    crops: usize,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Vec<PairErrors>> {
+    let crops = crops.max(1);
+    let mut predictions: Vec<Vec<(DVec3, DQuat)>> = vec![Vec::with_capacity(crops); pairs.len()];
+    for c in 0..crops {
+        let at = if crops == 1 { 0.5 } else { c as f64 / (crops - 1) as f64 };
+        let mut done = 0;
+        predict_at(model, scene_root, pairs, mean, short_side, at, |pose| {
+            predictions[done].push(pose);
+            done += 1;
+            progress(c * pairs.len() + done, crops * pairs.len());
+        })?;
+    }
+    Ok(predictions
+        .iter()
+        .zip(pairs)
+        .map(|(poses, pair)| {
+            let (t_hat, q_hat) = average_pose(poses);
+            let (t, q) = pair.relative();
+            PairErrors::of(t_hat, q_hat, t, q)
+        })
+        .collect())
+}
+
+/// Predicts every pair from crops at `at` along the long side, in the list's order.
+fn predict_at(
+    model: &Model,
+    scene_root: &Path,
+    pairs: &[PairRecord],
+    mean: &MeanImage,
+    short_side: u32,
+    at: f64,
+    mut each: impl FnMut((DVec3, DQuat)),
+) -> Result<()> {
     let gpu = model.params[0].gpu().clone();
-    let cfg = eval_loader_config(model, short_side, 8);
+    let cfg = LoaderConfig { long_side_at: at, ..eval_loader_config(model, short_side, 8) };
     let loader = Loader::start(scene_root.to_path_buf(), pairs.to_vec(), mean.clone(), cfg)?;
     let crop = model.config.input;
-    let mut out = Vec::with_capacity(pairs.len());
     for batch in loader {
         let batch = batch?;
         let n = 2 * batch.pairs.len();
         let images = crate::tensor::Tensor::from_slice(&gpu, &[n, 3, crop, crop], &batch.images)?;
-        for ((t_hat, q_hat), pair) in predict_relative(model, &images)?.into_iter().zip(&batch.pairs) {
-            let (t, q) = pair.relative();
-            out.push(PairErrors::of(t_hat, q_hat, t, q));
-        }
-        progress(out.len(), pairs.len());
+        predict_relative(model, &images)?.into_iter().for_each(&mut each);
     }
-    Ok(out)
+    Ok(())
+}
+
+/// The mean of relative poses: translations averaged, quaternions brought to the first
+/// one's hemisphere (q and -q are the same rotation) before their sum is normalised. A
+/// zero quaternion (a network output of zeros) is left out; if all are, the result is zero.
+pub fn average_pose(poses: &[(DVec3, DQuat)]) -> (DVec3, DQuat) {
+    if let [one] = poses {
+        return *one;
+    }
+    let t = poses.iter().map(|p| p.0).sum::<DVec3>() / poses.len().max(1) as f64;
+    let mut sum = DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0);
+    let mut first: Option<DQuat> = None;
+    for &(_, q) in poses {
+        if q.length_squared() == 0.0 {
+            continue;
+        }
+        let reference = *first.get_or_insert(q);
+        sum = sum + if q.dot(reference) < 0.0 { -q } else { q };
+    }
+    let l = sum.length();
+    (t, if l > 0.0 && l.is_finite() { sum / l } else { DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0) })
 }
 
 /// The column names of `table_row`.

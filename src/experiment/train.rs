@@ -451,7 +451,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
 
         if cfg.validate_every > 0 && done % cfg.validate_every == 0 || done == cfg.steps {
             if let Some(floor) = &floor {
-                let errors = evaluate(&replicas.primary().model, &cfg.scene, &validation, &mean, cfg.short_side, |_, _| {})?;
+                let errors = evaluate(&replicas.primary().model, &cfg.scene, &validation, &mean, cfg.short_side, 1, |_, _| {})?;
                 let s = Summary::of("validation", &errors);
                 let score = validation_score(&s, floor);
                 let improved = best.is_none_or(|(b, _)| score < b);
