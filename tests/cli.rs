@@ -3,6 +3,7 @@
 
 mod support;
 
+use std::path::Path;
 use support::{run, scratch};
 
 #[test]
@@ -112,6 +113,42 @@ fn data_commands_fail_in_one_line() {
 }
 
 #[test]
+fn import_writes_a_scene_or_fails_in_one_line() {
+    let dir = scratch("import");
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/colmap/txt");
+    let images = dir.join("images");
+    for name in ["walk1/img0.png", "walk2/img1.png", "walk1/img2.png", "walk2/img3.png", "walk3/img4.png", "walk3/img5.png"] {
+        std::fs::create_dir_all(images.join(name).parent().unwrap()).unwrap();
+        image::RgbImage::from_pixel(64, 48, image::Rgb([90, 120, 150])).save(images.join(name)).unwrap();
+    }
+    let (m, i) = (fixture.to_str().unwrap(), images.to_str().unwrap());
+    let out = dir.join("scene");
+    let o = out.to_str().unwrap();
+    // Arguments wrong on their face: exit 2, one line.
+    for args in [vec!["--test-fraction", "1.5"], vec!["--scale", "-2"], vec!["--scale-from", "a", "b", "nan"], vec!["--scale", "1", "--scale-from", "a", "b", "3"]] {
+        let mut all = vec!["import", "--colmap", m, "--images", i, "--out", o];
+        all.extend(args.iter());
+        let (code, _, err) = run(&all);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert_eq!(err.trim().lines().filter(|l| !l.trim().is_empty() && !l.starts_with("Usage") && !l.starts_with("For more")).count(), 1, "{args:?}: {err}");
+    }
+    // A failure while running (an image name not in the model): exit 1, one line, nothing written.
+    let (code, _, err) = run(&["import", "--colmap", m, "--images", i, "--out", o, "--scale-from", "walk1/img0.png", "nowhere.png", "3"]);
+    assert_eq!((code, err.trim().lines().count()), (1, 1), "{err}");
+    assert!(err.contains("image nowhere.png is not in the model"), "{err}");
+    assert!(!out.join("dataset_train.txt").exists());
+
+    let (code, stdout, err) = run(&["import", "--colmap", m, "--images", i, "--out", o, "--scale-from", "walk1/img0.png", "walk2/img1.png", "3", "--test-sequences", "walk2"]);
+    assert_eq!(code, 0, "{stdout}{err}");
+    assert!(stdout.contains("4 training frames, 2 test frames") && stdout.contains("next: rpnet-gpu train --scene"), "{stdout}");
+    assert!(err.contains("warning: camera 3 (SIMPLE_RADIAL) has radial distortion"), "{err}");
+    // The written scene is one every command reads: its pair lists.
+    let (code, stdout, err) = run(&["pairs", "--scene", o]);
+    assert_eq!(code, 0, "{stdout}{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn params_lists_caffe_names_and_shapes() {
     let (code, out, err) = run(&["params", "--variant", "rpnetfc"]);
     assert_eq!(code, 0, "{err}");
@@ -128,7 +165,7 @@ fn every_command_answers_help_and_the_program_its_version() {
     let (code, out, err) = run(&["--version"]);
     assert_eq!(code, 0, "{err}");
     assert!(out.starts_with("rpnet-gpu 0.1.0 (commit "), "{out}");
-    for command in ["devices", "check", "pairs", "params", "synth", "train", "eval", "predict", "report", "baseline", "experiment"] {
+    for command in ["devices", "check", "pairs", "params", "synth", "import", "train", "eval", "predict", "report", "baseline", "experiment"] {
         for flag in ["--help", "-h"] {
             let (code, out, err) = run(&[command, flag]);
             assert_eq!(code, 0, "{command} {flag}: {err}");

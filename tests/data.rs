@@ -529,3 +529,203 @@ fn pair_kinds_follow_the_geometry_and_cover_every_test_pair() {
         assert!(count(k) > 0, "no {k:?} pair: {:?}", summary.test_kinds);
     }
 }
+
+/// COLMAP models in, Cambridge scenes out: the reader against files COLMAP itself wrote
+/// (tests/fixtures/colmap, made by scripts/make_colmap_fixture.py with pycolmap), and a
+/// synthetic scene's true poses through a COLMAP model and back.
+mod colmap_import {
+    use super::{expect_input_error, scratch, tiny_scene};
+    use rpnet_gpu::data::cambridge::{read_nvm_focals, Scene};
+    use rpnet_gpu::data::colmap::{self, Camera, CameraModel, Image};
+    use rpnet_gpu::data::import::{import, ImportConfig, Scale, TestSplit};
+    use rpnet_gpu::data::pairs::scene_splits;
+    use std::path::{Path, PathBuf};
+
+    /// The distance between two rotations' quaternions, q and -q being one rotation (exact
+    /// near zero, unlike the angle's arccos).
+    fn quat_gap(a: glam::DQuat, b: glam::DQuat) -> f64 {
+        (a - b).length().min((a + b).length())
+    }
+
+    fn fixture() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/colmap")
+    }
+
+    /// Tiny PNGs under `dir` for every image name of the fixture (the importer reads their size).
+    fn fixture_images(dir: &Path) {
+        for name in ["walk1/img0.png", "walk2/img1.png", "walk1/img2.png", "walk2/img3.png", "walk3/img4.png", "walk3/img5.png"] {
+            let p = dir.join(name);
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            image::RgbImage::from_pixel(64, 48, image::Rgb([90, 120, 150])).save(&p).unwrap();
+        }
+    }
+
+    fn config(model: &Path, images: &Path, out: &Path) -> ImportConfig {
+        ImportConfig { model: model.into(), images: images.into(), out: out.into(), scale: Scale::MetresPerUnit(1.0), test: TestSplit::Fraction(0.25), link: false, sequence_length: None }
+    }
+
+    #[test]
+    fn models_colmap_wrote_read_back_to_its_own_centres_in_both_formats() {
+        let expected: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(fixture().join("expected.json")).unwrap()).unwrap();
+        let text = colmap::read_model(&fixture().join("txt")).unwrap();
+        let binary = colmap::read_model(&fixture().join("bin")).unwrap();
+        assert_eq!((text.format, binary.format), ("text", "binary"));
+        assert_eq!(text.cameras, binary.cameras);
+        assert_eq!(text.points, expected["points"].as_u64().unwrap() as usize);
+        assert_eq!(binary.points, text.points);
+        let models: Vec<CameraModel> = text.cameras.values().map(|c| c.model).collect();
+        assert_eq!(models, [CameraModel::SimplePinhole, CameraModel::Pinhole, CameraModel::SimpleRadial, CameraModel::Radial]);
+        assert_eq!(text.cameras[&2].focal(), 51.0);
+        assert_eq!(text.cameras[&7].distortion(), [0.01, -0.002]);
+        for model in [&text, &binary] {
+            assert_eq!(model.images.len(), 6);
+            for want in expected["images"].as_array().unwrap() {
+                let image = model.images.iter().find(|i| i.name == want["name"].as_str().unwrap()).unwrap();
+                let pose = image.pose();
+                let c: Vec<f64> = want["centre"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+                assert!((pose.centre - glam::DVec3::from_slice(&c)).length() < 1e-12, "{}: {} against COLMAP's {c:?}", image.name, pose.centre);
+                let q: Vec<f64> = want["wxyz"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+                assert!(quat_gap(pose.rotation, glam::DQuat::from_xyzw(q[1], q[2], q[3], q[0])) < 1e-12, "{}", image.name);
+                assert_eq!(image.camera_id, want["camera_id"].as_u64().unwrap() as u32);
+            }
+        }
+    }
+
+    #[test]
+    fn a_synthetic_scene_through_a_colmap_model_comes_back_with_its_poses_and_pairs() {
+        let original = Scene::open(tiny_scene()).unwrap();
+        let dir = scratch("colmap-roundtrip");
+        let focal = read_nvm_focals(&tiny_scene().join("reconstruction.nvm")).unwrap()["seq1/frame00001.png"];
+        // The scene's true poses as COLMAP would store them, in units of half a metre.
+        let cameras = [Camera { id: 3, model: CameraModel::SimplePinhole, width: 96, height: 64, params: vec![focal, 48.0, 32.0] }];
+        let frames: Vec<_> = original.train.iter().chain(&original.test).collect();
+        let images: Vec<Image> = frames
+            .iter()
+            .enumerate()
+            .map(|(i, f)| Image { id: i as u32 + 1, rotation: f.pose.rotation, translation: f.pose.translation() * 2.0, camera_id: 3, name: f.image.clone(), source: (PathBuf::new(), 0) })
+            .collect();
+        let model = dir.join("sparse");
+        colmap::write_model_txt(&model, &cameras, &images).unwrap();
+        let test_seqs: Vec<String> = original.test.iter().map(|f| f.sequence.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+        let (a, b) = (&frames[0], &frames[7]);
+        let metres = (a.pose.centre - b.pose.centre).length();
+        let cfg = ImportConfig { scale: Scale::FromPair(a.image.clone(), b.image.clone(), metres), test: TestSplit::Sequences(test_seqs), link: true, ..config(&model, tiny_scene(), &dir.join("scene")) };
+        let summary = import(&cfg).unwrap();
+        assert!((summary.metres_per_unit.unwrap() - 0.5).abs() < 1e-12, "{summary:?}");
+        assert!(summary.warnings.is_empty(), "{:?}", summary.warnings);
+
+        let back = Scene::open(&dir.join("scene")).unwrap();
+        for (mine, theirs) in [(&back.train, &original.train), (&back.test, &original.test)] {
+            assert_eq!(mine.len(), theirs.len());
+            for (m, t) in mine.iter().zip(theirs) {
+                assert_eq!((&m.image, &m.sequence), (&t.image, &t.sequence));
+                assert!((m.pose.centre - t.pose.centre).length() < 1e-9, "{}: {} against {}", m.image, m.pose.centre, t.pose.centre);
+                assert!(quat_gap(m.pose.rotation, t.pose.rotation) < 1e-9, "{}: {} against {}", m.image, m.pose.rotation, t.pose.rotation);
+            }
+        }
+        for (mine, theirs) in scene_splits(&back, 1).iter().zip(scene_splits(&original, 1).iter()) {
+            let names = |s: &rpnet_gpu::data::pairs::SplitPairs| s.pairs.iter().map(|p| (p.image_a.clone(), p.image_b.clone())).collect::<Vec<_>>();
+            assert!(!mine.pairs.is_empty());
+            assert_eq!(names(mine), names(theirs), "the same pair lists");
+        }
+        let focals = read_nvm_focals(&dir.join("scene/reconstruction.nvm")).unwrap();
+        assert!((focals["seq1/frame00001.png"] - focal).abs() < 1e-6);
+        // Linked, not copied: the frames are the scene's own files.
+        assert!(dir.join("scene/seq1/frame00001.png").symlink_metadata().unwrap().file_type().is_symlink());
+        // A second import into the same folder would mix two scenes.
+        expect_input_error(import(&cfg), &dir.join("scene"), None, "already holds a scene");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_fixture_model_imports_with_its_warnings_and_a_held_out_walk() {
+        let dir = scratch("colmap-fixture");
+        fixture_images(&dir.join("images"));
+        let summary = import(&ImportConfig { scale: Scale::Unknown, ..config(&fixture().join("bin"), &dir.join("images"), &dir.join("scene")) }).unwrap();
+        // Six images in three walks: a quarter held out is the last walk, whole.
+        assert_eq!((summary.train_frames, summary.test_frames), (4, 2));
+        assert_eq!(summary.sequences.iter().filter(|s| s.2).map(|s| s.0.as_str()).collect::<Vec<_>>(), ["walk3"]);
+        let all = summary.warnings.join("\n");
+        for w in ["COLMAP's units", "camera 3 (SIMPLE_RADIAL) has radial distortion", "camera 7 (RADIAL)", "fx 50.0 and fy 52.0 differ"] {
+            assert!(all.contains(w), "no warning {w:?} in\n{all}");
+        }
+        let scene = Scene::open(&dir.join("scene")).unwrap();
+        assert_eq!(scene.test.iter().map(|f| f.image.as_str()).collect::<Vec<_>>(), ["walk3/img4.png", "walk3/img5.png"]);
+        assert!(!dir.join("scene/walk1/img0.png").symlink_metadata().unwrap().file_type().is_symlink(), "copied by default");
+        // A flat folder cut into sequences of two, the last frames of one walk held out.
+        let flat = dir.join("flat");
+        let mut text = std::fs::read_to_string(fixture().join("txt/images.txt")).unwrap();
+        for w in ["walk1/", "walk2/", "walk3/"] {
+            text = text.replace(w, "");
+        }
+        std::fs::create_dir_all(&flat).unwrap();
+        std::fs::write(flat.join("images.txt"), text).unwrap();
+        for f in ["cameras.txt", "points3D.txt"] {
+            std::fs::copy(fixture().join("txt").join(f), flat.join(f)).unwrap();
+        }
+        for i in 0..6 {
+            std::fs::copy(dir.join("images/walk1/img0.png"), dir.join(format!("images/img{i}.png"))).unwrap();
+        }
+        let s = import(&ImportConfig { sequence_length: Some(2), ..config(&flat, &dir.join("images"), &dir.join("flat-scene")) }).unwrap();
+        assert_eq!(s.sequences.iter().map(|s| (s.0.as_str(), s.1, s.2)).collect::<Vec<_>>(), [("seq1", 2, false), ("seq2", 2, false), ("seq3", 2, true)]);
+        let s = import(&ImportConfig { test: TestSplit::Fraction(0.3), ..config(&flat, &dir.join("images"), &dir.join("one-walk")) }).unwrap();
+        assert_eq!((s.train_frames, s.test_frames), (4, 2), "the last 2 of one sequence's 6");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn bad_models_name_the_file_and_what_is_wrong() {
+        let dir = scratch("colmap-bad");
+        fixture_images(&dir.join("images"));
+        let copy = |name: &str| -> PathBuf {
+            let d = dir.join(name);
+            std::fs::create_dir_all(&d).unwrap();
+            for f in ["cameras.txt", "images.txt", "points3D.txt"] {
+                std::fs::copy(fixture().join("txt").join(f), d.join(f)).unwrap();
+            }
+            d
+        };
+        let m = copy("missing");
+        std::fs::remove_file(m.join("images.txt")).unwrap();
+        expect_input_error(colmap::read_model(&m), &m.join("images.txt"), None, "cannot read");
+        expect_input_error(colmap::read_model(&dir.join("images")), &dir.join("images"), None, "neither cameras.txt nor cameras.bin");
+
+        let m = copy("opencv");
+        let cams = std::fs::read_to_string(m.join("cameras.txt")).unwrap().replace("2 PINHOLE 64 48 50 52 32 24", "2 OPENCV 64 48 50 52 32 24 0 0 0 0");
+        std::fs::write(m.join("cameras.txt"), cams).unwrap();
+        expect_input_error(colmap::read_model(&m), &m.join("cameras.txt"), Some(5), "camera model OPENCV is not supported");
+        let m = copy("bogus");
+        let cams = std::fs::read_to_string(m.join("cameras.txt")).unwrap().replace("PINHOLE 64 48 50 52", "BOGUS 64 48 50 52");
+        std::fs::write(m.join("cameras.txt"), cams).unwrap();
+        expect_input_error(colmap::read_model(&m), &m.join("cameras.txt"), Some(5), "unknown camera model \"BOGUS\"");
+        let m = copy("params");
+        let cams = std::fs::read_to_string(m.join("cameras.txt")).unwrap().replace("1 SIMPLE_PINHOLE 64 48 50 32 24", "1 SIMPLE_PINHOLE 64 48 50 32");
+        std::fs::write(m.join("cameras.txt"), cams).unwrap();
+        expect_input_error(colmap::read_model(&m), &m.join("cameras.txt"), Some(4), "SIMPLE_PINHOLE takes 3 parameters, found 2");
+        let m = copy("nocamera");
+        let imgs = std::fs::read_to_string(m.join("images.txt")).unwrap().replace(" 1 walk1/img0.png", " 9 walk1/img0.png");
+        std::fs::write(m.join("images.txt"), imgs).unwrap();
+        expect_input_error(colmap::read_model(&m), &m.join("images.txt"), Some(5), "names camera 9");
+
+        // An image in the model but not in the folder: the model's line is named.
+        std::fs::remove_file(dir.join("images/walk2/img3.png")).unwrap();
+        let m = copy("absent");
+        expect_input_error(import(&config(&m, &dir.join("images"), &dir.join("scene"))), &m.join("images.txt"), Some(11), "walk2/img3.png is registered in the model but not in");
+        assert!(!dir.join("scene/dataset_train.txt").exists(), "nothing written");
+
+        // A truncated binary file, and one whose count is absurd.
+        let b = dir.join("truncated");
+        std::fs::create_dir_all(&b).unwrap();
+        for f in ["cameras.bin", "images.bin", "points3D.bin"] {
+            std::fs::copy(fixture().join("bin").join(f), b.join(f)).unwrap();
+        }
+        let bytes = std::fs::read(b.join("images.bin")).unwrap();
+        std::fs::write(b.join("images.bin"), &bytes[..bytes.len() - 30]).unwrap();
+        expect_input_error(colmap::read_model(&b), &b.join("images.bin"), None, "truncated: it ends inside entry 6");
+        let mut bytes = std::fs::read(fixture().join("bin/cameras.bin")).unwrap();
+        bytes[..8].copy_from_slice(&u64::MAX.to_le_bytes());
+        std::fs::write(b.join("cameras.bin"), &bytes).unwrap();
+        expect_input_error(colmap::read_model(&b), &b.join("cameras.bin"), None, "entries, more than its");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

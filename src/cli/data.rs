@@ -242,3 +242,77 @@ pub fn synth(a: SynthArgs) -> Outcome {
     }
     Ok(ExitCode::SUCCESS)
 }
+
+#[derive(Args)]
+// Given twice, the last one counts (as in most tools, and in scripts that append options).
+#[command(args_override_self = true)]
+#[command(after_help = "Sequences are the images' folders (COLMAP names like walk2/0001.jpg), or runs of --sequence-length \
+    images in the model's order (image ids) when the images sit in one folder. Poses become camera centres and world-to-camera quaternions \
+    (the Cambridge convention); each frame's focal length goes to reconstruction.nvm for the keypoint baseline. \
+    Then: `rpnet-gpu train --scene OUT`.")]
+pub struct ImportArgs {
+    /// A COLMAP sparse model folder (cameras, images, points3D as .txt or .bin).
+    #[arg(long, value_name = "MODEL_DIR")]
+    colmap: PathBuf,
+    /// The folder the model's image names are relative to.
+    #[arg(long, value_name = "DIR")]
+    images: PathBuf,
+    /// The scene folder to write (new, or without pose files).
+    #[arg(long, value_name = "SCENE")]
+    out: PathBuf,
+    /// Metres per model unit (COLMAP's scale is arbitrary).
+    #[arg(long, value_name = "M", value_parser = finite::<f64>, conflicts_with = "scale_from")]
+    scale: Option<f64>,
+    /// The scale from two images whose cameras are METRES apart (names as in the model).
+    #[arg(long, num_args = 3, value_names = ["IMAGE_A", "IMAGE_B", "METRES"])]
+    scale_from: Option<Vec<String>>,
+    /// The test sequences, comma-separated (as written in the scene).
+    #[arg(long, value_delimiter = ',', value_name = "SEQ,...", conflicts_with = "test_fraction")]
+    test_sequences: Option<Vec<String>>,
+    /// The share of frames held out for testing: whole sequences from the last by name, or
+    /// the last frames when there is one sequence.
+    #[arg(long, default_value_t = 0.25, value_parser = finite::<f64>)]
+    test_fraction: f64,
+    /// Cut a flat image folder into sequences of this many images (image id order) [default: one sequence].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    sequence_length: Option<u64>,
+    /// Link to the images instead of copying them.
+    #[arg(long)]
+    link: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn import(a: ImportArgs) -> Outcome {
+    use rpnet_gpu::data::import::{self, ImportConfig, Scale, TestSplit};
+    let scale = match (a.scale, a.scale_from) {
+        (Some(m), _) if m > 0.0 => Scale::MetresPerUnit(m),
+        (Some(m), _) => return Err(usage(format!("--scale {m} must be a positive number of metres per unit"))),
+        (None, Some(v)) => {
+            let metres: f64 = finite(&v[2]).map_err(|e| usage(format!("--scale-from: METRES {:?} {e}", v[2])))?;
+            if metres <= 0.0 {
+                return Err(usage(format!("--scale-from: METRES must be positive, got {metres}")));
+            }
+            Scale::FromPair(v[0].clone(), v[1].clone(), metres)
+        }
+        (None, None) => Scale::Unknown,
+    };
+    let test = match a.test_sequences {
+        Some(names) => TestSplit::Sequences(names),
+        None if a.test_fraction > 0.0 && a.test_fraction < 1.0 => TestSplit::Fraction(a.test_fraction),
+        None => return Err(usage(format!("--test-fraction {} must lie strictly between 0 and 1", a.test_fraction))),
+    };
+    let cfg = ImportConfig { model: a.colmap, images: a.images, out: a.out, scale, test, link: a.link, sequence_length: a.sequence_length.map(|n| n as usize) };
+    let summary = import::import(&cfg)?;
+    for w in &summary.warnings {
+        eprintln!("warning: {w}");
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary).expect("serialises"));
+    } else {
+        print!("{}", import::summary_text(&summary));
+        println!("next: rpnet-gpu train --scene {}", summary.scene.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}

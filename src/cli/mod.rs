@@ -48,6 +48,8 @@ enum Command {
     Params(data::ParamsArgs),
     /// Render a synthetic scene in the Cambridge Landmarks layout.
     Synth(data::SynthArgs),
+    /// Turn a COLMAP sparse model and its images into a scene in the Cambridge layout.
+    Import(data::ImportArgs),
     /// Train a network, then evaluate it on the test pairs. Without --scene: the built-in
     /// job (a synthetic street, RPNet's quick config, the keypoint baseline beside it).
     Train(Box<train::TrainArgs>),
@@ -126,6 +128,7 @@ pub fn main() -> ExitCode {
         Some(Command::Pairs(a)) => data::pairs(a),
         Some(Command::Params(a)) => data::params(a),
         Some(Command::Synth(a)) => data::synth(a),
+        Some(Command::Import(a)) => data::import(a),
         Some(Command::Train(a)) => train::train(*a),
         Some(Command::Eval(a)) => evaluate::eval(a),
         Some(Command::Predict(a)) => evaluate::predict(a),

@@ -195,13 +195,35 @@ pub fn read_nvm_focals(path: &Path) -> Result<HashMap<String, f64>> {
             return Err(input_err(path, Some(line), format!("focal length must be positive, got {focal}")));
         }
         let name = fields[0].replace('\\', "/");
-        let name = match name.strip_suffix(".jpg") {
-            Some(stem) => format!("{stem}.png"),
-            None => name,
-        };
+        // The Cambridge frames are PNGs of the reconstruction's JPEGs; an imported scene
+        // keeps its JPEGs. Both names find the camera.
+        if let Some(stem) = name.strip_suffix(".jpg") {
+            focals.insert(format!("{stem}.png"), focal);
+        }
         focals.insert(name, focal);
     }
     Ok(focals)
+}
+
+/// Writes a pose file: the three header lines, then `IMAGE X Y Z W P Q R` per frame, with
+/// enough digits that a pose read back is the pose written to 1e-10.
+pub fn write_pose_file(path: &Path, frames: &[(&str, Pose)]) -> Result<()> {
+    use std::fmt::Write as _;
+    let mut out = String::from("Visual Landmark Dataset V1\nImageFile, Camera Position [X Y Z W P Q R]\n\n");
+    for (image, p) in frames {
+        let q = crate::geometry::wxyz(p.rotation);
+        let _ = writeln!(out, "{image} {:.10} {:.10} {:.10} {:.12} {:.12} {:.12} {:.12}", p.centre.x, p.centre.y, p.centre.z, q[0], q[1], q[2], q[3]);
+    }
+    crate::fsutil::write_atomic(path, out.as_bytes())
+}
+
+/// One camera line of an NVM_V3 file: `name focal qw qx qy qz cx cy cz k 0` (the name's
+/// `.png` as `.jpg`, as the Cambridge reconstructions name their images).
+pub fn nvm_camera_line(out: &mut String, image: &str, focal: f64, p: &Pose) {
+    use std::fmt::Write as _;
+    let (q, c) = (crate::geometry::wxyz(p.rotation), p.centre);
+    let name = image.replace(".png", ".jpg");
+    let _ = writeln!(out, "{name}\t{focal:.6} {:.9} {:.9} {:.9} {:.9} {:.6} {:.6} {:.6} 0 0", q[0], q[1], q[2], q[3], c.x, c.y, c.z);
 }
 
 /// The focal length of one frame from an NVM map, with a clear error when it is missing.

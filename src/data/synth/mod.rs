@@ -435,9 +435,7 @@ pub fn generate(out: &Path, cfg: &SynthConfig, mut progress: impl FnMut(usize, u
     // NVM: every camera with its focal, then points seen at pixel centres of the frames.
     let mut nvm = format!("NVM_V3\n\n{}\n", jobs.len());
     for job in &jobs {
-        let (q, c) = (wxyz(job.camera.pose.rotation), job.camera.pose.centre);
-        let name = job.image().replace(".png", ".jpg");
-        let _ = writeln!(nvm, "{name}\t{:.6} {:.9} {:.9} {:.9} {:.9} {:.6} {:.6} {:.6} 0 0", job.camera.focal, q[0], q[1], q[2], q[3], c.x, c.y, c.z);
+        crate::data::cambridge::nvm_camera_line(&mut nvm, &job.image(), job.camera.focal, &job.camera.pose);
     }
     let mut lines = String::new();
     let mut n_points = 0;
