@@ -165,7 +165,7 @@ fn every_command_answers_help_and_the_program_its_version() {
     let (code, out, err) = run(&["--version"]);
     assert_eq!(code, 0, "{err}");
     assert!(out.starts_with("rpnet-gpu 0.1.0 (commit "), "{out}");
-    for command in ["devices", "check", "pairs", "params", "synth", "import", "train", "eval", "predict", "report", "baseline", "experiment"] {
+    for command in ["devices", "check", "pairs", "params", "synth", "import", "train", "eval", "predict", "export", "report", "baseline", "experiment"] {
         for flag in ["--help", "-h"] {
             let (code, out, err) = run(&[command, flag]);
             assert_eq!(code, 0, "{command} {flag}: {err}");

@@ -75,6 +75,41 @@ fn train_resume_eval_predict_report() {
     assert_eq!(dense["pairs"], v["summary"]["pairs"]);
     assert!(dense["median_rotation_deg"].as_f64().unwrap().is_finite());
 
+    // The network as ONNX: both graphs, read back by our own reader with every parameter
+    // of the prediction path exact, the mean image inside, the preprocessing in the metadata.
+    let checkpoint = rpnet_gpu::checkpoint::read_safetensors(&ckpt).unwrap();
+    for (graph, inputs, outputs) in [("siamese", vec!["image_a", "image_b"], vec!["translation", "rotation"]), ("branch", vec!["image"], vec!["position", "rotation"])] {
+        let onnx = dir.join(format!("{graph}.onnx"));
+        let (code, out, err) = run(&["export", "--checkpoint", ckpt.to_str().unwrap(), "--out", onnx.to_str().unwrap(), "--graph", graph]);
+        assert_eq!(code, 0, "{out}{err}");
+        let outline = rpnet_gpu::nn::onnx::read_outline(&onnx).unwrap();
+        assert_eq!((outline.opset, outline.inputs, outline.outputs), (17, inputs.iter().map(|s| s.to_string()).collect(), outputs.iter().map(|s| s.to_string()).collect()));
+        let allowed = ["Sub", "Concat", "Conv", "Relu", "MaxPool", "LRN", "AveragePool", "Flatten", "Gemm", "LpNormalization", "Slice", "Mul", "Add", "Neg", "Identity"];
+        assert!(outline.ops.iter().all(|op| allowed.contains(&op.as_str())), "{:?}", outline.ops);
+        for op in ["Conv", "MaxPool", "LRN", "AveragePool", "Gemm", "Concat"] {
+            assert!(outline.ops.iter().any(|o| o == op), "no {op}");
+        }
+        let meta: std::collections::HashMap<_, _> = outline.metadata.into_iter().collect();
+        assert!(meta["preprocessing"].contains("BGR") && meta["short_side"].parse::<u32>().is_ok() && meta["variant"] == "RPNet", "{meta:?}");
+        let mut exported = 0;
+        for (name, (shape, values)) in checkpoint.tensors.iter().filter_map(|(n, t)| Some((n.strip_prefix("param/")?, t))) {
+            let found = outline.initializers.iter().find(|i| i.name == name);
+            // The auxiliary heads train the branch; the exported graph predicts without them.
+            if name.starts_with("cls1_") || name.starts_with("cls2_") {
+                assert!(found.is_none(), "{name} is training-only");
+                continue;
+            }
+            let t = found.unwrap_or_else(|| panic!("{graph}: {name} missing"));
+            assert_eq!((&t.shape, &t.data), (shape, values), "{name} changed in the export");
+            exported += 1;
+        }
+        assert!(exported > 50, "{exported}");
+        let crop: usize = meta["crop"].parse().unwrap();
+        assert!(outline.initializers.iter().any(|i| i.shape == [1, 3, crop, crop]), "the mean image's crop is in the graph");
+    }
+    let (code, _, err) = run(&["export", "--checkpoint", ckpt.to_str().unwrap(), "--out", dir.join("x.txt").to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+
     let (a, b) = (scene().join("seq4/frame00001.png"), scene().join("seq4/frame00009.png"));
     let (code, out, err) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), a.to_str().unwrap(), b.to_str().unwrap(), "--json"]);
     assert_eq!(code, 0, "{out}{err}");

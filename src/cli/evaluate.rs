@@ -294,3 +294,67 @@ pub fn report(a: ReportArgs) -> Outcome {
     println!("written to {}: {}", a.out.display(), files.iter().filter_map(|f| f.file_name()).map(|f| f.to_string_lossy()).collect::<Vec<_>>().join(", "));
     Ok(ExitCode::SUCCESS)
 }
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum GraphChoice {
+    /// Two photos in, their relative pose out (every variant).
+    Siamese,
+    /// One photo in, its camera's absolute pose out (not RPNetFC).
+    Branch,
+}
+
+#[derive(Args)]
+#[command(args_override_self = true)]
+#[command(after_help = "The graph takes the photo's centre crop, BGR, float 0-255 (the mean image is subtracted inside); \
+    the model's metadata says how to make that crop (resize, crop size) and what the outputs mean. Opset 17: Conv, MaxPool, \
+    AveragePool, LRN, Concat, Gemm, Relu and plain arithmetic; auxiliary heads and dropout are left out.")]
+pub struct ExportArgs {
+    /// The checkpoint (a run's last.safetensors or best.safetensors).
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// The ONNX file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Which graph.
+    #[arg(long, value_enum, default_value_t = GraphChoice::Siamese)]
+    graph: GraphChoice,
+    /// Pairs per run of the Siamese graph (its batch is fixed; the branch graph's is free).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    pairs: u64,
+    /// The adapter used to read the checkpoint: an index from `devices`, or part of its name.
+    #[arg(long)]
+    device: Option<String>,
+}
+
+pub fn export(a: ExportArgs) -> Outcome {
+    use rpnet_gpu::nn::export::{self, Exportable, GraphKind};
+    if a.out.extension().is_none_or(|e| e != "onnx") {
+        return Err(usage(format!("--out {}: the file name must end in .onnx", a.out.display())));
+    }
+    let gpu = open_gpu(a.device.as_deref())?;
+    let loaded = checkpoint::load(&a.checkpoint, &gpu)?;
+    let mean = mean_from_checkpoint(&loaded, &a.checkpoint)?;
+    let model = &loaded.model;
+    let values = Tensor::read_all(&model.params.iter().collect::<Vec<_>>())?;
+    let params = model.specs.iter().zip(values).map(|(s, v)| (s.name.clone(), (s.shape.clone(), v))).collect();
+    let mut metadata = vec![("checkpoint".to_string(), a.checkpoint.display().to_string()), ("step".to_string(), loaded.optimizer.step.to_string())];
+    if let Some(scene) = loaded.metadata.get("scene") {
+        metadata.push(("scene".into(), scene.clone()));
+    }
+    let exportable = Exportable { config: &model.config, params, mean_crop: mean.centre_crop_bgr_chw(model.config.input as u32), short_side: short_side_from_checkpoint(&loaded), metadata };
+    let kind = match a.graph {
+        GraphChoice::Siamese => GraphKind::Siamese { pairs: a.pairs as usize },
+        GraphChoice::Branch => GraphKind::Branch,
+    };
+    let bytes = export::export(&exportable, kind)?;
+    rpnet_gpu::fsutil::write_atomic(&a.out, &bytes)?;
+    println!("{} ({}, {:?} graph, {:.1} MB): {}", a.out.display(), model.config.variant.paper_name(), a.graph, bytes.len() as f64 / 1e6, exportable_inputs(kind, model.config.input));
+    Ok(ExitCode::SUCCESS)
+}
+
+fn exportable_inputs(kind: rpnet_gpu::nn::export::GraphKind, crop: usize) -> String {
+    match kind {
+        rpnet_gpu::nn::export::GraphKind::Siamese { pairs } => format!("inputs image_a, image_b [{pairs},3,{crop},{crop}]; outputs translation, rotation"),
+        rpnet_gpu::nn::export::GraphKind::Branch => format!("input image [N,3,{crop},{crop}]; outputs position, rotation"),
+    }
+}

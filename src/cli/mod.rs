@@ -57,6 +57,8 @@ enum Command {
     Eval(evaluate::EvalArgs),
     /// The relative pose of two photos, or of every pair of a list.
     Predict(evaluate::PredictArgs),
+    /// Write a checkpoint's network as an ONNX graph (Siamese or one branch).
+    Export(evaluate::ExportArgs),
     /// Runs and baselines in one table, with the paper's Figs. 2 and 3.
     Report(evaluate::ReportArgs),
     /// The classical keypoint + 5-point RANSAC baseline on a scene's pairs.
@@ -132,6 +134,7 @@ pub fn main() -> ExitCode {
         Some(Command::Train(a)) => train::train(*a),
         Some(Command::Eval(a)) => evaluate::eval(a),
         Some(Command::Predict(a)) => evaluate::predict(a),
+        Some(Command::Export(a)) => evaluate::export(a),
         Some(Command::Report(a)) => evaluate::report(a),
         Some(Command::Baseline(a)) => baseline::baseline(a),
         Some(Command::Experiment(a)) => experiment::experiment(a),

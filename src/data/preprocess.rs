@@ -67,6 +67,22 @@ const MEAN_MAGIC: &[u8; 8] = b"RPNMEAN1";
 
 
 impl MeanImage {
+    /// Its centre `crop` x `crop` window as the network sees images: CHW, BGR.
+    pub fn centre_crop_bgr_chw(&self, crop: u32) -> Vec<f32> {
+        let w = centre_window(self.width, self.height, crop);
+        let (crop, plane) = (crop as usize, (crop * crop) as usize);
+        let mut out = vec![0.0; 3 * plane];
+        for y in 0..crop {
+            for x in 0..crop {
+                let s = ((w.y as usize + y) * self.width as usize + w.x as usize + x) * 3;
+                for (c, ch) in [2usize, 1, 0].into_iter().enumerate() {
+                    out[c * plane + y * crop + x] = self.data[s + ch];
+                }
+            }
+        }
+        out
+    }
+
     /// Where the cache of a scene's mean image at a short side lives.
     pub fn cache_path(scene_root: &Path, short: u32) -> PathBuf {
         scene_root.join(format!("mean_image_{short}.bin"))

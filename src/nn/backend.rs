@@ -1,7 +1,8 @@
-//! One network definition, three ways to run it. The model code (googlenet.rs) is written
-//! against `Backend`; `Shapes` only follows shapes and collects the parameter list, `Gpu`
-//! runs it on the device through the autograd tape, and `Reference` runs it in f64 on the
-//! CPU with the reference ops (the oracle the GPU network is tested against).
+//! One network definition, several ways to run it. The model code (googlenet.rs) is
+//! written against `Backend`; `Shapes` only follows shapes and collects the parameter list,
+//! `Gpu` runs it on the device through the autograd tape, and `Reference` runs it in f64 on
+//! the CPU with the reference ops (the oracle the GPU network is tested against); the ONNX
+//! exporter (export.rs) walks it to emit a graph.
 
 use crate::autograd::{Tape, Var};
 use crate::error::{shape_err, Error, Result};

@@ -2,6 +2,7 @@
 
 pub mod optim;
 pub mod backend;
+pub mod export;
 pub mod googlenet;
 pub mod model;
 pub mod onnx;

@@ -1,7 +1,8 @@
 //! Starting from ImageNet weights: reads the initializers of an ONNX file (the model zoo's
 //! bvlc_googlenet names them `<caffe layer>_w_0` / `<caffe layer>_b_0`) with a minimal
 //! protobuf reader, and copies every tensor whose Caffe layer the model has. Layers the
-//! file lacks (the pose heads) keep their fresh initialisation.
+//! file lacks (the pose heads) keep their fresh initialisation. `read_outline` reads what
+//! checking an exported file needs (ops, inputs, outputs, metadata).
 
 use super::model::Model;
 use crate::error::{input_err, Result};
@@ -72,6 +73,7 @@ impl<'a> Reader<'a> {
 }
 
 /// A float tensor from an ONNX file.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Initializer {
     pub name: String,
     pub shape: Vec<usize>,
@@ -136,6 +138,85 @@ pub fn read_initializers(path: &Path) -> Result<Vec<Initializer>> {
     }
     if !saw_graph {
         return Err(bad("no graph in the file".into()));
+    }
+    Ok(out)
+}
+
+/// An ONNX model's outline: what a reader needs to check an exported file.
+#[derive(Debug, Clone, Default)]
+pub struct Outline {
+    pub opset: i64,
+    /// Every node's op type, in order.
+    pub ops: Vec<String>,
+    pub inputs: Vec<String>,
+    pub outputs: Vec<String>,
+    pub metadata: Vec<(String, String)>,
+    pub initializers: Vec<Initializer>,
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// Reads a model's opset, nodes' op types, graph inputs and outputs, metadata and float
+/// initializers.
+pub fn read_outline(path: &Path) -> Result<Outline> {
+    let bytes = std::fs::read(path).map_err(|e| input_err(path, None, format!("cannot read: {e}")))?;
+    let bad = |what: &str| input_err(path, None, format!("not a readable ONNX model: {what}"));
+    let mut out = Outline { initializers: read_initializers(path)?, ..Outline::default() };
+    let mut model = Reader::new(&bytes);
+    while let Some((num, f)) = model.field().map_err(|_| bad("malformed protobuf"))? {
+        match (num, f) {
+            (7, Field::Bytes(graph)) => {
+                let mut g = Reader::new(graph);
+                while let Some((gnum, gf)) = g.field().map_err(|_| bad("malformed graph"))? {
+                    let Field::Bytes(b) = gf else { continue };
+                    // NodeProto.op_type is field 4; ValueInfoProto.name is field 1.
+                    let field_text = |b: &[u8], want: u32| -> std::result::Result<Option<String>, ()> {
+                        let mut r = Reader::new(b);
+                        while let Some((n, f)) = r.field()? {
+                            if let (true, Field::Bytes(s)) = (n == want, f) {
+                                return Ok(Some(text(s)));
+                            }
+                        }
+                        Ok(None)
+                    };
+                    let name = match gnum {
+                        1 => field_text(b, 4),
+                        11 | 12 => field_text(b, 1),
+                        _ => continue,
+                    }
+                    .map_err(|_| bad("malformed node or value"))?
+                    .unwrap_or_default();
+                    match gnum {
+                        1 => out.ops.push(name),
+                        11 => out.inputs.push(name),
+                        _ => out.outputs.push(name),
+                    }
+                }
+            }
+            (8, Field::Bytes(opset)) => {
+                let mut r = Reader::new(opset);
+                while let Some((n, f)) = r.field().map_err(|_| bad("malformed opset"))? {
+                    if let (2, Field::Varint(v)) = (n, f) {
+                        out.opset = v as i64;
+                    }
+                }
+            }
+            (14, Field::Bytes(entry)) => {
+                let mut r = Reader::new(entry);
+                let (mut k, mut v) = (String::new(), String::new());
+                while let Some((n, f)) = r.field().map_err(|_| bad("malformed metadata"))? {
+                    match (n, f) {
+                        (1, Field::Bytes(s)) => k = text(s),
+                        (2, Field::Bytes(s)) => v = text(s),
+                        _ => {}
+                    }
+                }
+                out.metadata.push((k, v));
+            }
+            _ => {}
+        }
     }
     Ok(out)
 }
