@@ -2,7 +2,7 @@
 //! at 224 with 4 and 8 pairs (8 and 16 images) and the quick config, then where the time of
 //! one full step goes, by op kind.
 //!
-//!     cargo bench --bench train_step [-- quick | full4 | demo | replicas]
+//!     cargo bench --bench train_step [-- quick | full4 | demo | replicas | full-pairs=4,16,64 [steps=N]]
 //!
 //! `full4` measures only the full network with 4 pairs and its profile (the speed-up loop).
 //! `demo` measures and profiles only the built-in job's network (input 64, width 1/8), then
@@ -122,6 +122,18 @@ fn print_profile(model: &Model, x: &Tensor, t: &Targets<Tensor>) {
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let quick_only = args.iter().any(|a| a == "quick");
+    // `full-pairs=4,16,64 [steps=N]`: the full network at those batch sizes only
+    // (scripts/gpu_check.sh); N timed steps each (default: 64 pairs' worth, 2 to 8).
+    if let Some(list) = args.iter().find_map(|a| a.strip_prefix("full-pairs=")) {
+        let steps: Option<usize> = args.iter().find_map(|a| a.strip_prefix("steps=")).map(|n| n.parse().expect("steps=N"));
+        let gpu = Gpu::new(None).expect("a GPU adapter");
+        let a = gpu.adapter();
+        println!("# adapter: {} ({}, {}), kernels: {:?}, gemm: {:?}", a.name, a.backend, a.device_type, gpu.profile(), rpnet_gpu::ops::gemm::Schedule::for_gpu(&gpu));
+        for pairs in list.split(',').map(|p| p.parse::<usize>().expect("full-pairs=N,N,...")) {
+            case(&gpu, "full", ModelConfig::full(Variant::RpNet), pairs, steps.unwrap_or((64 / pairs).clamp(2, 8)));
+        }
+        return;
+    }
     let full4_only = args.iter().any(|a| a == "full4");
     if args.iter().any(|a| a == "demo") {
         // The built-in job's network: input 64, width 1/8, 8 pairs.
