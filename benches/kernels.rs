@@ -16,17 +16,10 @@ use std::time::Instant;
 
 const BATCH: usize = 8;
 
+/// Uniform values in [-1, 1), seeded (the crate's one generator).
 fn random(gpu: &Gpu, shape: &[usize], seed: u32) -> Tensor {
-    let n: usize = shape.iter().product();
-    let mut s = seed.wrapping_mul(2654435761).max(1);
-    let data: Vec<f32> = (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 17;
-            s ^= s << 5;
-            (s as f32 / u32::MAX as f32) * 2.0 - 1.0
-        })
-        .collect();
+    let mut rng = rpnet_gpu::rng::Rng::new(seed as u64);
+    let data: Vec<f32> = (0..shape.iter().product::<usize>()).map(|_| (rng.unit() * 2.0 - 1.0) as f32).collect();
     Tensor::from_slice(gpu, shape, &data).unwrap()
 }
 

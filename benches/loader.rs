@@ -8,7 +8,8 @@
 
 use rpnet_gpu::data::cambridge::Scene;
 use rpnet_gpu::data::loader::{Loader, LoaderConfig};
-use rpnet_gpu::data::pairs::{generate_pairs, PairRecord, Rng};
+use rpnet_gpu::data::pairs::{generate_pairs, PairRecord};
+use rpnet_gpu::rng::Rng;
 use rpnet_gpu::data::preprocess::{self, MeanImage};
 use rpnet_gpu::data::synth::{self, SynthConfig};
 use std::time::Instant;

@@ -20,17 +20,10 @@ use rpnet_gpu::nn::replicas::{Replica, Replicas};
 use rpnet_gpu::{Gpu, Tensor};
 use std::time::Instant;
 
+/// Uniform values in [-scale, scale), seeded (the crate's one generator).
 fn random(gpu: &Gpu, shape: &[usize], scale: f32, seed: u32) -> Tensor {
-    let n: usize = shape.iter().product();
-    let mut s = seed.wrapping_mul(2654435761) | 1;
-    let v: Vec<f32> = (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 17;
-            s ^= s << 5;
-            ((s as f32 / u32::MAX as f32) * 2.0 - 1.0) * scale
-        })
-        .collect();
+    let mut rng = rpnet_gpu::rng::Rng::new(seed as u64);
+    let v: Vec<f32> = (0..shape.iter().product::<usize>()).map(|_| ((rng.unit() * 2.0 - 1.0) as f32) * scale).collect();
     Tensor::from_slice(gpu, shape, &v).unwrap()
 }
 

@@ -21,6 +21,16 @@ pub fn quat_wxyz(w: f64, x: f64, y: f64, z: f64) -> DQuat {
     DQuat::from_xyzw(x, y, z, w)
 }
 
+/// The same rotation with w >= 0 (q and -q are one rotation): the form labels and
+/// printed results use, so components compare.
+pub fn w_positive(q: DQuat) -> DQuat {
+    if q.w < 0.0 {
+        -q
+    } else {
+        q
+    }
+}
+
 /// The w-first components of a quaternion.
 pub fn wxyz(q: DQuat) -> [f64; 4] {
     [q.w, q.x, q.y, q.z]

@@ -36,7 +36,7 @@ fn distinct(n: usize) -> Vec<f64> {
 }
 
 fn up(gpu: &Gpu, shape: &[usize], v: &[f64]) -> Result<Tensor> {
-    Tensor::from_slice(gpu, shape, &v.iter().map(|&x| x as f32).collect::<Vec<_>>())
+    Tensor::from_f64(gpu, shape, v)
 }
 
 fn down(t: &Tensor) -> Result<Vec<f64>> {

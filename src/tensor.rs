@@ -36,6 +36,11 @@ impl Tensor {
         Ok(t)
     }
 
+    /// An f64 array (the reference's numbers) rounded to f32 and uploaded.
+    pub fn from_f64(gpu: &Gpu, shape: &[usize], data: &[f64]) -> Result<Tensor> {
+        Tensor::from_slice(gpu, shape, &data.iter().map(|&v| v as f32).collect::<Vec<_>>())
+    }
+
     pub fn from_slice(gpu: &Gpu, shape: &[usize], data: &[f32]) -> Result<Tensor> {
         if numel(shape) != data.len() {
             return shape_err("upload", format!("shape {shape:?} holds {} values, got {}", numel(shape), data.len()));

@@ -4,7 +4,8 @@
 
 use glam::DVec3;
 use rpnet_gpu::data::cambridge::{read_nvm_focals, read_pose_file, Frame, Scene};
-use rpnet_gpu::data::pairs::{self, generate_pairs, read_pair_list, split_validation, write_pair_list, PairRecord, Rng};
+use rpnet_gpu::data::pairs::{self, generate_pairs, read_pair_list, split_validation, write_pair_list, PairRecord};
+use rpnet_gpu::rng::Rng;
 use rpnet_gpu::data::synth::{self, SynthConfig};
 use rpnet_gpu::geometry::{rotation_angle_deg, Pose};
 use rpnet_gpu::Error;

@@ -155,7 +155,7 @@ pub fn predict(a: PredictArgs) -> Outcome {
         }
         let tensor = Tensor::from_slice(&gpu, &[2 * n, 3, crop, crop], &input)?;
         for ((x, y), (t, q)) in chunk.iter().zip(predict_relative(&loaded.model, &tensor)?) {
-            let q = if q.w < 0.0 { -q } else { q };
+            let q = rpnet_gpu::geometry::w_positive(q);
             results.push(Prediction { a: x.clone(), b: y.clone(), t, q });
         }
     }

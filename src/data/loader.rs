@@ -3,7 +3,8 @@
 //! queue keeps up. Batches come out in a fixed order that depends only on the seed (workers
 //! finish out of order; the loader puts them back in order).
 
-use super::pairs::{PairRecord, Rng};
+use super::pairs::PairRecord;
+use crate::rng::Rng;
 use super::preprocess::{load_resized, window_along, random_window, to_network_input, MeanImage, Window, CROP, SHORT_SIDE};
 use crate::error::{input_err, Error, Result};
 use image::RgbImage;

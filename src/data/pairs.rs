@@ -14,7 +14,7 @@ pub const MIN_OFFSET: usize = 6;
 pub const MAX_OFFSET: usize = 20;
 pub const PARTNERS: usize = 8;
 
-pub use crate::rng::Rng;
+use crate::rng::Rng;
 
 /// Indices of `frames` grouped by sequence, each group sorted by image name.
 fn by_sequence(frames: &[Frame], subset: &[usize]) -> BTreeMap<String, Vec<usize>> {

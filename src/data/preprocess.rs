@@ -9,7 +9,7 @@
 //! of Caffe's GoogLeNet, whose ImageNet weights PoseNet and RPNet start from.
 
 use super::cambridge::Frame;
-use super::pairs::Rng;
+use crate::rng::Rng;
 use crate::error::{input_err, Result};
 use image::RgbImage;
 use std::path::{Path, PathBuf};

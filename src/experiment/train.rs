@@ -136,11 +136,7 @@ fn check_pairs_against_poses(pairs: &[PairRecord], scene: &Scene, split: Split) 
 /// the relative poses. Quaternions are put on the w >= 0 hemisphere (q and -q are the same
 /// rotation; the loss compares components).
 pub fn targets(gpu: &Gpu, pairs: &[PairRecord]) -> Result<Targets<Tensor>> {
-    let hemi = |q: glam::DQuat| -> [f32; 4] {
-        let v = wxyz(q);
-        let s = if v[0] < 0.0 { -1.0 } else { 1.0 };
-        v.map(|x| (x * s) as f32)
-    };
+    let hemi = |q: glam::DQuat| -> [f32; 4] { wxyz(crate::geometry::w_positive(q)).map(|x| x as f32) };
     let (mut abs_c, mut abs_q, mut rel_t, mut rel_q) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for pose in pairs.iter().map(|p| &p.pose_a).chain(pairs.iter().map(|p| &p.pose_b)) {
         abs_c.extend(pose.centre.to_array().map(|v| v as f32));

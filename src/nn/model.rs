@@ -5,7 +5,7 @@ use super::backend::{self, ParamSpec};
 use super::googlenet::{self, ModelConfig, Targets};
 use super::optim::Optimizer;
 use crate::autograd::Tape;
-use crate::data::pairs::Rng;
+use crate::rng::Rng;
 use crate::error::{shape_err, Result};
 use crate::gpu::Gpu;
 use crate::tensor::Tensor;

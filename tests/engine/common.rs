@@ -62,8 +62,7 @@ pub fn random_batch(seed: u64, pairs: usize, input: usize) -> Batch {
 }
 
 pub fn upload(shape: &[usize], data: &[f64]) -> Tensor {
-    let f: Vec<f32> = data.iter().map(|&v| v as f32).collect();
-    Tensor::from_slice(&gpu(), shape, &f).expect("upload")
+    Tensor::from_f64(&gpu(), shape, data).expect("upload")
 }
 
 pub fn download(t: &Tensor) -> Vec<f64> {

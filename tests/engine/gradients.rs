@@ -21,8 +21,7 @@ fn check_numeric(what: &str, x: &[f64], analytic: &[f64], f: impl FnMut(&[f64]) 
 }
 
 fn on(g: &Gpu, shape: &[usize], data: &[f64]) -> Tensor {
-    let f: Vec<f32> = data.iter().map(|&v| v as f32).collect();
-    Tensor::from_slice(g, shape, &f).unwrap()
+    Tensor::from_f64(g, shape, data).unwrap()
 }
 
 #[test]

@@ -22,8 +22,7 @@ use rpnet_gpu::reference::pool::PoolShape;
 use rpnet_gpu::{Gpu, Tensor};
 
 fn upload_on(g: &Gpu, shape: &[usize], data: &[f64]) -> Tensor {
-    let f: Vec<f32> = data.iter().map(|&v| v as f32).collect();
-    Tensor::from_slice(g, shape, &f).unwrap()
+    Tensor::from_f64(g, shape, data).unwrap()
 }
 
 /// Both GEMM schedules, whichever this adapter prefers.

@@ -27,7 +27,7 @@ pub use camera::look;
 pub use world::{HardCases, World};
 
 use super::cambridge::{read_pose_file, Frame};
-use super::pairs::Rng;
+use crate::rng::Rng;
 use crate::error::{input_err, Result};
 use crate::geometry::{quat_wxyz, wxyz, Pose};
 use camera::{Camera, Sensor};
