@@ -16,6 +16,7 @@ pub mod gpu;
 pub mod nn;
 pub mod ops;
 pub mod reference;
+pub mod metrics;
 pub mod rng;
 pub mod selfcheck;
 pub mod tensor;

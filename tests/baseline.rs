@@ -320,8 +320,8 @@ fn sift_baseline_on_a_synthetic_scene_stays_under_its_measured_bound() {
     use rpnet_gpu::baseline::evaluate::{evaluate_pairs, FeatureKind};
     use rpnet_gpu::baseline::{BaselineConfig, Mode};
     use rpnet_gpu::data::synth::{generate, SynthConfig};
-    use rpnet_gpu::experiment::evaluate::Summary;
-    use rpnet_gpu::experiment::train::ScenePairs;
+    use rpnet_gpu::metrics::Summary;
+    use rpnet_gpu::data::scene_pairs::ScenePairs;
     let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("rpnet-baseline-scene-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let cfg = SynthConfig { width: 320, height: 180, train_sequences: 1, test_sequences: 1, frames_per_sequence: 30, points: 20, ..SynthConfig::builtin() };
@@ -330,7 +330,7 @@ fn sift_baseline_on_a_synthetic_scene_stays_under_its_measured_bound() {
     let cfg = BaselineConfig { mode: Mode::Full, ..BaselineConfig::default() };
     let out = evaluate_pairs(&dir, &pairs.test, FeatureKind::Sift, &cfg, 2, &|_, _, _| {}).unwrap();
     let s = Summary::of("SIFT", &out.iter().map(|o| o.errors).collect::<Vec<_>>());
-    let floor = rpnet_gpu::experiment::evaluate::floor_summary(&pairs.test);
+    let floor = rpnet_gpu::metrics::floor_summary(pairs.test.iter().map(|p| p.relative()));
     eprintln!("{} pairs: median R {:.2} deg, dir {:.1} deg, {} failures (identity floor {:.2} deg)", s.pairs, s.median_rotation_deg, s.median_direction_deg, s.failures, floor.median_rotation_deg);
     assert_eq!(out.len(), pairs.test.len(), "every pair is counted");
     // Measured here on the photo-like scene (its one test walk is the hard one, past the

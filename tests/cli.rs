@@ -148,6 +148,50 @@ fn import_writes_a_scene_or_fails_in_one_line() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Every `crate::NAME` path a source file (or the files under a folder) names.
+fn crate_paths(path: &Path) -> Vec<(String, String)> {
+    let mut files = vec![path.to_path_buf()];
+    let mut found = Vec::new();
+    while let Some(p) = files.pop() {
+        if p.is_dir() {
+            files.extend(std::fs::read_dir(&p).unwrap().map(|e| e.unwrap().path()));
+        } else if p.extension().is_some_and(|e| e == "rs") {
+            let text = std::fs::read_to_string(&p).unwrap();
+            for (i, _) in text.match_indices("crate::") {
+                let name: String = text[i + 7..].chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+                found.push((format!("{}", p.display()), name));
+            }
+        }
+    }
+    found
+}
+
+#[test]
+fn the_module_walls_hold() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    // (folder or file, the crate modules it may not name; None: it names nothing of the crate)
+    let engine = ["gpu", "ops", "nn", "autograd", "tensor", "checkpoint", "selfcheck", "experiment", "cli"];
+    let walls: [(&str, Option<&[&str]>); 6] = [
+        ("reference", None),
+        ("geometry.rs", None),
+        ("metrics.rs", Some(&["data", "baseline", "gpu", "ops", "nn", "autograd", "tensor", "checkpoint", "experiment", "cli"])),
+        ("data", Some(&engine)),
+        ("baseline", Some(&engine)),
+        ("ops", Some(&["nn", "autograd", "checkpoint", "selfcheck", "experiment", "cli"])),
+    ];
+    for (place, forbidden) in walls {
+        let paths = crate_paths(&src.join(place));
+        for (file, name) in &paths {
+            match forbidden {
+                None => panic!("{file} names crate::{name}: {place} stands alone"),
+                Some(list) => assert!(!list.contains(&name.as_str()), "{file} names crate::{name}, which {place} must not depend on"),
+            }
+        }
+    }
+    // The check sees what it checks: data does name the crate's error and geometry.
+    assert!(crate_paths(&src.join("data")).iter().any(|(_, n)| n == "geometry"));
+}
+
 #[test]
 fn params_lists_caffe_names_and_shapes() {
     let (code, out, err) = run(&["params", "--variant", "rpnetfc"]);

@@ -10,7 +10,7 @@ use crate::data::pairs::PairRecord;
 use crate::data::preprocess::decode;
 use crate::error::Result;
 use crate::workers::parallel_map;
-use crate::experiment::evaluate::PairErrors;
+use crate::metrics::PairErrors;
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -4,6 +4,8 @@
 use super::cambridge::{parse_pose, sequence_of, Frame};
 use crate::error::{input_err, Result};
 use crate::geometry::{relative_pose, wxyz, Pose};
+use crate::metrics::median;
+use crate::rng::Rng;
 use glam::DVec3;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -13,8 +15,6 @@ use std::path::Path;
 pub const MIN_OFFSET: usize = 6;
 pub const MAX_OFFSET: usize = 20;
 pub const PARTNERS: usize = 8;
-
-use crate::rng::Rng;
 
 /// Indices of `frames` grouped by sequence, each group sorted by image name.
 fn by_sequence(frames: &[Frame], subset: &[usize]) -> BTreeMap<String, Vec<usize>> {
@@ -222,19 +222,6 @@ pub struct PairStats {
     pub median_length: f64,
     pub rotation_deg: Summary,
     pub median_rotation_deg: f64,
-}
-
-pub fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 pub fn pair_stats(pairs: &[PairRecord]) -> Option<PairStats> {

@@ -5,7 +5,8 @@
 use super::evaluate::evaluate;
 use super::progress::Progress;
 use super::report::Evaluation;
-use super::train::{mean_from_checkpoint, short_side_from_checkpoint, ScenePairs};
+use super::train::{mean_from_checkpoint, short_side_from_checkpoint};
+use crate::data::scene_pairs::ScenePairs;
 use crate::checkpoint;
 use crate::error::{input_err, Error, Result};
 use crate::gpu::Gpu;

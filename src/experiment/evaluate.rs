@@ -1,95 +1,16 @@
-//! Evaluation: relative poses predicted for pairs, their errors against the ground truth,
-//! and the summary the paper reports (medians, shares under thresholds), beside the floors
-//! of predictors that look at no image.
+//! The network's evaluation: relative poses predicted for pairs (centre or dense crops)
+//! and their errors against the ground truth (the measures themselves are in metrics.rs).
 
 use crate::data::loader::{Loader, LoaderConfig};
-use crate::data::pairs::{median, PairRecord};
+use crate::data::pairs::PairRecord;
 use crate::data::preprocess::MeanImage;
 use crate::error::{Error, Result};
-use crate::geometry::{direction_error_deg, relative_pose, rotation_error_deg, translation_error, Pose};
+use crate::geometry::{relative_pose, Pose};
+use crate::metrics::PairErrors;
 use crate::nn::googlenet::Variant;
 use crate::nn::model::Model;
 use glam::{DQuat, DVec3};
 use std::path::Path;
-
-/// The errors of one pair. A method that produced no estimate for a pair (the classical
-/// baseline with too few matches) records `failed` and the worst case: 180 degrees, and
-/// the translation error of predicting T = 0 (|T|) plus |T| (pointing backwards).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct PairErrors {
-    pub translation_m: f64,
-    pub rotation_deg: f64,
-    pub direction_deg: f64,
-    pub failed: bool,
-}
-
-impl PairErrors {
-    pub fn of(t_hat: DVec3, q_hat: DQuat, t: DVec3, q: DQuat) -> PairErrors {
-        PairErrors {
-            translation_m: translation_error(t_hat, t),
-            rotation_deg: rotation_error_deg(q_hat, q),
-            direction_deg: direction_error_deg(t_hat, t),
-            failed: false,
-        }
-    }
-
-    pub fn failure(t: DVec3) -> PairErrors {
-        PairErrors { translation_m: 2.0 * t.length(), rotation_deg: 180.0, direction_deg: 180.0, failed: true }
-    }
-}
-
-/// The thresholds of the cumulative shares reported in tables (the plots use many more).
-pub const TRANSLATION_THRESHOLDS_M: [f64; 4] = [0.5, 1.0, 2.0, 5.0];
-pub const ROTATION_THRESHOLDS_DEG: [f64; 4] = [2.0, 5.0, 10.0, 20.0];
-
-/// One method's results on a set of pairs.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Summary {
-    pub method: String,
-    pub pairs: usize,
-    pub failures: usize,
-    pub median_translation_m: f64,
-    pub median_rotation_deg: f64,
-    pub median_direction_deg: f64,
-    /// (threshold m, share of pairs with a translation error at most that).
-    pub translation_under: Vec<(f64, f64)>,
-    pub rotation_under: Vec<(f64, f64)>,
-}
-
-fn share_under(values: &[f64], threshold: f64) -> f64 {
-    values.iter().filter(|&&v| v <= threshold).count() as f64 / values.len().max(1) as f64
-}
-
-impl Summary {
-    pub fn of(method: &str, errors: &[PairErrors]) -> Summary {
-        let t: Vec<f64> = errors.iter().map(|e| e.translation_m).collect();
-        let r: Vec<f64> = errors.iter().map(|e| e.rotation_deg).collect();
-        Summary {
-            method: method.to_string(),
-            pairs: errors.len(),
-            failures: errors.iter().filter(|e| e.failed).count(),
-            median_translation_m: median(t.clone()),
-            median_rotation_deg: median(r.clone()),
-            median_direction_deg: median(errors.iter().map(|e| e.direction_deg).collect()),
-            translation_under: TRANSLATION_THRESHOLDS_M.iter().map(|&x| (x, share_under(&t, x))).collect(),
-            rotation_under: ROTATION_THRESHOLDS_DEG.iter().map(|&x| (x, share_under(&r, x))).collect(),
-        }
-    }
-}
-
-/// The predictors that use no image, as one row: T = 0 (translation error |T|; it has no
-/// direction, so the 90 degrees a random guess gets on average is recorded) and the
-/// identity rotation.
-pub fn floor_summary(pairs: &[PairRecord]) -> Summary {
-    let errors: Vec<PairErrors> = pairs
-        .iter()
-        .map(|p| {
-            let (t, q) = p.relative();
-            PairErrors { translation_m: t.length(), rotation_deg: rotation_error_deg(DQuat::IDENTITY, q), direction_deg: 90.0, failed: false }
-        })
-        .collect();
-    Summary::of("floor (T = 0, identity R)", &errors)
-}
 
 /// A unit quaternion from a network's w-first output; a zero output stays zero (it then
 /// counts as the worst rotation error).
@@ -213,43 +134,4 @@ pub fn average_pose(poses: &[(DVec3, DQuat)]) -> (DVec3, DQuat) {
     }
     let l = sum.length();
     (t, if l > 0.0 && l.is_finite() { sum / l } else { DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0) })
-}
-
-/// The column names of `table_row`.
-pub fn table_header() -> String {
-    format!("{:<34} {:>6} {:>9} {:>10} {:>10} {:>9}", "method", "pairs", "T (m)", "R (deg)", "dir (deg)", "failures")
-}
-
-/// A summary as one fixed-width row (medians; NaN shown as -).
-pub fn table_row(s: &Summary) -> String {
-    let f = |v: f64, p: usize| if v.is_nan() { "-".to_string() } else { format!("{v:.p$}") };
-    format!(
-        "{:<34} {:>6} {:>9} {:>10} {:>10} {:>9}",
-        s.method,
-        s.pairs,
-        f(s.median_translation_m, 2),
-        f(s.median_rotation_deg, 2),
-        f(s.median_direction_deg, 1),
-        s.failures
-    )
-}
-
-/// The shares under the thresholds as a table (one row per method).
-pub fn thresholds_table(rows: &[&Summary]) -> String {
-    let mut out = format!("{:<34}", "share of pairs under");
-    for t in TRANSLATION_THRESHOLDS_M {
-        out += &format!(" {:>7}", format!("{t}m"));
-    }
-    for r in ROTATION_THRESHOLDS_DEG {
-        out += &format!(" {:>7}", format!("{r}deg"));
-    }
-    out.push('\n');
-    for s in rows {
-        out += &format!("{:<34}", s.method);
-        for (_, v) in s.translation_under.iter().chain(&s.rotation_under) {
-            out += &format!(" {:>6.1}%", 100.0 * v);
-        }
-        out.push('\n');
-    }
-    out
 }

@@ -4,7 +4,7 @@
 
 use super::progress::Progress;
 use super::report::Evaluation;
-use super::train::ScenePairs;
+use crate::data::scene_pairs::ScenePairs;
 use crate::baseline::evaluate::{evaluate_pairs, FeatureKind};
 use crate::baseline::{BaselineConfig, Mode};
 use crate::error::{Error, Result};

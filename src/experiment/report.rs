@@ -4,7 +4,7 @@
 //! paper's Fig. 3) as PNG and CSV. `compare` puts several evaluations in one table and one
 //! plot per metric (the paper's Fig. 2 and 3).
 
-use super::evaluate::{table_header, table_row, thresholds_table, PairErrors, Summary};
+use crate::metrics::{floor_summary, table_header, table_row, thresholds_table, PairErrors, Summary};
 use super::plot::{cumulative, BarPlot, LinePlot, Series};
 use crate::data::pairs::PairRecord;
 use crate::error::{input_err, Result};
@@ -56,7 +56,7 @@ impl Evaluation {
             split: split.to_string(),
             source: source.to_string(),
             summary: Summary::of(method, errors),
-            floor: super::evaluate::floor_summary(pairs),
+            floor: floor_summary(pairs.iter().map(|p| p.relative())),
             pairs: pairs
                 .iter()
                 .zip(errors)
@@ -100,7 +100,7 @@ impl Evaluation {
     pub fn correct_share_medians(&self) -> Option<(f64, f64)> {
         let all: Vec<f64> = self.pairs.iter().filter_map(|p| p.correct_share).collect();
         let kept: Vec<f64> = self.pairs.iter().filter_map(|p| p.correct_share_kept).collect();
-        (!all.is_empty()).then(|| (crate::data::pairs::median(all), crate::data::pairs::median(kept)))
+        (!all.is_empty()).then(|| (crate::metrics::median(all), crate::metrics::median(kept)))
     }
 
     /// The table of this evaluation beside its floor, and the shares under thresholds.

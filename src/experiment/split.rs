@@ -3,7 +3,7 @@
 //! baseline worked on it. This is the paper's question asked of every pair: does the
 //! network hold up where keypoints fail?
 
-use super::evaluate::{PairErrors, Summary};
+use crate::metrics::{PairErrors, Summary};
 use super::report::Evaluation;
 use crate::data::synth::kinds::{PairKind, ALL_KINDS};
 use std::collections::HashMap;

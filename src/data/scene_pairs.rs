@@ -1,0 +1,80 @@
+//! A scene's pairs for training and testing: its pair lists when it has them, checked
+//! against its pose files, else the pair rule's.
+
+use super::cambridge::{Scene, Split};
+use super::pairs::{read_pair_list, scene_splits, PairRecord};
+use crate::error::{input_err, Error, Result};
+use std::path::{Path, PathBuf};
+
+/// A scene's train / validation / test pairs: the lists in the scene folder
+/// (`pairs_<split>.txt`, from `rpnet-gpu pairs` or the authors') when all three are there,
+/// else generated with `seed` by the same rule.
+pub struct ScenePairs {
+    pub scene: Scene,
+    pub train: Vec<PairRecord>,
+    pub validation: Vec<PairRecord>,
+    pub test: Vec<PairRecord>,
+    /// Where the pairs came from, for the log.
+    pub source: String,
+}
+
+impl ScenePairs {
+    pub fn load(scene_root: &Path, seed: u64) -> Result<ScenePairs> {
+        let scene = Scene::open(scene_root)?;
+        let files: Vec<PathBuf> = ["train", "validation", "test"].iter().map(|s| scene_root.join(format!("pairs_{s}.txt"))).collect();
+        let (present, missing): (Vec<&PathBuf>, Vec<&PathBuf>) = files.iter().partition(|f| f.exists());
+        if !present.is_empty() && !missing.is_empty() {
+            let names = |v: &[&PathBuf]| v.iter().map(|f| f.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect::<Vec<_>>().join(", ");
+            return Err(input_err(
+                missing[0],
+                None,
+                format!("missing beside {}: a scene's pair lists are used all three or not at all; write them with `rpnet-gpu pairs --scene {}` or remove the others", names(&present), scene_root.display()),
+            ));
+        }
+        if missing.is_empty() {
+            let (train, validation, test) = (read_pair_list(&files[0])?, read_pair_list(&files[1])?, read_pair_list(&files[2])?);
+            for (list, split) in [(&train, Split::Train), (&validation, Split::Train), (&test, Split::Test)] {
+                check_pairs_against_poses(list, &scene, split)?;
+            }
+            return Ok(ScenePairs { train, validation, test, scene, source: format!("pair lists pairs_*.txt in {}", scene_root.display()) });
+        }
+        let [train, validation, test] = scene_splits(&scene, seed).map(|s| s.pairs);
+        Ok(ScenePairs { scene, train, validation, test, source: format!("pairs generated with seed {seed}") })
+    }
+
+    pub fn split(&self, name: &str) -> Option<&[PairRecord]> {
+        match name {
+            "train" => Some(&self.train),
+            "validation" | "val" => Some(&self.validation),
+            "test" => Some(&self.test),
+            _ => None,
+        }
+    }
+}
+
+/// Every pair of a list names frames of `split`'s pose file with the poses listed there: a
+/// list left from other poses (a re-rendered scene, another scene's lists) is an error
+/// rather than wrong labels.
+fn check_pairs_against_poses(pairs: &[PairRecord], scene: &Scene, split: Split) -> Result<()> {
+    let file = split.file_name();
+    let frames: std::collections::HashMap<&str, &crate::data::cambridge::Frame> = scene.frames(split).iter().map(|f| (f.image.as_str(), f)).collect();
+    let rebuild = format!("the pair lists were made from other poses; rebuild them with `rpnet-gpu pairs --scene {}`", scene.root.display());
+    for p in pairs {
+        for (image, pose) in [(&p.image_a, &p.pose_a), (&p.image_b, &p.pose_b)] {
+            let Some(frame) = frames.get(image.as_str()) else {
+                return Err(Error::Training(format!("{image}{} is not in {file}: {rebuild}", p.listed_at())));
+            };
+            // Both files hold 6 decimals; a quaternion and its negation are one rotation.
+            let moved = (frame.pose.centre - pose.centre).length();
+            let turned = 1.0 - frame.pose.rotation.dot(pose.rotation).abs();
+            if moved > 1e-4 || turned > 1e-6 {
+                return Err(Error::Training(format!(
+                    "{image}{}: its pose differs from {file}{} ({moved:.4} m apart): {rebuild}",
+                    p.listed_at(),
+                    frame.listed_at()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
