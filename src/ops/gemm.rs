@@ -109,17 +109,144 @@ fn quad_aligned(v: &View, contiguous_rows: bool) -> bool {
 }
 
 /// The vec4 kernel that fits the operands' layouts, if any (see gemm_vec4.wgsl).
-fn vec4_entry(g: &Gemm, a: &View, b: &View) -> Option<&'static str> {
+fn vec4_kernel(g: &Gemm, a: &View, b: &View) -> Option<GemmKernel> {
     let a_k4 = a.cols == 1 && g.k % 4 == 0 && quad_aligned(a, false);
     let a_m4 = a.rows == 1 && g.m % 4 == 0 && quad_aligned(a, true);
     let b_n4 = b.cols == 1 && g.n % 4 == 0 && quad_aligned(b, false);
     let b_k4 = b.rows == 1 && g.k % 4 == 0 && quad_aligned(b, true);
     match (a_k4, a_m4, b_n4, b_k4) {
-        (true, _, true, _) => Some("gemm_k4_n4"),
-        (true, _, _, true) => Some("gemm_k4_k4"),
-        (_, true, true, _) => Some("gemm_m4_n4"),
+        (true, _, true, _) => Some(GemmKernel::K4N4),
+        (true, _, _, true) => Some(GemmKernel::K4K4),
+        (_, true, true, _) => Some(GemmKernel::M4N4),
         _ => None,
     }
+}
+
+/// Every GEMM kernel, with what it needs and how it tiles: the one place that knows
+/// which shader, entry point, output block and layout rules go with a kernel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GemmKernel {
+    /// Shared-memory tiles of 64x64 for GPUs (gemm.wgsl); any layout.
+    Tiled,
+    /// Scalar register blocks of 64x64 (gemm.wgsl); any layout.
+    Registers,
+    /// vec4 register kernels (gemm_vec4.wgsl, generated): A along k and B along n ...
+    K4N4,
+    /// ... A and B both along k ...
+    K4K4,
+    /// ... A along m and B along n.
+    M4N4,
+    /// The same three with A shared by 8-lane subgroup broadcasts (gemm_vec4_sg.wgsl) ...
+    K4N4Sg,
+    K4K4Sg,
+    M4N4Sg,
+    /// ... and its any-layout kernel.
+    AnySg,
+}
+
+impl GemmKernel {
+    pub const ALL: [GemmKernel; 9] = [
+        GemmKernel::Tiled,
+        GemmKernel::Registers,
+        GemmKernel::K4N4,
+        GemmKernel::K4K4,
+        GemmKernel::M4N4,
+        GemmKernel::K4N4Sg,
+        GemmKernel::K4K4Sg,
+        GemmKernel::M4N4Sg,
+        GemmKernel::AnySg,
+    ];
+
+    /// Its entry point, which is also its name on the command line.
+    pub fn entry(self) -> &'static str {
+        match self {
+            GemmKernel::Tiled => "gemm_tiled",
+            GemmKernel::Registers => "gemm_registers",
+            GemmKernel::K4N4 => "gemm_k4_n4",
+            GemmKernel::K4K4 => "gemm_k4_k4",
+            GemmKernel::M4N4 => "gemm_m4_n4",
+            GemmKernel::K4N4Sg => "gemm_k4_n4_sg",
+            GemmKernel::K4K4Sg => "gemm_k4_k4_sg",
+            GemmKernel::M4N4Sg => "gemm_m4_n4_sg",
+            GemmKernel::AnySg => "gemm_any_sg",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<GemmKernel> {
+        GemmKernel::ALL.into_iter().find(|k| k.entry() == name)
+    }
+
+    /// The vec4 layout kernel this is (itself, or the plain form of a subgroup one).
+    fn layout(self) -> Option<GemmKernel> {
+        match self {
+            GemmKernel::K4N4 | GemmKernel::K4N4Sg => Some(GemmKernel::K4N4),
+            GemmKernel::K4K4 | GemmKernel::K4K4Sg => Some(GemmKernel::K4K4),
+            GemmKernel::M4N4 | GemmKernel::M4N4Sg => Some(GemmKernel::M4N4),
+            _ => None,
+        }
+    }
+
+    /// Its subgroup form (the any-layout one for the scalar kernels).
+    fn with_subgroups(self) -> GemmKernel {
+        match self {
+            GemmKernel::K4N4 => GemmKernel::K4N4Sg,
+            GemmKernel::K4K4 => GemmKernel::K4K4Sg,
+            GemmKernel::M4N4 => GemmKernel::M4N4Sg,
+            GemmKernel::Tiled => GemmKernel::Tiled,
+            _ => GemmKernel::AnySg,
+        }
+    }
+
+    pub fn uses_subgroups(self) -> bool {
+        matches!(self, GemmKernel::K4N4Sg | GemmKernel::K4K4Sg | GemmKernel::M4N4Sg | GemmKernel::AnySg)
+    }
+
+    /// Whether it computes products of these layouts (the vec4 kernels read quads).
+    pub fn fits(self, g: &Gemm, a: &View, b: &View) -> bool {
+        match self.layout() {
+            Some(layout) => vec4_kernel(g, a, b) == Some(layout),
+            None => true,
+        }
+    }
+
+    /// Whether it can fold a batch that shares A into its columns (B along n, or any layout).
+    fn folds_batch(self) -> bool {
+        matches!(self.layout(), Some(GemmKernel::K4N4 | GemmKernel::M4N4)) || self == GemmKernel::AnySg
+    }
+
+    /// Whether it stores quads of C where C's rows allow (see store4).
+    fn stores_quads(self) -> bool {
+        self.layout().is_some()
+    }
+
+    /// The pipeline and its output block (rows, columns per workgroup).
+    fn pipeline(self, bias_mode: u32, epilogue: u32) -> (Kernel, usize, usize) {
+        match self {
+            GemmKernel::Tiled => (Kernel::new(&GEMM, self.entry()), 64, 64),
+            GemmKernel::Registers => (Kernel::new(&GEMM, self.entry()), REGISTER_ROWS, REGISTER_COLS),
+            _ => {
+                let (shader, rows) = if self.uses_subgroups() { (&GEMM_VEC4_SG, VEC4_SG_ROWS) } else { (&GEMM_VEC4, VEC4_ROWS) };
+                let kernel = Kernel::new(shader, self.entry()).with("WGX", REGISTER_WGX as f64);
+                (with_epilogue(kernel, bias_mode, epilogue), rows, VEC4_COLS * REGISTER_WGX)
+            }
+        }
+    }
+}
+
+thread_local! {
+    /// A kernel every product launched from this thread takes while set (benchmarks compare
+    /// kernels with it: `cargo bench --bench kernels -- --kernel NAME`); a product it cannot
+    /// run then fails. Per thread, so tests that force one do not disturb the others.
+    static FORCED: std::cell::Cell<Option<GemmKernel>> = const { std::cell::Cell::new(None) };
+}
+
+/// Forces (or, with None, frees) the kernel of this thread's products.
+pub fn force_kernel(kernel: Option<GemmKernel>) {
+    FORCED.with(|f| f.set(kernel));
+}
+
+fn forced_kernel() -> Option<GemmKernel> {
+    FORCED.with(|f| f.get())
 }
 
 /// Which kernel runs a GEMM; by default the one that suits the adapter.
@@ -156,16 +283,12 @@ impl Schedule {
 
 /// The kernel a product runs on: tiled on GPUs; on CPU Vulkan the vec4 kernel that fits
 /// the operands' layouts (in its subgroup form where the device has one), else the scalar one.
-pub fn entry_point(g: &Gemm, a: &View, b: &View, schedule: Schedule) -> &'static str {
-    let vec4 = vec4_entry(g, a, b);
-    match (schedule, vec4) {
-        (Schedule::Tiled, _) => "gemm_tiled",
-        (Schedule::Subgroups, Some("gemm_k4_n4")) => "gemm_k4_n4_sg",
-        (Schedule::Subgroups, Some("gemm_k4_k4")) => "gemm_k4_k4_sg",
-        (Schedule::Subgroups, Some("gemm_m4_n4")) => "gemm_m4_n4_sg",
-        (Schedule::Subgroups, None) => "gemm_any_sg",
-        (_, Some(entry)) => entry,
-        (_, None) => "gemm_registers",
+pub fn kernel_for(g: &Gemm, a: &View, b: &View, schedule: Schedule) -> GemmKernel {
+    let plain = vec4_kernel(g, a, b).unwrap_or(GemmKernel::Registers);
+    match schedule {
+        Schedule::Tiled => GemmKernel::Tiled,
+        Schedule::Subgroups => plain.with_subgroups(),
+        Schedule::Registers => plain,
     }
 }
 
@@ -217,36 +340,38 @@ pub fn gemm(
     if !schedule.runs_on(gpu) {
         return Err(Error::Device(format!("gemm: the {schedule:?} schedule needs {VEC4_SG_LANES}-lane subgroups, which {} lacks", gpu.adapter().name)));
     }
+    let kernel = match forced_kernel() {
+        Some(k) if !k.fits(g, &av, &bv) => {
+            return shape_err(OP, format!("the forced kernel {} cannot run a {}x{}x{} product of these layouts", k.entry(), g.m, g.k, g.n));
+        }
+        Some(k) if k.uses_subgroups() && gpu.subgroup_lanes() != Some(VEC4_SG_LANES) => {
+            return Err(Error::Device(format!("gemm: the forced kernel {} needs {VEC4_SG_LANES}-lane subgroups, which {} lacks", k.entry(), gpu.adapter().name)));
+        }
+        Some(k) => k,
+        None => kernel_for(g, &av, &bv, schedule),
+    };
     // A bias-less product still binds something at the bias slot (the layout is fixed).
     let bias_buffer = if bias_mode == 0 { a.buffer() } else { bias_t.buffer() };
-    let entry = entry_point(g, &av, &bv, schedule);
     // The vec4 kernels with B along n can fold a batch that shares A (a convolution's
     // weights) into the columns: per-image products of small images then fill workgroups.
     // The any-layout kernel folds any batch that shares A (it resolves each column's image).
     let fold = g.batch > 1
         && av.batch == 0
-        && ((entry.ends_with("_n4") || entry.ends_with("_n4_sg")) && cv.cols == 1 && bv.batch % 4 == 0 || entry == "gemm_any_sg");
+        && kernel.folds_batch()
+        && (kernel == GemmKernel::AnySg || cv.cols == 1 && bv.batch % 4 == 0);
     let (n_cols, grid_batch) = if fold { (g.n * g.batch, 1) } else { (g.n, g.batch) };
     params[1] = u(n_cols)?;
     params.push(if fold { u(g.n)? } else { 0 });
     // The vec4 kernels store a quad of C in one go where C's rows allow it (see store4).
     let quad_rows = cv.cols == 1 && [cv.rows, cv.offset, cv.batch, g.n].iter().all(|x| x % 4 == 0);
-    if entry.starts_with("gemm_k4") || entry.starts_with("gemm_m4") {
+    if kernel.stores_quads() {
         params[19] |= (quad_rows as u32) << 2;
     }
-    let (kernel, rows, cols) = match entry {
-        "gemm_tiled" => (Kernel::new(&GEMM, entry), 64, 64),
-        "gemm_registers" => (Kernel::new(&GEMM, entry), REGISTER_ROWS, REGISTER_COLS),
-        _ => {
-            let (shader, rows) = if entry.ends_with("_sg") { (&GEMM_VEC4_SG, VEC4_SG_ROWS) } else { (&GEMM_VEC4, VEC4_ROWS) };
-            let kernel = Kernel::new(shader, entry).with("WGX", REGISTER_WGX as f64);
-            (with_epilogue(kernel, bias_mode, params[19]), rows, VEC4_COLS * REGISTER_WGX)
-        }
-    };
+    let (pipeline, rows, cols) = kernel.pipeline(bias_mode, params[19]);
     let grid = workgroup_grid(gpu, OP, [n_cols.div_ceil(cols), g.m.div_ceil(rows), grid_batch], || {
         format!("{} products of {}x{} by {}x{}", g.batch, g.m, g.k, g.k, g.n)
     })?;
-    gpu.dispatch(&kernel, &params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buffer), (4, c.buffer())], grid);
+    gpu.dispatch(&pipeline, &params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buffer), (4, c.buffer())], grid);
     Ok(())
 }
 

@@ -11,7 +11,7 @@
 use crate::common::{assert_close, download, gpu, upload, Rng};
 use rpnet_gpu::gpu::{shared_other_profile, KernelProfile};
 use rpnet_gpu::ops::conv::{self, Conv2d};
-use rpnet_gpu::ops::gemm::{self, Bias, Gemm, Schedule, View};
+use rpnet_gpu::ops::gemm::{self, Bias, Gemm, GemmKernel, Schedule, View};
 use rpnet_gpu::ops::lrn::{self, Lrn};
 use rpnet_gpu::ops::pool::{self, Pool2d};
 use rpnet_gpu::ops::{concat, elementwise, linear, reduce};
@@ -122,9 +122,10 @@ fn every_gemm_kernel_variant_matches_reference() {
         let av = if a_along_k { View::row_major(k) } else { View::transposed(m) }.at(pad).batch(reduce * m * k).reduce(m * k);
         let bv = if b_along_n { View::row_major(n) } else { View::transposed(k) }.at(pad).batch(reduce * k * n).reduce(k * n);
         let g = Gemm { m, n, k, batch, reduce, alpha: 1.0, accumulate: false, relu: false };
-        assert_eq!(gemm::entry_point(&g, &av, &bv, Schedule::Registers), entry, "layout picks {entry}");
+        assert_eq!(gemm::kernel_for(&g, &av, &bv, Schedule::Registers).entry(), entry, "layout picks {entry}");
         let subgroup_form = if entry == "gemm_registers" { "gemm_any_sg".to_string() } else { format!("{entry}_sg") };
-        assert_eq!(gemm::entry_point(&g, &av, &bv, Schedule::Subgroups), subgroup_form, "{entry} in its subgroup form");
+        assert_eq!(gemm::kernel_for(&g, &av, &bv, Schedule::Subgroups).entry(), subgroup_form, "{entry} in its subgroup form");
+        assert_eq!(gemm::kernel_for(&g, &av, &bv, Schedule::Tiled), GemmKernel::Tiled);
         // The fused activation: ReLU applied by the same stores.
         let want_relu = reference::elementwise::relu_forward(&want);
         for (g, want, label) in [(g, &want, ""), (Gemm { relu: true, ..g }, &want_relu, " + relu")] {
@@ -132,6 +133,25 @@ fn every_gemm_kernel_variant_matches_reference() {
                 let c = Tensor::zeros(&gpu(), &[batch * m * n]).unwrap();
                 gemm::gemm(&g, &upload(&[a.len()], &a), av, &upload(&[b.len()], &b), bv, &c, View::row_major(n).batch(m * n), None, Some(schedule)).unwrap();
                 assert_close(&format!("{entry} layout{label} M={m} on {schedule:?}"), &download(&c), want, 2e-5);
+            }
+            // Every kernel forced by name: those that fit the layouts compute the same
+            // product; the others refuse it rather than read the operands wrongly.
+            for kernel in GemmKernel::ALL {
+                if kernel.uses_subgroups() && !Schedule::Subgroups.runs_on(&gpu()) {
+                    continue;
+                }
+                assert_eq!(GemmKernel::from_name(kernel.entry()), Some(kernel));
+                gemm::force_kernel(Some(kernel));
+                let c = Tensor::zeros(&gpu(), &[batch * m * n]).unwrap();
+                let result = gemm::gemm(&g, &upload(&[a.len()], &a), av, &upload(&[b.len()], &b), bv, &c, View::row_major(n).batch(m * n), None, None);
+                gemm::force_kernel(None);
+                if kernel.fits(&g, &av, &bv) {
+                    result.unwrap();
+                    assert_close(&format!("{entry} layout{label} M={m} forced to {}", kernel.entry()), &download(&c), want, 2e-5);
+                } else {
+                    let err = result.expect_err("a kernel that does not fit the layouts refuses").to_string();
+                    assert!(err.contains(&format!("forced kernel {}", kernel.entry())), "{err}");
+                }
             }
         }
     }
