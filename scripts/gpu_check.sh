@@ -30,6 +30,13 @@ for l in sys.stdin:
     cp "$root/target/release/rpnet-gpu" "$out/"
     while read -r name exe; do cp "$exe" "$out/bench_$name"; done <<< "$benches"
     cp "$root/scripts/gpu_check.sh" "$root/scripts/torch_rpnet.py" "$out/"
+    # Without their line tables the three binaries are about 21 MB instead of 160 (small
+    # enough to travel with a working tree to a lent machine).
+    if command -v strip > /dev/null; then
+        strip "$out/rpnet-gpu" "$out"/bench_*
+    else
+        echo "no strip: the binaries keep their line tables (about 160 MB)" >&2
+    fi
     echo "packed into $out: $(ls "$out" | tr '\n' ' ')"
     exit 0
 fi
