@@ -117,10 +117,7 @@ fn import_writes_a_scene_or_fails_in_one_line() {
     let dir = scratch("import");
     let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/colmap/txt");
     let images = dir.join("images");
-    for name in ["walk1/img0.png", "walk2/img1.png", "walk1/img2.png", "walk2/img3.png", "walk3/img4.png", "walk3/img5.png"] {
-        std::fs::create_dir_all(images.join(name).parent().unwrap()).unwrap();
-        image::RgbImage::from_pixel(64, 48, image::Rgb([90, 120, 150])).save(images.join(name)).unwrap();
-    }
+    support::colmap_fixture_images(&images);
     let (m, i) = (fixture.to_str().unwrap(), images.to_str().unwrap());
     let out = dir.join("scene");
     let o = out.to_str().unwrap();

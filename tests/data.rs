@@ -2,6 +2,8 @@
 //! relative pose, the pair rule, pair lists, the renderer's agreement with its own files,
 //! and errors that name the file and line.
 
+mod support;
+
 use glam::DVec3;
 use rpnet_gpu::data::cambridge::{read_nvm_focals, read_pose_file, Frame, Scene};
 use rpnet_gpu::data::pairs::{self, generate_pairs, read_pair_list, split_validation, write_pair_list, PairRecord};
@@ -536,6 +538,7 @@ fn pair_kinds_follow_the_geometry_and_cover_every_test_pair() {
 /// synthetic scene's true poses through a COLMAP model and back.
 mod colmap_import {
     use super::{expect_input_error, scratch, tiny_scene};
+    use crate::support::colmap_fixture_images;
     use rpnet_gpu::data::cambridge::{read_nvm_focals, Scene};
     use rpnet_gpu::data::colmap::{self, Camera, CameraModel, Image};
     use rpnet_gpu::data::import::{import, ImportConfig, Scale, TestSplit};
@@ -550,15 +553,6 @@ mod colmap_import {
 
     fn fixture() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/colmap")
-    }
-
-    /// Tiny PNGs under `dir` for every image name of the fixture (the importer reads their size).
-    fn fixture_images(dir: &Path) {
-        for name in ["walk1/img0.png", "walk2/img1.png", "walk1/img2.png", "walk2/img3.png", "walk3/img4.png", "walk3/img5.png"] {
-            let p = dir.join(name);
-            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-            image::RgbImage::from_pixel(64, 48, image::Rgb([90, 120, 150])).save(&p).unwrap();
-        }
     }
 
     fn config(model: &Path, images: &Path, out: &Path) -> ImportConfig {
@@ -641,7 +635,7 @@ mod colmap_import {
     #[test]
     fn a_fixture_model_imports_with_its_warnings_and_a_held_out_walk() {
         let dir = scratch("colmap-fixture");
-        fixture_images(&dir.join("images"));
+        colmap_fixture_images(&dir.join("images"));
         let summary = import(&ImportConfig { scale: Scale::Unknown, ..config(&fixture().join("bin"), &dir.join("images"), &dir.join("scene")) }).unwrap();
         // Six images in three walks: a quarter held out is the last walk, whole.
         assert_eq!((summary.train_frames, summary.test_frames), (4, 2));
@@ -677,7 +671,7 @@ mod colmap_import {
     #[test]
     fn bad_models_name_the_file_and_what_is_wrong() {
         let dir = scratch("colmap-bad");
-        fixture_images(&dir.join("images"));
+        colmap_fixture_images(&dir.join("images"));
         let copy = |name: &str| -> PathBuf {
             let d = dir.join(name);
             std::fs::create_dir_all(&d).unwrap();
@@ -691,21 +685,21 @@ mod colmap_import {
         expect_input_error(colmap::read_model(&m), &m.join("images.txt"), None, "cannot read");
         expect_input_error(colmap::read_model(&dir.join("images")), &dir.join("images"), None, "neither cameras.txt nor cameras.bin");
 
-        let m = copy("opencv");
-        let cams = std::fs::read_to_string(m.join("cameras.txt")).unwrap().replace("2 PINHOLE 64 48 50 52 32 24", "2 OPENCV 64 48 50 52 32 24 0 0 0 0");
-        std::fs::write(m.join("cameras.txt"), cams).unwrap();
+        // The fixture with one line of one file edited.
+        let edited = |name: &str, file: &str, from: &str, to: &str| -> PathBuf {
+            let m = copy(name);
+            let text = std::fs::read_to_string(m.join(file)).unwrap();
+            assert!(text.contains(from), "{file} has no {from:?}");
+            std::fs::write(m.join(file), text.replace(from, to)).unwrap();
+            m
+        };
+        let m = edited("opencv", "cameras.txt", "2 PINHOLE 64 48 50 52 32 24", "2 OPENCV 64 48 50 52 32 24 0 0 0 0");
         expect_input_error(colmap::read_model(&m), &m.join("cameras.txt"), Some(5), "camera model OPENCV is not supported");
-        let m = copy("bogus");
-        let cams = std::fs::read_to_string(m.join("cameras.txt")).unwrap().replace("PINHOLE 64 48 50 52", "BOGUS 64 48 50 52");
-        std::fs::write(m.join("cameras.txt"), cams).unwrap();
+        let m = edited("bogus", "cameras.txt", "PINHOLE 64 48 50 52", "BOGUS 64 48 50 52");
         expect_input_error(colmap::read_model(&m), &m.join("cameras.txt"), Some(5), "unknown camera model \"BOGUS\"");
-        let m = copy("params");
-        let cams = std::fs::read_to_string(m.join("cameras.txt")).unwrap().replace("1 SIMPLE_PINHOLE 64 48 50 32 24", "1 SIMPLE_PINHOLE 64 48 50 32");
-        std::fs::write(m.join("cameras.txt"), cams).unwrap();
+        let m = edited("params", "cameras.txt", "1 SIMPLE_PINHOLE 64 48 50 32 24", "1 SIMPLE_PINHOLE 64 48 50 32");
         expect_input_error(colmap::read_model(&m), &m.join("cameras.txt"), Some(4), "SIMPLE_PINHOLE takes 3 parameters, found 2");
-        let m = copy("nocamera");
-        let imgs = std::fs::read_to_string(m.join("images.txt")).unwrap().replace(" 1 walk1/img0.png", " 9 walk1/img0.png");
-        std::fs::write(m.join("images.txt"), imgs).unwrap();
+        let m = edited("nocamera", "images.txt", " 1 walk1/img0.png", " 9 walk1/img0.png");
         expect_input_error(colmap::read_model(&m), &m.join("images.txt"), Some(5), "names camera 9");
 
         // An image in the model but not in the folder: the model's line is named.
@@ -713,6 +707,9 @@ mod colmap_import {
         let m = copy("absent");
         expect_input_error(import(&config(&m, &dir.join("images"), &dir.join("scene"))), &m.join("images.txt"), Some(11), "walk2/img3.png is registered in the model but not in");
         assert!(!dir.join("scene/dataset_train.txt").exists(), "nothing written");
+        // In a binary model the image is named by its entry (the file has no lines).
+        let bin = fixture().join("bin");
+        expect_input_error(import(&config(&bin, &dir.join("images"), &dir.join("scene"))), &bin.join("images.bin"), None, "entry 4: image walk2/img3.png is registered");
 
         // A truncated binary file, and one whose count is absurd.
         let b = dir.join("truncated");

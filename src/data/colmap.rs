@@ -64,10 +64,6 @@ impl CameraModel {
         }
     }
 
-    pub fn id(self) -> i32 {
-        COLMAP_MODELS.iter().find(|m| m.1 == self.name()).map(|m| m.0).expect("every accepted model is in the table")
-    }
-
     pub fn parameter_count(self) -> usize {
         COLMAP_MODELS.iter().find(|m| m.1 == self.name()).map(|m| m.2).expect("every accepted model is in the table")
     }
@@ -140,13 +136,15 @@ impl Image {
         Pose::new(-(r.transpose() * self.translation), self.rotation)
     }
 
-    /// " (listed at FILE:LINE)" or " (entry N of FILE)".
-    pub fn listed_at(&self) -> String {
+    /// An error about this image naming where it was listed: FILE:LINE in a text model,
+    /// "entry N" of a binary one (which has no lines).
+    pub fn error(&self, detail: impl Into<String>) -> crate::Error {
         let (file, n) = &self.source;
-        if file.extension().is_some_and(|e| e == "bin") {
-            format!(" (entry {n} of {})", file.display())
+        let e = input_err(file, Some(*n), detail);
+        if file.extension().is_some_and(|x| x == "bin") {
+            reword_entry(e, *n)
         } else {
-            format!(" (listed at {}:{n})", file.display())
+            e
         }
     }
 }
@@ -182,12 +180,12 @@ pub fn read_model(dir: &Path) -> Result<Model> {
     };
     for image in &model.images {
         if !model.cameras.contains_key(&image.camera_id) {
-            return Err(input_err(&image.source.0, Some(image.source.1), format!("image {} names camera {}, which the cameras file does not define", image.name, image.camera_id)));
+            return Err(image.error(format!("image {} names camera {}, which the cameras file does not define", image.name, image.camera_id)));
         }
     }
     let mut names = std::collections::HashSet::new();
     if let Some(dup) = model.images.iter().find(|i| !names.insert(i.name.as_str())) {
-        return Err(input_err(&dup.source.0, Some(dup.source.1), format!("image {} is listed twice", dup.name)));
+        return Err(dup.error(format!("image {} is listed twice", dup.name)));
     }
     if model.images.is_empty() {
         return Err(input_err(&dir.join(if model.format == "text" { "images.txt" } else { "images.bin" }), None, "lists no registered image"));

@@ -96,7 +96,7 @@ pub fn import(cfg: &ImportConfig) -> Result<ImportSummary> {
     for (order, image) in images.iter().enumerate() {
         let source = cfg.images.join(&image.name);
         if !source.is_file() {
-            return Err(input_err(&image.source.0, Some(image.source.1), format!("image {} is registered in the model but not in {}", image.name, cfg.images.display())));
+            return Err(image.error(format!("image {} is registered in the model but not in {}", image.name, cfg.images.display())));
         }
         let (folder, file) = match image.name.rsplit_once('/') {
             Some((folder, file)) => (Some(folder), file),

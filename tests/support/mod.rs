@@ -52,3 +52,12 @@ pub fn metrics_steps(run_dir: &Path) -> Vec<u64> {
         .collect()
 }
 
+/// The images tests/fixtures/colmap's model names, as plain 64x48 PNGs under `dir` (the
+/// importer checks they exist and reads their size).
+pub fn colmap_fixture_images(dir: &Path) {
+    for name in ["walk1/img0.png", "walk2/img1.png", "walk1/img2.png", "walk2/img3.png", "walk3/img4.png", "walk3/img5.png"] {
+        let p = dir.join(name);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        image::RgbImage::from_pixel(64, 48, image::Rgb([90, 120, 150])).save(&p).unwrap();
+    }
+}
