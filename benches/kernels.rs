@@ -116,7 +116,7 @@ fn main() {
     let filter = args.iter().enumerate().find(|(i, a)| !a.starts_with('-') && (*i == 0 || args[i - 1] != "--kernel")).map(|(_, a)| a.clone());
     // A discrete GPU's sizes (scripts/gpu_check.sh): GEMM 4096^3, GoogLeNet's layers at
     // batch 64; the default sizes suit lavapipe.
-    let gpu_sizes = std::env::args().any(|a| a == "--gpu-sizes");
+    let gpu_sizes = args.iter().any(|a| a == "--gpu-sizes");
     let batch = if gpu_sizes { 64 } else { BATCH };
     let gpu = Gpu::new(None).expect("a GPU adapter");
     let a = gpu.adapter();

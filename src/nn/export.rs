@@ -84,10 +84,22 @@ impl Emitter<'_> {
         name
     }
 
+    /// Indices `from..from + len` of `axis`.
+    fn slice(&mut self, x: &Value, axis: usize, from: usize, len: usize) -> Value {
+        let (s, e, a) = (self.int_const(vec![from as i64]), self.int_const(vec![(from + len) as i64]), self.int_const(vec![axis as i64]));
+        let mut shape = x.shape.clone();
+        shape[axis] = len;
+        self.node("Slice", &[&x.name, &s, &e, &a], vec![], shape)
+    }
+
     /// Columns `from..from + len` of a [N, k] value.
     fn columns(&mut self, x: &Value, from: usize, len: usize) -> Value {
-        let (s, e, a) = (self.int_const(vec![from as i64]), self.int_const(vec![(from + len) as i64]), self.int_const(vec![1]));
-        self.node("Slice", &[&x.name, &s, &e, &a], vec![], vec![x.shape[0], len])
+        self.slice(x, 1, from, len)
+    }
+
+    /// Names `v` as the graph output `name`.
+    fn output(&mut self, v: &Value, name: &str) {
+        self.nodes.push(Node { op: "Identity", inputs: vec![v.name.clone()], outputs: vec![name.into()], attrs: vec![] });
     }
 
     fn binary(&mut self, op: &'static str, a: &Value, b: &Value) -> Value {
@@ -208,9 +220,7 @@ impl Backend for Emitter<'_> {
         Ok(self.node("Concat", &names, vec![Attr::Int("axis", 1)], shape))
     }
     fn slice_batch(&mut self, x: &Value, start: usize, len: usize) -> Result<Value> {
-        let shape = self.shapes.slice_batch(&x.shape, start, len)?;
-        let (s, e, a) = (self.int_const(vec![start as i64]), self.int_const(vec![(start + len) as i64]), self.int_const(vec![0]));
-        Ok(self.node("Slice", &[&x.name, &s, &e, &a], vec![], shape))
+        Ok(self.slice(x, 0, start, len))
     }
     /// The module's formula (reference/pose.rs): T12 = q2 (c1 - c2) conj(q2), q12 = q2 conj(q1).
     fn relative_pose(&mut self, c1: &Value, q1: &Value, c2: &Value, q2: &Value) -> Result<(Value, Value)> {
@@ -274,9 +284,8 @@ pub fn export(m: &Exportable, kind: GraphKind) -> Result<Vec<u8>> {
             let hs = heads(&mut e, cfg, &x, 0)?;
             let main = hs.last().expect("the main head comes last");
             let q = e.unit_quaternions(&main.wpqr);
-            let name_out = |e: &mut Emitter, v: &Value, name: &str| e.nodes.push(Node { op: "Identity", inputs: vec![v.name.clone()], outputs: vec![name.into()], attrs: vec![] });
-            name_out(&mut e, &main.xyz, "position");
-            name_out(&mut e, &q, "rotation");
+            e.output(&main.xyz, "position");
+            e.output(&q, "rotation");
             (
                 vec![("image".to_string(), vec![None, Some(3), Some(crop), Some(crop)])],
                 vec![("position".to_string(), vec![None, Some(3)]), ("rotation".to_string(), vec![None, Some(4)])],
@@ -301,9 +310,8 @@ pub fn export(m: &Exportable, kind: GraphKind) -> Result<Vec<u8>> {
                 let (t, q) = e.relative_pose(&ca, &qa, &cb, &qb)?;
                 (t, e.unit_quaternions(&q))
             };
-            for (v, name) in [(&t, "translation"), (&q, "rotation")] {
-                e.nodes.push(Node { op: "Identity", inputs: vec![v.name.clone()], outputs: vec![name.into()], attrs: vec![] });
-            }
+            e.output(&t, "translation");
+            e.output(&q, "rotation");
             (
                 vec![("image_a".to_string(), vec![Some(pairs), Some(3), Some(crop), Some(crop)]), ("image_b".to_string(), vec![Some(pairs), Some(3), Some(crop), Some(crop)])],
                 vec![("translation".to_string(), vec![Some(pairs), Some(3)]), ("rotation".to_string(), vec![Some(pairs), Some(4)])],
