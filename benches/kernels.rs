@@ -9,7 +9,7 @@
 //! `ops::gemm::GemmKernel`); a case whose layouts that kernel cannot run panics, naming it.
 //! `--gpu-sizes`: GEMM 4096^3 and batch 64 instead of 1024^3 and 8 (a discrete GPU's sizes).
 
-use rpnet_gpu::ops::conv::{self, Conv2d};
+use rpnet_gpu::ops::conv::{self, reference::ConvShape};
 use rpnet_gpu::ops::lrn::{self, Lrn};
 use rpnet_gpu::ops::pool::{self, Pool2d};
 use rpnet_gpu::ops::gemm::GemmKernel;
@@ -61,19 +61,20 @@ impl Bench {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn conv_case(b: &Bench, name: &str, batch: usize, c: usize, hw: usize, o: usize, k: usize, stride: usize, pad: usize) {
+/// One convolution of the op's case table (`ops::conv::cases`), all three passes.
+fn conv_case(b: &Bench, name: &str, s: &ConvShape) {
     let g = &b.gpu;
-    let x = random(g, &[batch, c, hw, hw], 1);
+    let (batch, c, o, k) = (s.batch, s.in_channels, s.out_channels, s.kernel);
+    let x = random(g, &[batch, c, s.height, s.width], 1);
     let w = random(g, &[o, c, k, k], 2);
     let bias = random(g, &[o], 3);
-    let p = Conv2d { stride, pad };
+    let p = conv::cases::conv2d(s);
     let y = conv::forward(&x, &w, Some(&bias), p).unwrap();
     let (oh, ow) = (y.shape()[2], y.shape()[3]);
     let dy = random(g, y.shape(), 4);
     let flops = 2.0 * (batch * o * oh * ow * c * k * k) as f64;
     let (xb, wb, yb) = ((x.numel() * 4) as f64, (w.numel() * 4) as f64, (y.numel() * 4) as f64);
-    let shape = format!("{c}x{hw}x{hw}->{o}_k{k}s{stride}p{pad}_b{batch}");
+    let shape = format!("{c}x{}x{}->{o}_k{k}s{}p{}_b{batch}", s.height, s.width, s.stride, s.pad);
     b.case(name, &shape, "fwd", flops, xb + wb + yb, || drop(conv::forward(&x, &w, Some(&bias), p).unwrap()));
     b.case(name, &shape, "bwd_input", flops, yb + wb + xb, || drop(conv::backward_input(x.shape(), &w, &dy, p).unwrap()));
     b.case(name, &shape, "bwd_weight", flops, yb + xb + wb, || drop(conv::backward_params(&x, &w, &dy, p).unwrap()));
@@ -123,45 +124,35 @@ fn main() {
     println!("# adapter: {} ({}, {}), kernels: {:?}, gemm: {:?}, forced: {:?}", a.name, a.backend, a.device_type, gpu.profile(), rpnet_gpu::ops::gemm::Schedule::for_gpu(&gpu), forced.map(|k| k.entry()));
     let b = Bench { gpu: gpu.clone(), filter };
 
-    let n = if gpu_sizes { 4096 } else { 1024 };
+    let n = if gpu_sizes { gemm::cases::BENCH_SIDE_GPU } else { gemm::cases::BENCH_SIDE };
     let (ma, mb) = (random(&gpu, &[n, n], 5), random(&gpu, &[n, n], 6));
     b.case("gemm", &format!("{n}x{n}x{n}"), "fwd", 2.0 * (n * n * n) as f64, 12.0 * (n * n) as f64, || {
         drop(gemm::matmul(&ma, &mb).unwrap())
     });
 
-    conv_case(&b, "conv7x7s2", batch, 3, 224, 64, 7, 2, 3);
-    conv_case(&b, "conv1x1", batch, 480, 14, 192, 1, 1, 0);
-    conv_case(&b, "conv1x1", batch, 192, 28, 64, 1, 1, 0);
-    conv_case(&b, "conv3x3", batch, 64, 56, 192, 3, 1, 1);
-    conv_case(&b, "conv3x3", batch, 96, 28, 128, 3, 1, 1);
-    conv_case(&b, "conv3x3", batch, 112, 14, 224, 3, 1, 1);
-    conv_case(&b, "conv5x5", batch, 16, 28, 32, 5, 1, 2);
-    conv_case(&b, "conv5x5", batch, 24, 14, 64, 5, 1, 2);
-
-    // The built-in job's network (input 64, width 1/8, 8 pairs = 16 images): planes of
-    // 8x8 down to 2x2, where per-workgroup cost, not arithmetic, sets the time.
-    const DEMO: usize = 16;
-    conv_case(&b, "demo_conv3x3", DEMO, 8, 16, 24, 3, 1, 1);
-    conv_case(&b, "demo_conv3x3", DEMO, 12, 8, 16, 3, 1, 1);
-    conv_case(&b, "demo_conv3x3", DEMO, 12, 4, 26, 3, 1, 1);
-    conv_case(&b, "demo_conv3x3", DEMO, 20, 2, 40, 3, 1, 1);
-    conv_case(&b, "demo_conv5x5", DEMO, 2, 8, 4, 5, 1, 2);
-    conv_case(&b, "demo_conv1x1", DEMO, 24, 8, 8, 1, 1, 0);
-    for (c, hw) in [(24, 16), (60, 8), (64, 4)] {
-        max_pool_cases(&b, "demo_", &random(&gpu, &[DEMO, c, hw, hw], 14));
+    for (name, shape) in conv::cases::googlenet(batch) {
+        conv_case(&b, name, &shape);
     }
 
-    // The main pose head's FC 1024 -> 2048.
-    let (x, w, bias) = (random(&gpu, &[batch, 1024], 7), random(&gpu, &[2048, 1024], 8), random(&gpu, &[2048], 9));
-    let dy = random(&gpu, &[batch, 2048], 10);
-    let flops = 2.0 * (batch * 1024 * 2048) as f64;
-    let bytes = ((batch * 1024 + 2048 * 1024 + batch * 2048) * 4) as f64;
-    let shape = format!("1024->2048_b{batch}");
+    // The built-in job's network (input 64, width 1/8, 8 pairs = 16 images).
+    for (name, shape) in conv::cases::builtin_job() {
+        conv_case(&b, name, &shape);
+    }
+    for (c, hw) in pool::cases::BUILTIN_JOB_MAPS {
+        max_pool_cases(&b, "demo_", &random(&gpu, &[conv::cases::BUILTIN_JOB_IMAGES, c, hw, hw], 14));
+    }
+
+    let (fin, fout) = linear::cases::BENCH;
+    let (x, w, bias) = (random(&gpu, &[batch, fin], 7), random(&gpu, &[fout, fin], 8), random(&gpu, &[fout], 9));
+    let dy = random(&gpu, &[batch, fout], 10);
+    let flops = 2.0 * (batch * fin * fout) as f64;
+    let bytes = ((batch * fin + fout * fin + batch * fout) * 4) as f64;
+    let shape = format!("{fin}->{fout}_b{batch}");
     b.case("fc", &shape, "fwd", flops, bytes, || drop(linear::forward(&x, &w, Some(&bias)).unwrap()));
     b.case("fc", &shape, "bwd_input", flops, bytes, || drop(linear::backward_input(x.shape(), &w, &dy).unwrap()));
     b.case("fc", &shape, "bwd_weight", flops, bytes, || drop(linear::backward_params(&x, &w, &dy).unwrap()));
 
-    for (c, hw) in [(64, 56), (192, 28)] {
+    for (c, hw) in pool::cases::GOOGLENET_MAPS {
         let x = random(&gpu, &[batch, c, hw, hw], 11);
         let shape = format!("{c}x{hw}x{hw}_b{batch}");
         let xb = (x.numel() * 4) as f64;
@@ -177,14 +168,14 @@ fn main() {
         });
     }
 
-    // inception_3b's concat of its four branches (128 + 192 + 96 + 64 channels at 28x28)
-    // and the backward split.
-    let channels = [128, 192, 96, 64];
-    let parts: Vec<Tensor> = channels.iter().map(|&c| random(&gpu, &[batch, c, 28, 28], 15)).collect();
+    // inception_3b's concat of its four branches and the backward split.
+    let (channels, side) = (concat::cases::BENCH_CHANNELS, concat::cases::BENCH_SIDE);
+    let parts: Vec<Tensor> = channels.iter().map(|&c| random(&gpu, &[batch, c, side, side], 15)).collect();
     let refs: Vec<&Tensor> = parts.iter().collect();
     let cat = concat::concat_channels(&refs).unwrap();
     let bytes = (cat.numel() * 4 * 2) as f64;
-    let shape = format!("128+192+96+64x28x28_b{batch}");
+    let names: Vec<String> = channels.iter().map(usize::to_string).collect();
+    let shape = format!("{}x{side}x{side}_b{batch}", names.join("+"));
     b.case("concat", &shape, "fwd", 0.0, bytes, || drop(concat::concat_channels(&refs).unwrap()));
     b.case("concat", &shape, "bwd_input", 0.0, bytes, || drop(concat::split_channels(&cat, &channels).unwrap()));
 }

@@ -1,8 +1,8 @@
 //! rpnet-gpu: RPNet relative camera pose on a from-scratch WGSL compute engine.
 //!
 //! Layers, bottom up: `gpu` (device, pool, pipelines, dispatch) <- `tensor` <- `ops`
-//! (kernels with their shape rules) <- `autograd` (the tape). `reference` is the f64 CPU
-//! oracle and depends on nothing else.
+//! (one folder per op: its kernels, their launcher with its shape rules and its f64 CPU
+//! reference, which depends on nothing else) <- `autograd` (the tape).
 
 pub mod autograd;
 pub mod baseline;
@@ -15,7 +15,6 @@ pub mod geometry;
 pub mod gpu;
 pub mod nn;
 pub mod ops;
-pub mod reference;
 pub mod metrics;
 pub mod rng;
 pub mod selfcheck;

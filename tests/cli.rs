@@ -168,14 +168,27 @@ fn the_module_walls_hold() {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
     // (folder or file, the crate modules it may not name; None: it names nothing of the crate)
     let engine = ["gpu", "ops", "nn", "autograd", "tensor", "checkpoint", "selfcheck", "experiment", "cli"];
-    let walls: [(&str, Option<&[&str]>); 6] = [
-        ("reference", None),
+    // Every op folder has its f64 reference, which stands alone: no crate path, no reach
+    // into the launcher beside it through super::.
+    let mut references = Vec::new();
+    for entry in std::fs::read_dir(src.join("ops")).unwrap() {
+        let op = entry.unwrap().path();
+        if op.is_dir() {
+            let reference = op.join("reference.rs");
+            let text = std::fs::read_to_string(&reference).unwrap_or_else(|e| panic!("{}: {e} (every op folder holds its reference)", reference.display()));
+            assert!(!text.contains("super::"), "{} reaches outside itself through super::", reference.display());
+            references.push(format!("ops/{}/reference.rs", op.file_name().unwrap().to_str().unwrap()));
+        }
+    }
+    assert!(references.len() >= 9, "{references:?}");
+    let layers: [(&str, Option<&[&str]>); 5] = [
         ("geometry.rs", None),
         ("metrics.rs", Some(&["data", "baseline", "gpu", "ops", "nn", "autograd", "tensor", "checkpoint", "experiment", "cli"])),
         ("data", Some(&engine)),
         ("baseline", Some(&engine)),
         ("ops", Some(&["nn", "autograd", "checkpoint", "selfcheck", "experiment", "cli"])),
     ];
+    let walls = references.iter().map(|r| (r.as_str(), None)).chain(layers);
     for (place, forbidden) in walls {
         let paths = crate_paths(&src.join(place));
         for (file, name) in &paths {

@@ -214,9 +214,10 @@ fn check(device: Option<&str>) -> Outcome {
     let a = gpu.adapter();
     println!("device: {} ({}, {}), GEMM schedule {:?}", a.name, a.backend, a.device_type, gpu.profile());
     let results = rpnet_gpu::selfcheck::run(&gpu)?;
-    println!("{:<24} {:>12} {:>12}  result", "kernel", "error", "tolerance");
+    println!("{:<31} {:>5} {:>12} {:>12}  result", "kernel", "cases", "worst error", "tolerance");
     for r in &results {
-        println!("{:<24} {:>12.2e} {:>12.0e}  {}", r.name, r.error, r.tolerance, if r.passed() { "ok" } else { "FAILED" });
+        let tolerance = if r.tolerance == 0.0 { "exact".to_string() } else { format!("{:.0e}", r.tolerance) };
+        println!("{:<31} {:>5} {:>12.2e} {:>12}  {}", r.name, r.cases, r.error, tolerance, if r.passed() { "ok" } else { "FAILED" });
     }
     let failed = results.iter().filter(|r| !r.passed()).count();
     println!("{} passed, {} failed", results.len() - failed, failed);

@@ -9,7 +9,6 @@ use crate::error::{shape_err, Error, Result};
 use crate::ops::conv::{output_hw, Conv2d};
 use crate::ops::lrn::Lrn;
 use crate::ops::pool::Pool2d;
-use crate::reference;
 use crate::tensor::{numel, Tensor};
 use std::collections::HashMap;
 
@@ -224,31 +223,31 @@ impl Backend for Reference<'_> {
     }
     fn conv(&mut self, x: &Array, w: &Array, b: &Array, p: Conv2d) -> Result<Array> {
         let (batch, c, h, wd) = nchw(x);
-        let s = reference::conv::ConvShape { batch, in_channels: c, height: h, width: wd, out_channels: w.shape[0], kernel: w.shape[2], stride: p.stride, pad: p.pad };
+        let s = crate::ops::conv::reference::ConvShape { batch, in_channels: c, height: h, width: wd, out_channels: w.shape[0], kernel: w.shape[2], stride: p.stride, pad: p.pad };
         let (oh, ow) = s.out_hw();
-        Ok(Array { data: reference::conv::forward(&s, &x.data, &w.data, Some(&b.data)), shape: vec![batch, w.shape[0], oh, ow] })
+        Ok(Array { data: crate::ops::conv::reference::forward(&s, &x.data, &w.data, Some(&b.data)), shape: vec![batch, w.shape[0], oh, ow] })
     }
     fn linear(&mut self, x: &Array, w: &Array, b: &Array) -> Result<Array> {
         let batch = x.shape[0];
-        Ok(Array { data: reference::linear::fc_forward(&x.data, &w.data, &b.data, batch, w.shape[1], w.shape[0]), shape: vec![batch, w.shape[0]] })
+        Ok(Array { data: crate::ops::linear::reference::fc_forward(&x.data, &w.data, &b.data, batch, w.shape[1], w.shape[0]), shape: vec![batch, w.shape[0]] })
     }
     fn relu(&mut self, x: &Array) -> Result<Array> {
-        Ok(Array { data: reference::elementwise::relu_forward(&x.data), shape: x.shape.clone() })
+        Ok(Array { data: crate::ops::elementwise::reference::relu_forward(&x.data), shape: x.shape.clone() })
     }
     fn max_pool(&mut self, x: &Array, p: Pool2d) -> Result<Array> {
         let (b, c, h, w) = nchw(x);
-        let s = reference::pool::PoolShape { planes: b * c, height: h, width: w, kernel: p.kernel, stride: p.stride, pad: p.pad, ceil_mode: p.ceil_mode };
+        let s = crate::ops::pool::reference::PoolShape { planes: b * c, height: h, width: w, kernel: p.kernel, stride: p.stride, pad: p.pad, ceil_mode: p.ceil_mode };
         let (oh, ow) = s.out_hw();
-        Ok(Array { data: reference::pool::max_forward(&s, &x.data).0, shape: vec![b, c, oh, ow] })
+        Ok(Array { data: crate::ops::pool::reference::max_forward(&s, &x.data).0, shape: vec![b, c, oh, ow] })
     }
     fn avg_pool(&mut self, x: &Array, p: Pool2d) -> Result<Array> {
         let (b, c, h, w) = nchw(x);
-        let s = reference::pool::PoolShape { planes: b * c, height: h, width: w, kernel: p.kernel, stride: p.stride, pad: p.pad, ceil_mode: p.ceil_mode };
+        let s = crate::ops::pool::reference::PoolShape { planes: b * c, height: h, width: w, kernel: p.kernel, stride: p.stride, pad: p.pad, ceil_mode: p.ceil_mode };
         let (oh, ow) = s.out_hw();
-        Ok(Array { data: reference::pool::avg_forward(&s, &x.data), shape: vec![b, c, oh, ow] })
+        Ok(Array { data: crate::ops::pool::reference::avg_forward(&s, &x.data), shape: vec![b, c, oh, ow] })
     }
     fn lrn(&mut self, x: &Array, p: Lrn) -> Result<Array> {
-        let s = reference::lrn::LrnShape {
+        let s = crate::ops::lrn::reference::LrnShape {
             batch: x.shape[0],
             channels: x.shape[1],
             plane: numel(&x.shape[2..]),
@@ -257,17 +256,17 @@ impl Backend for Reference<'_> {
             beta: p.beta as f64,
             k: p.k as f64,
         };
-        Ok(Array { data: reference::lrn::forward(&s, &x.data), shape: x.shape.clone() })
+        Ok(Array { data: crate::ops::lrn::reference::forward(&s, &x.data), shape: x.shape.clone() })
     }
     fn dropout(&mut self, x: &Array, p: f32, seed: u32) -> Result<Array> {
-        Ok(Array { data: reference::elementwise::dropout(&x.data, p as f64, seed), shape: x.shape.clone() })
+        Ok(Array { data: crate::ops::elementwise::reference::dropout(&x.data, p as f64, seed), shape: x.shape.clone() })
     }
     fn concat(&mut self, parts: &[&Array]) -> Result<Array> {
         let (batch, plane) = (parts[0].shape[0], numel(&parts[0].shape[2..]));
         let refs: Vec<(&[f64], usize)> = parts.iter().map(|p| (p.data.as_slice(), p.shape[1])).collect();
         let mut shape = parts[0].shape.clone();
         shape[1] = parts.iter().map(|p| p.shape[1]).sum();
-        Ok(Array { data: reference::elementwise::concat_channels(&refs, batch, plane), shape })
+        Ok(Array { data: crate::ops::concat::reference::concat_channels(&refs, batch, plane), shape })
     }
     fn slice_batch(&mut self, x: &Array, start: usize, len: usize) -> Result<Array> {
         let item = numel(&x.shape[1..]);
@@ -276,11 +275,11 @@ impl Backend for Reference<'_> {
         Ok(Array { data: x.data[start * item..(start + len) * item].to_vec(), shape })
     }
     fn relative_pose(&mut self, c1: &Array, q1: &Array, c2: &Array, q2: &Array) -> Result<(Array, Array)> {
-        let (t, q) = reference::pose::relative_forward(&c1.data, &q1.data, &c2.data, &q2.data);
+        let (t, q) = crate::ops::pose::reference::relative_forward(&c1.data, &q1.data, &c2.data, &q2.data);
         Ok((Array { data: t, shape: c1.shape.clone() }, Array { data: q, shape: q1.shape.clone() }))
     }
     fn pose_loss(&mut self, t_hat: &Array, q_hat: &Array, t: &Array, q: &Array, beta: f32, weight: f32) -> Result<Array> {
-        let terms = reference::pose::loss_terms(&t_hat.data, &q_hat.data, &t.data, &q.data, beta as f64, weight as f64);
+        let terms = crate::ops::pose::reference::loss_terms(&t_hat.data, &q_hat.data, &t.data, &q.data, beta as f64, weight as f64);
         Ok(Array { data: vec![terms.iter().sum()], shape: vec![1] })
     }
     fn add(&mut self, a: &Array, b: &Array) -> Result<Array> {

@@ -1,9 +1,10 @@
-//! Optimisers as kernels (shaders/optim.wgsl): SGD with (Nesterov) momentum and Adam, L2
-//! weight decay on the parameters that want it, and a step learning-rate schedule.
+//! Optimisers: SGD with (Nesterov) momentum and Adam, L2 weight decay on the parameters that
+//! want it, and a step learning-rate schedule. The state lives here; each step is the kernel
+//! of `ops::optim`.
 
 use crate::error::{shape_err, Result};
-use crate::gpu::{Gpu, Kernel};
-use crate::ops::{bits, OPTIM, WG};
+use crate::gpu::Gpu;
+use crate::ops::optim::{self, Rule};
 use crate::tensor::Tensor;
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -110,49 +111,13 @@ impl Optimizer {
             }
             let slot = self.slots[i].as_ref().expect("just made");
             let wd = if decays { self.config.weight_decay } else { 0.0 };
-            let n = param.numel() as u32;
-            let (entry, params_words, buffers): (&str, [u32; 10], Vec<(u32, &wgpu::Buffer)>) = match self.config.kind {
-                OptimizerKind::Sgd { momentum, nesterov } => (
-                    "sgd",
-                    [n, bits(lr), bits(wd), bits(momentum), nesterov as u32, 0, 0, 0, 0, 0],
-                    vec![(1, grad.buffer()), (2, param.buffer()), (3, slot.first.buffer())],
-                ),
-                OptimizerKind::Adam { beta1, beta2, eps } => (
-                    "adam",
-                    [n, bits(lr), bits(wd), 0, 0, bits(beta1), bits(beta2), bits(eps), bits(1.0 - beta1.powi(t)), bits(1.0 - beta2.powi(t))],
-                    vec![
-                        (1, grad.buffer()),
-                        (2, param.buffer()),
-                        (3, slot.first.buffer()),
-                        (4, slot.second.as_ref().expect("adam has two moments").buffer()),
-                    ],
-                ),
+            let rule = match self.config.kind {
+                OptimizerKind::Sgd { momentum, nesterov } => Rule::Sgd { momentum, nesterov },
+                OptimizerKind::Adam { beta1, beta2, eps } => Rule::Adam { beta1, beta2, eps, t },
             };
-            gpu.dispatch(&Kernel::new(&OPTIM, entry).with("WG", WG as f64), &params_words, &buffers, gpu.grid_1d(param.numel(), WG));
+            optim::step(rule, lr, wd, param, grad, &slot.first, slot.second.as_ref())?;
         }
         self.step += 1;
         Ok(())
-    }
-}
-
-/// The f64 reference of one step for one element stream (tests check the kernels with it).
-pub fn reference_step(kind: OptimizerKind, lr: f64, wd: f64, t: u64, w: &mut [f64], grad: &[f64], s1: &mut [f64], s2: &mut [f64]) {
-    for i in 0..w.len() {
-        let g = grad[i] + wd * w[i];
-        match kind {
-            OptimizerKind::Sgd { momentum, nesterov } => {
-                let mu = momentum as f64;
-                s1[i] = mu * s1[i] + g;
-                let update = if nesterov { g + mu * s1[i] } else { s1[i] };
-                w[i] -= lr * update;
-            }
-            OptimizerKind::Adam { beta1, beta2, eps } => {
-                let (b1, b2) = (beta1 as f64, beta2 as f64);
-                s1[i] = b1 * s1[i] + (1.0 - b1) * g;
-                s2[i] = b2 * s2[i] + (1.0 - b2) * g * g;
-                let (c1, c2) = (1.0 - b1.powi(t as i32), 1.0 - b2.powi(t as i32));
-                w[i] -= lr * (s1[i] / c1) / ((s2[i] / c2).sqrt() + eps as f64);
-            }
-        }
     }
 }

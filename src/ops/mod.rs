@@ -9,25 +9,13 @@ pub mod elementwise;
 pub mod gemm;
 pub mod linear;
 pub mod lrn;
+pub mod optim;
 pub mod pool;
 pub mod pose;
 pub mod reduce;
 
 use crate::gpu::Shader;
 
-pub(crate) static ELEMENTWISE: Shader = Shader { name: "elementwise", source: include_str!("../../shaders/elementwise.wgsl") };
-pub(crate) static ELEMENTWISE_VEC4: Shader = Shader { name: "elementwise_vec4", source: include_str!("../../shaders/elementwise_vec4.wgsl") };
-pub(crate) static GEMM: Shader = Shader { name: "gemm", source: include_str!("../../shaders/gemm.wgsl") };
-pub(crate) static GEMM_VEC4: Shader = Shader { name: "gemm_vec4", source: include_str!("../../shaders/gemm_vec4.wgsl") };
-pub(crate) static GEMM_VEC4_SG: Shader = Shader { name: "gemm_vec4_sg", source: include_str!("../../shaders/gemm_vec4_sg.wgsl") };
-pub(crate) static CONV_SG: Shader = Shader { name: "conv_sg", source: include_str!("../../shaders/conv_sg.wgsl") };
-pub(crate) static CONV2D: Shader = Shader { name: "conv2d", source: include_str!("../../shaders/conv2d.wgsl") };
-pub(crate) static POOL: Shader = Shader { name: "pool", source: include_str!("../../shaders/pool.wgsl") };
-pub(crate) static LRN: Shader = Shader { name: "lrn", source: include_str!("../../shaders/lrn.wgsl") };
-pub(crate) static CONCAT: Shader = Shader { name: "concat", source: include_str!("../../shaders/concat.wgsl") };
-pub(crate) static POSE: Shader = Shader { name: "pose", source: include_str!("../../shaders/pose.wgsl") };
-pub(crate) static OPTIM: Shader = Shader { name: "optim", source: include_str!("../../shaders/optim.wgsl") };
-pub(crate) static REDUCE: Shader = Shader { name: "reduce", source: include_str!("../../shaders/reduce.wgsl") };
 
 /// Elementwise kernels' workgroup size (one lane group of 8 on lavapipe runs 32 times).
 pub(crate) const WG: u32 = 256;
@@ -70,4 +58,14 @@ pub(crate) fn bits(v: f32) -> u32 {
 /// u32 index arithmetic in the kernels: refuse tensors whose element count would overflow.
 pub(crate) fn as_u32(op: &'static str, v: usize) -> crate::Result<u32> {
     u32::try_from(v).map_err(|_| crate::Error::Shape { op, detail: format!("size {v} passes the 32-bit index range") })
+}
+
+/// The kernels a generator writes rather than a person: (path from the repository root, the
+/// generator's text). A test compares them with the committed files.
+pub fn generated_kernels() -> Vec<(&'static str, String)> {
+    vec![
+        ("src/ops/gemm/generated/gemm_vec4.wgsl", gemm::generated::gemm_vec4()),
+        ("src/ops/gemm/generated/gemm_vec4_sg.wgsl", gemm::generated::gemm_vec4_sg()),
+        ("src/ops/conv/generated/conv_sg.wgsl", conv::generated::conv_sg()),
+    ]
 }

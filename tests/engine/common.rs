@@ -3,8 +3,19 @@
 
 use rpnet_gpu::{Gpu, Tensor};
 
+/// Central differences probe with this step: truncation error around 1e-10 ...
+pub const EPS: f64 = 1e-5;
+/// ... so a reference backward must match them to 1e-6, relative.
+pub const NUMERIC_TOL: f64 = 1e-6;
+
 pub fn gpu() -> Gpu {
     rpnet_gpu::gpu::shared().expect("a Vulkan adapter (install mesa-vulkan-drivers for lavapipe)")
+}
+
+/// The shared device and a second one on the other kernel schedule (registers or subgroups
+/// against tiled), so every check runs both.
+pub fn both_devices() -> Vec<Gpu> {
+    vec![gpu(), rpnet_gpu::gpu::shared_other_profile().expect("second device")]
 }
 
 /// Test data from the crate's seeded generator.
@@ -62,7 +73,11 @@ pub fn random_batch(seed: u64, pairs: usize, input: usize) -> Batch {
 }
 
 pub fn upload(shape: &[usize], data: &[f64]) -> Tensor {
-    Tensor::from_f64(&gpu(), shape, data).expect("upload")
+    upload_on(&gpu(), shape, data)
+}
+
+pub fn upload_on(g: &Gpu, shape: &[usize], data: &[f64]) -> Tensor {
+    Tensor::from_f64(g, shape, data).expect("upload")
 }
 
 pub fn download(t: &Tensor) -> Vec<f64> {
@@ -90,4 +105,35 @@ pub fn assert_close(what: &str, got: &[f64], want: &[f64], tol: f64) {
         want[at],
         tol * scale
     );
+}
+
+/// Central-difference gradient of a scalar function at `x`, one coordinate at a time.
+pub fn numeric_gradient(x: &[f64], eps: f64, mut f: impl FnMut(&[f64]) -> f64) -> Vec<f64> {
+    let mut probe = x.to_vec();
+    (0..x.len())
+        .map(|i| {
+            let orig = probe[i];
+            probe[i] = orig + eps;
+            let plus = f(&probe);
+            probe[i] = orig - eps;
+            let minus = f(&probe);
+            probe[i] = orig;
+            (plus - minus) / (2.0 * eps)
+        })
+        .collect()
+}
+
+/// sum_i w[i] * y[i]: projecting an output on fixed weights turns any op into a scalar
+/// function whose gradient with respect to the output is exactly `w`.
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The first step of every gradient check: an f64 reference backward against central
+/// differences of the f64 reference forward (L = <dy, f(x)>, so dL/dx is exactly what
+/// backward(dy) must return). The second, the GPU backward against the reference backward,
+/// uses the op's f32 tolerance.
+pub fn check_numeric(what: &str, x: &[f64], analytic: &[f64], f: impl FnMut(&[f64]) -> f64) {
+    let numeric = numeric_gradient(x, EPS, f);
+    assert_close(&format!("{what}: reference backward vs central differences"), analytic, &numeric, NUMERIC_TOL);
 }

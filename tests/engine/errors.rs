@@ -71,7 +71,10 @@ fn uploads_check_their_length() {
 #[test]
 fn the_self_check_passes_on_this_device() {
     let results = rpnet_gpu::selfcheck::run(&gpu()).unwrap();
-    assert!(results.len() >= 10);
+    assert!(results.len() >= 16, "{} families", results.len());
+    // Each family runs its op's whole case table (four conv2d families of one table).
+    let conv: Vec<usize> = results.iter().filter(|r| r.name.starts_with("conv2d")).map(|r| r.cases).collect();
+    assert_eq!(conv, vec![rpnet_gpu::ops::conv::cases::CHECKS.len(); 4]);
     for r in &results {
         assert!(r.passed(), "{}: error {:.2e} over {:.0e}", r.name, r.error, r.tolerance);
     }

@@ -4,12 +4,9 @@
 mod checkpoint;
 mod common;
 mod errors;
-mod gradients;
 mod import;
-mod kernels;
+mod ops;
 mod model;
-mod optim;
-mod pose;
 mod replicas;
 mod tape;
 mod training;

@@ -2,14 +2,15 @@
 //! gradient of the whole graph is checked against central differences of the same graph
 //! computed by the f64 reference.
 
-use crate::common::{assert_close, download, gpu, upload, Rng};
+use crate::common::{assert_close, dot, download, gpu, numeric_gradient, upload, Rng};
 use rpnet_gpu::ops::conv::Conv2d;
 use rpnet_gpu::ops::lrn::Lrn;
 use rpnet_gpu::ops::pool::Pool2d;
-use rpnet_gpu::reference::conv::ConvShape;
-use rpnet_gpu::reference::lrn::LrnShape;
-use rpnet_gpu::reference::pool::PoolShape;
-use rpnet_gpu::reference::{self, dot, elementwise as ew, numeric_gradient};
+use rpnet_gpu::ops::conv::reference::ConvShape;
+use rpnet_gpu::ops::lrn::reference::LrnShape;
+use rpnet_gpu::ops::pool::reference::PoolShape;
+use rpnet_gpu::ops::concat::reference::concat_channels;
+use rpnet_gpu::ops::elementwise::reference as ew;
 use rpnet_gpu::{Error, Tape};
 
 const B: usize = 2;
@@ -41,18 +42,18 @@ fn pool_shape() -> PoolShape {
 /// on channels -> dropout -> LRN -> global average pool -> FC (w2, b2); loss = <proj, y>.
 fn reference_loss(i: &Inputs, w1: &[f64], b1: &[f64], w2: &[f64], b2: &[f64]) -> f64 {
     let branch = |x: &[f64]| {
-        let y = ew::relu_forward(&reference::conv::forward(&conv_shape(), x, w1, Some(b1)));
-        reference::pool::max_forward(&pool_shape(), &y).0
+        let y = ew::relu_forward(&rpnet_gpu::ops::conv::reference::forward(&conv_shape(), x, w1, Some(b1)));
+        rpnet_gpu::ops::pool::reference::max_forward(&pool_shape(), &y).0
     };
     let (pa, pb) = (branch(&i.a), branch(&i.b));
     let plane = 4 * 4; // 8 -> 4 with 3x3/2 ceil
-    let cat = ew::concat_channels(&[(&pa, O), (&pb, O)], B, plane);
+    let cat = concat_channels(&[(&pa, O), (&pb, O)], B, plane);
     let dropped = ew::dropout(&cat, DROP.0, DROP.1);
     let lrn = LrnShape { batch: B, channels: 2 * O, plane, size: 5, alpha: 0.5, beta: 0.75, k: 1.0 };
-    let normed = reference::lrn::forward(&lrn, &dropped);
+    let normed = rpnet_gpu::ops::lrn::reference::forward(&lrn, &dropped);
     let gap = PoolShape { planes: B * 2 * O, height: 4, width: 4, kernel: 4, stride: 1, pad: 0, ceil_mode: true };
-    let pooled = reference::pool::avg_forward(&gap, &normed);
-    let y = reference::linear::fc_forward(&pooled, w2, b2, B, 2 * O, OUT);
+    let pooled = rpnet_gpu::ops::pool::reference::avg_forward(&gap, &normed);
+    let y = rpnet_gpu::ops::linear::reference::fc_forward(&pooled, w2, b2, B, 2 * O, OUT);
     dot(&i.proj, &y)
 }
 
@@ -124,7 +125,7 @@ fn fused_linear_relu_has_the_gradient_of_the_layer_then_relu() {
     let (batch, k, n) = (3, 7, 5);
     let mut rng = Rng::new(32);
     let (x, w, b, proj) = (rng.vec_f32(batch * k, 1.0), rng.vec_f32(n * k, 0.5), rng.vec_f32(n, 0.3), rng.vec_f32(batch * n, 1.0));
-    let loss_of = |w: &[f64], b: &[f64]| dot(&proj, &ew::relu_forward(&reference::linear::fc_forward(&x, w, b, batch, k, n)));
+    let loss_of = |w: &[f64], b: &[f64]| dot(&proj, &ew::relu_forward(&rpnet_gpu::ops::linear::reference::fc_forward(&x, w, b, batch, k, n)));
     let mut tape = Tape::new();
     let xv = tape.constant(upload(&[batch, k], &x));
     let (wv, bv) = (tape.param(upload(&[n, k], &w)), tape.param(upload(&[n], &b)));

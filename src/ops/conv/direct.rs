@@ -6,8 +6,8 @@
 //! Only on the subgroup GEMM schedule (the kernels share A by subgroup broadcasts).
 
 use super::super::gemm::{with_epilogue, Schedule, REGISTER_WGX};
-use super::super::{as_u32, plane_launch, workgroup_grid, CONV2D, CONV_SG};
-use super::{chunks, conv_params, images_per_chunk, Geometry};
+use super::super::{as_u32, plane_launch, workgroup_grid};
+use super::{chunks, conv_params, images_per_chunk, Geometry, CONV2D, CONV_SG};
 use crate::error::Result;
 use crate::gpu::{Gpu, Kernel};
 use crate::tensor::Tensor;
