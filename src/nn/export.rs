@@ -137,7 +137,7 @@ impl Emitter<'_> {
         acc
     }
 
-    /// The Hamilton product, as reference/pose.rs writes it.
+    /// The Hamilton product, as ops/pose/reference.rs writes it.
     fn qmul(&mut self, a: &Quat, b: &Quat) -> Quat {
         let p = |e: &mut Self, i: usize, j: usize| e.mul(&a[i], &b[j]);
         let w = [(false, p(self, 0, 0)), (true, p(self, 1, 1)), (true, p(self, 2, 2)), (true, p(self, 3, 3))];
@@ -222,7 +222,7 @@ impl Backend for Emitter<'_> {
     fn slice_batch(&mut self, x: &Value, start: usize, len: usize) -> Result<Value> {
         Ok(self.slice(x, 0, start, len))
     }
-    /// The module's formula (reference/pose.rs): T12 = q2 (c1 - c2) conj(q2), q12 = q2 conj(q1).
+    /// The module's formula (ops/pose/reference.rs): T12 = q2 (c1 - c2) conj(q2), q12 = q2 conj(q1).
     fn relative_pose(&mut self, c1: &Value, q1: &Value, c2: &Value, q2: &Value) -> Result<(Value, Value)> {
         let d = self.binary("Sub", c1, c2);
         let v: Quat = [None, Some(self.columns(&d, 0, 1)), Some(self.columns(&d, 1, 1)), Some(self.columns(&d, 2, 1))];
