@@ -11,7 +11,10 @@
 //!
 //! One line per case:
 //!     model=<full|quick> size=<224> pairs=<4> train_pairs_s=<v> infer_pairs_s=<v> peak_mib=<v>
-//! then `profile kind=<op> pass=<fwd|bwd> ms=<per step> calls=<n>` lines.
+//! then `profile kind=<op> pass=<fwd|bwd> ms=<per step> calls=<n>` lines. After the full
+//! network with 4 pairs (the default run and `full4`), the same network in PyTorch on the
+//! same cores (`scripts/torch_rpnet.py 224 4 2`, with `RPNET_PYTHON` or `python3`) and the
+//! ratios, in the same run; where Python or torch is missing it says so and goes on.
 
 use rpnet_gpu::nn::googlenet::{ModelConfig, Targets, Variant};
 use rpnet_gpu::nn::model::{Init, Model};
@@ -36,7 +39,9 @@ fn targets(gpu: &Gpu, pairs: usize) -> Targets<Tensor> {
     }
 }
 
-fn case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, steps: usize) -> Model {
+/// Times training and inference and prints one line; returns the model and (train,
+/// inference) pairs/s.
+fn case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, steps: usize) -> (Model, f64, f64) {
     let mut model = Model::new(gpu, cfg, Init::Xavier, 1).unwrap();
     let mut opt = Optimizer::new(
         OptimizerConfig { kind: OptimizerKind::Sgd { momentum: 0.9, nesterov: true }, schedule: StepSchedule::constant(1e-5), weight_decay: 0.01 },
@@ -59,7 +64,7 @@ fn case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, steps: usize) ->
     }
     let infer = (steps * pairs) as f64 / start.elapsed().as_secs_f64();
     println!("model={label} size={} pairs={pairs} train_pairs_s={train:.3} infer_pairs_s={infer:.3} peak_mib={peak:.0}", cfg.input);
-    model
+    (model, train, infer)
 }
 
 /// Training throughput of `count` data-parallel replicas, each step's shares uploaded from
@@ -94,6 +99,46 @@ fn replicas_per_core(label: &str, cfg: ModelConfig, pairs: usize, steps: usize) 
     rpnet_gpu::gpu::one_cpu_thread_per_device();
     let count = rpnet_gpu::workers::default_count().min(pairs);
     replica_case(&Gpu::new(None).expect("a GPU adapter"), label, cfg, pairs, count, steps);
+}
+
+/// PyTorch's figures for the same network (`scripts/torch_rpnet.py`): (train, inference)
+/// pairs/s, or why there are none.
+fn pytorch_pairs_per_s(size: usize, pairs: usize, threads: usize) -> Result<(f64, f64), String> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let script = root.join("scripts/torch_rpnet.py");
+    let python = std::env::var("RPNET_PYTHON").unwrap_or_else(|_| "python3".into());
+    let out = std::process::Command::new(&python)
+        .arg(&script)
+        .args([size.to_string(), pairs.to_string(), threads.to_string()])
+        .output()
+        .map_err(|e| format!("{python}: {e}"))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        return Err(format!("{python} {} failed: {}", script.display(), err.lines().last().unwrap_or("")));
+    }
+    parse_torch_line(&text).ok_or_else(|| format!("no figures in its output {:?}", text.trim()))
+}
+
+/// "... = 5.08 pairs/s; inference 11.80 pairs/s" -> (5.08, 11.80).
+fn parse_torch_line(text: &str) -> Option<(f64, f64)> {
+    let line = text.lines().find(|l| l.contains("pairs/s; inference"))?;
+    let train = line.split(" = ").nth(1)?.split_whitespace().next()?.parse().ok()?;
+    let infer = line.split("inference ").nth(1)?.split_whitespace().next()?.parse().ok()?;
+    Some((train, infer))
+}
+
+/// Ours beside PyTorch's for the full network with `pairs` pairs at 224, on as many threads
+/// as this machine's workers.
+fn compare_with_pytorch(train: f64, infer: f64, pairs: usize) {
+    let threads = rpnet_gpu::workers::default_count();
+    match pytorch_pairs_per_s(224, pairs, threads) {
+        Ok((t, i)) => {
+            println!("pytorch size=224 pairs={pairs} threads={threads} train_pairs_s={t:.3} infer_pairs_s={i:.3}");
+            println!("ratio size=224 pairs={pairs} train={:.2} infer={:.2} (ours / PyTorch)", train / t, infer / i);
+        }
+        Err(why) => println!("# PyTorch not measured: {why}"),
+    }
 }
 
 fn print_profile(model: &Model, x: &Tensor, t: &Targets<Tensor>) {
@@ -133,7 +178,7 @@ fn main() {
         let gpu = Gpu::new(None).expect("a GPU adapter");
         let mut demo = ModelConfig::quick(Variant::RpNet, 64, 0.125);
         demo.dropout = false;
-        let model = case(&gpu, "demo", demo, 8, 5);
+        let (model, _, _) = case(&gpu, "demo", demo, 8, 5);
         print_profile(&model, &random(&gpu, &[16, 3, 64, 64], 100.0, 5), &targets(&gpu, 8));
         if gpu.adapter().device_type == "Cpu" {
             replicas_per_core("demo", demo, 8, 10);
@@ -152,7 +197,8 @@ fn main() {
         return;
     }
     let full = ModelConfig::full(Variant::RpNet);
-    let model = case(&gpu, "full", full, 4, 2);
+    let (model, train, infer) = case(&gpu, "full", full, 4, 2);
+    compare_with_pytorch(train, infer, 4);
     if !full4_only {
         case(&gpu, "full", full, 8, 1);
     }
