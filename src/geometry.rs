@@ -70,6 +70,17 @@ impl Pose {
         let q = self.rotation;
         Pose { centre: DVec3::new(-self.centre.x, self.centre.y, self.centre.z), rotation: DQuat::from_xyzw(q.x, -q.y, -q.z, q.w) }
     }
+
+    /// The camera that looks through a crop of this camera's image whose centre sits `dx`
+    /// pixels right of and `dy` pixels below the principal point (`focal` in the same
+    /// pixels): the same centre, turned so its optical axis is the ray through the crop's
+    /// centre (yaw about its y axis, then pitch about the new x axis). The crop is that
+    /// camera's image up to a small homography, so a random crop is a rotated view.
+    pub fn looking_through_crop(&self, dx: f64, dy: f64, focal: f64) -> Pose {
+        let yaw = DQuat::from_rotation_y(-dx.atan2(focal));
+        let pitch = DQuat::from_rotation_x(dy.atan2(dx.hypot(focal)));
+        Pose { centre: self.centre, rotation: pitch * yaw * self.rotation }
+    }
 }
 
 /// The pose of camera 2 relative to camera 1, in camera 2's frame: (T12, q12).
@@ -187,4 +198,26 @@ mod tests {
         assert_relative_eq!(direction_error_deg(DVec3::X, DVec3::Y * 5.0), 90.0, epsilon = 1e-9);
         assert_eq!(direction_error_deg(DVec3::ZERO, DVec3::X), 180.0);
     }
+
+    #[test]
+    fn a_crop_is_seen_by_a_camera_turned_to_its_centre() {
+        let p = Pose::new(DVec3::new(1.0, -2.0, 0.5), quat_wxyz(0.7, 0.1, -0.5, 0.2).normalize());
+        let focal = 112.6;
+        for (dx, dy) in [(0.0, 0.0), (33.0, 0.0), (-20.0, 4.5), (10.0, -4.0)] {
+            let v = p.looking_through_crop(dx, dy, focal);
+            // The world point on the ray through the crop's centre lies on the new optical axis.
+            let ray = p.rotation_matrix().transpose() * DVec3::new(dx, dy, focal);
+            let seen = v.to_camera(p.centre + 7.0 * ray);
+            assert!(seen.x.abs() < 1e-9 && seen.y.abs() < 1e-9 && seen.z > 0.0, "({dx}, {dy}): {seen}");
+            // A point right of the crop's centre in the image stays right of it, one below stays below.
+            let right = v.to_camera(p.centre + p.rotation_matrix().transpose() * DVec3::new(dx + 5.0, dy, focal));
+            let below = v.to_camera(p.centre + p.rotation_matrix().transpose() * DVec3::new(dx, dy + 5.0, focal));
+            assert!(right.x > 0.0 && right.y.abs() < 0.05 * right.x && below.y > 0.0, "({dx}, {dy}): {right} {below}");
+            assert_eq!(v.centre, p.centre);
+            assert!((v.rotation.length() - 1.0).abs() < 1e-12);
+        }
+        let turned = p.looking_through_crop(33.0, 0.0, focal);
+        assert!((rotation_error_deg(turned.rotation, p.rotation) - (33.0f64 / focal).atan().to_degrees()).abs() < 1e-9);
+    }
+
 }

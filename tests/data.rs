@@ -423,6 +423,45 @@ mod preprocessing_and_loading {
         assert!(a.images == b.images && a.pairs.iter().zip(&b.pairs).all(|(x, y)| x.pose_a == y.pose_a));
     }
 
+    /// Each image's CropView says where its window sits: the batch's pixels are the resized
+    /// frame cropped at the window it names, mirrored pairs negate dx, centre crops sit at
+    /// the centre, and scale is the resized width over the width on disk.
+    #[test]
+    fn each_crop_view_names_its_window() {
+        let (dir, scene, mean) = loader_inputs();
+        let pairs = pairs_of(&scene, 6);
+        let crop = 96u32;
+        let per_image = (3 * crop * crop) as usize;
+        let first = |cfg: LoaderConfig| Loader::start(dir.to_path_buf(), pairs.clone(), mean.clone(), cfg).unwrap().next().unwrap().unwrap();
+        let cfg = LoaderConfig { batch_pairs: 6, workers: 1, crop, seed: 8, same_window: false, ..Default::default() };
+        let batch = first(cfg.clone());
+        assert_eq!(batch.crops.len(), 12);
+        let disk_width = image::open(dir.join(&pairs[0].image_a)).unwrap().width();
+        let mut moved = 0;
+        for (i, view) in batch.crops.iter().enumerate() {
+            let pair = &batch.pairs[i % 6];
+            let name = if i < 6 { &pair.image_a } else { &pair.image_b };
+            let frame = preprocess::load_resized(dir, name, "", preprocess::SHORT_SIDE).unwrap();
+            assert!((view.scale - frame.width() as f64 / disk_width as f64).abs() < 1e-12);
+            let x = view.dx + frame.width() as f64 / 2.0 - crop as f64 / 2.0;
+            let y = view.dy + frame.height() as f64 / 2.0 - crop as f64 / 2.0;
+            assert!(x.fract() == 0.0 && y.fract() == 0.0 && x >= 0.0 && y >= 0.0, "{view:?}");
+            let mut want = vec![0.0; per_image];
+            to_network_input(&frame, &mean, Window { x: x as u32, y: y as u32 }, crop, &mut want).unwrap();
+            assert_eq!(&batch.images[i * per_image..(i + 1) * per_image], &want[..], "image {i}: {view:?}");
+            moved += (view.dx.abs() > 1.0) as usize;
+        }
+        assert!(moved > 0, "random windows leave the centre");
+        let mirrored = first(LoaderConfig { mirror: true, ..cfg.clone() });
+        for i in 0..12 {
+            let flipped = mirrored.pairs[i % 6].pose_a != batch.pairs[i % 6].pose_a;
+            let want = if flipped { -batch.crops[i].dx } else { batch.crops[i].dx };
+            assert_eq!((mirrored.crops[i].dx, mirrored.crops[i].dy), (want, batch.crops[i].dy));
+        }
+        let centre = first(LoaderConfig { train: false, ..cfg });
+        assert!(centre.crops.iter().all(|v| v.dx.abs() <= 0.5 && v.dy.abs() <= 0.5), "{:?}", centre.crops);
+    }
+
     #[test]
     fn missing_and_corrupt_images_name_the_file_and_the_listing_line() {
         let dir = scratch("badimg");

@@ -5,7 +5,7 @@
 mod support;
 
 use std::path::Path;
-use support::{metrics_steps, run, scene, scratch, train_args};
+use support::{metrics_steps, run, scene, scratch, train_args, train_args_on};
 
 fn assert_png(path: &Path) {
     let img = image::open(path).unwrap_or_else(|e| panic!("{}: not a readable PNG: {e}", path.display()));
@@ -175,6 +175,63 @@ fn averaged_poses_respect_the_quaternion_double_cover() {
     let zero = DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0);
     assert!(average_pose(&[(DVec3::X, zero), (DVec3::X, a)]).1.angle_between(a) < 1e-12);
     assert_eq!(average_pose(&[(DVec3::Y, zero)]), (DVec3::Y, zero));
+}
+
+/// `--crop-rotation on` labels each random crop with the camera turned to look through it:
+/// the first step's loss differs from the same run without it, and a scene without its
+/// reconstruction.nvm is refused naming the file.
+#[test]
+fn crop_rotation_relabels_crops_from_the_scenes_focal_lengths() {
+    let dir = scratch("croprot");
+    let first_loss = |run_dir: &Path, extra: &[&str]| -> (i32, String, f64) {
+        let mut args = train_args(run_dir.to_str().unwrap(), "1");
+        args.extend(["--no-eval", "--random-crops", "on"]);
+        args.extend(extra);
+        let (code, out, err) = run(&args);
+        let loss = std::fs::read_to_string(run_dir.join("metrics.jsonl")).ok().and_then(|t| {
+            let v: serde_json::Value = serde_json::from_str(t.lines().next()?).ok()?;
+            v["loss"].as_f64()
+        });
+        (code, format!("{out}{err}"), loss.unwrap_or(f64::NAN))
+    };
+    let (code, out, plain) = first_loss(&dir.join("plain"), &[]);
+    assert_eq!(code, 0, "{out}");
+    let (code, out, turned) = first_loss(&dir.join("turned"), &["--crop-rotation", "on"]);
+    assert_eq!(code, 0, "{out}");
+    assert!(plain.is_finite() && turned.is_finite() && plain != turned, "{plain} {turned}");
+    let config: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("turned/config.json")).unwrap()).unwrap();
+    assert_eq!(config["crop_rotation"], true);
+    // The same scene without its NVM: refused before training, naming what is missing.
+    let bare = dir.join("scene");
+    std::fs::create_dir_all(&bare).unwrap();
+    for entry in walk(scene()) {
+        let rel = entry.strip_prefix(scene()).unwrap();
+        if rel != Path::new("reconstruction.nvm") && !rel.to_string_lossy().starts_with("mean_image") {
+            std::fs::create_dir_all(bare.join(rel).parent().unwrap()).unwrap();
+            std::fs::copy(&entry, bare.join(rel)).unwrap();
+        }
+    }
+    let r = dir.join("bare_run");
+    let mut args = train_args_on(bare.to_str().unwrap(), r.to_str().unwrap(), "1");
+    args.extend(["--crop-rotation", "on"]);
+    let (code, _, err) = run(&args);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--crop-rotation needs each training frame's focal length") && err.contains("reconstruction.nvm"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Every file below `dir`.
+fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
 }
 
 #[test]

@@ -142,6 +142,11 @@ pub struct TrainArgs {
     /// Flip half the training pairs left to right, poses mirrored to match.
     #[arg(long, value_enum, conflicts_with = "resume")]
     mirror: Option<Switch>,
+    /// Label a random crop with the pose of the camera turned to look through its centre
+    /// (focal lengths from the scene's reconstruction.nvm), so a crop's offset is a rotation
+    /// rather than label noise.
+    #[arg(long = "crop-rotation", value_enum, conflicts_with = "resume")]
+    crop_rotation: Option<Switch>,
     /// An ONNX GoogLeNet (bvlc_googlenet.onnx) whose ImageNet weights the trunk starts from.
     #[arg(long, value_name = "FILE.onnx", conflicts_with = "resume")]
     init: Option<PathBuf>,
@@ -230,7 +235,7 @@ impl TrainArgs {
                 WhichCheckpoint::Last => TestCheckpoint::Last,
             };
         }
-        for (switch, slot) in [(self.dropout, &mut m.dropout), (self.random_crops, &mut cfg.random_crops), (self.mirror, &mut cfg.mirror)] {
+        for (switch, slot) in [(self.dropout, &mut m.dropout), (self.random_crops, &mut cfg.random_crops), (self.mirror, &mut cfg.mirror), (self.crop_rotation, &mut cfg.crop_rotation)] {
             if let Some(s) = switch {
                 *slot = s.on();
             }

@@ -5,7 +5,7 @@
 
 use super::pairs::PairRecord;
 use crate::rng::Rng;
-use super::preprocess::{load_resized, window_along, random_window, to_network_input, MeanImage, Window, CROP, SHORT_SIDE};
+use super::preprocess::{load_resized_with_width, window_along, random_window, to_network_input, MeanImage, Window, CROP, SHORT_SIDE};
 use crate::error::{input_err, Error, Result};
 use image::RgbImage;
 use std::collections::{BTreeMap, HashMap};
@@ -70,13 +70,25 @@ impl Default for LoaderConfig {
 }
 
 /// One batch: images [2B, 3, crop, crop] (the B first images of the pairs, then the B
-/// second ones), and the pairs they came from.
+/// second ones), the pairs they came from, and where each image's crop sits (same order).
 #[derive(Debug, Clone)]
 pub struct Batch {
     pub index: usize,
     pub epoch: usize,
     pub images: Vec<f32>,
     pub pairs: Vec<PairRecord>,
+    pub crops: Vec<CropView>,
+}
+
+/// Where a crop sits in its frame: its centre `dx` pixels right of and `dy` below the
+/// frame's centre, in the resized frame's pixels (as the network sees it: mirrored with the
+/// image), and `scale`, the resized frame's width over the width on disk (the frame's focal
+/// length times `scale` is the focal length in those pixels).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CropView {
+    pub dx: f64,
+    pub dy: f64,
+    pub scale: f64,
 }
 
 /// A batch to build: which pairs, and the crop windows decided up front from the seed.
@@ -92,23 +104,25 @@ struct Shared {
     pairs: Vec<PairRecord>,
     mean: MeanImage,
     cfg: LoaderConfig,
-    cache: Mutex<(HashMap<String, Arc<RgbImage>>, usize)>,
+    cache: Mutex<(HashMap<String, (Arc<RgbImage>, u32)>, usize)>,
     stop: AtomicBool,
 }
 
 impl Shared {
-    fn frame(&self, image: &str, listed_at: &str) -> Result<Arc<RgbImage>> {
-        if let Some(img) = self.cache.lock().unwrap().0.get(image) {
-            return Ok(img.clone());
+    /// The resized frame and its width on disk.
+    fn frame(&self, image: &str, listed_at: &str) -> Result<(Arc<RgbImage>, u32)> {
+        if let Some(entry) = self.cache.lock().unwrap().0.get(image) {
+            return Ok(entry.clone());
         }
-        let img = Arc::new(load_resized(&self.root, image, listed_at, self.cfg.short_side)?);
+        let (img, width) = load_resized_with_width(&self.root, image, listed_at, self.cfg.short_side)?;
+        let img = Arc::new(img);
         let mut cache = self.cache.lock().unwrap();
         let bytes = img.as_raw().len();
         if cache.1 + bytes <= self.cfg.cache_bytes {
             cache.1 += bytes;
-            cache.0.insert(image.to_string(), img.clone());
+            cache.0.insert(image.to_string(), (img.clone(), width));
         }
-        Ok(img)
+        Ok((img, width))
     }
 
     fn build(&self, job: &Job) -> Result<Batch> {
@@ -120,10 +134,11 @@ impl Shared {
         // The flips draw from their own stream, so turning mirroring on leaves the crops as they were.
         let mut flips = Rng::new(job.seed ^ 0x6D69_7272_6F72);
         let mut records = Vec::with_capacity(b);
+        let (mut views_a, mut views_b) = (Vec::with_capacity(b), Vec::with_capacity(b));
         for (slot, &pi) in job.pairs.iter().enumerate() {
             let pair = &self.pairs[pi];
             let listed_at = pair.listed_at();
-            let (ia, ib) = (self.frame(&pair.image_a, &listed_at)?, self.frame(&pair.image_b, &listed_at)?);
+            let ((ia, width_a), (ib, width_b)) = (self.frame(&pair.image_a, &listed_at)?, self.frame(&pair.image_b, &listed_at)?);
             let window = |img: &RgbImage, rng: &mut Rng| -> Window {
                 if self.cfg.train && self.cfg.random_crops {
                     random_window(img.width(), img.height(), crop, rng)
@@ -145,15 +160,25 @@ impl Shared {
             let (out_a, out_b) = (slot * per_image..(slot + 1) * per_image, (b + slot) * per_image..(b + slot + 1) * per_image);
             to_network_input(&ia, &self.mean, wa, crop, &mut images[out_a.clone()])?;
             to_network_input(&ib, &self.mean, wb, crop, &mut images[out_b.clone()])?;
+            let view = |img: &RgbImage, w: Window, width: u32| CropView {
+                dx: w.x as f64 + crop as f64 / 2.0 - img.width() as f64 / 2.0,
+                dy: w.y as f64 + crop as f64 / 2.0 - img.height() as f64 / 2.0,
+                scale: img.width() as f64 / width as f64,
+            };
+            let (mut va, mut vb) = (view(&ia, wa, width_a), view(&ib, wb, width_b));
             if self.cfg.train && self.cfg.mirror && flips.next_u64() >> 63 == 1 {
                 flip_left_right(&mut images[out_a], crop as usize);
                 flip_left_right(&mut images[out_b], crop as usize);
                 records.push(pair.mirrored());
+                (va.dx, vb.dx) = (-va.dx, -vb.dx);
             } else {
                 records.push(pair.clone());
             }
+            views_a.push(va);
+            views_b.push(vb);
         }
-        Ok(Batch { index: job.index, epoch: job.epoch, images, pairs: records })
+        views_a.extend(views_b);
+        Ok(Batch { index: job.index, epoch: job.epoch, images, pairs: records, crops: views_a })
     }
 }
 

@@ -45,13 +45,18 @@ pub fn resize_short_side(img: &RgbImage, short: u32) -> RgbImage {
 /// Decodes one frame of a scene and resizes its smaller side to `short` (SHORT_SIDE for the
 /// paper's network; smaller networks read proportionally smaller frames).
 pub fn load_resized(scene_root: &Path, frame_image: &str, listed_at: &str, short: u32) -> Result<RgbImage> {
+    Ok(load_resized_with_width(scene_root, frame_image, listed_at, short)?.0)
+}
+
+/// `load_resized`, and the frame's width on disk (its focal length is in those pixels).
+pub fn load_resized_with_width(scene_root: &Path, frame_image: &str, listed_at: &str, short: u32) -> Result<(RgbImage, u32)> {
     let path = scene_root.join(frame_image);
     let img = decode(&path, listed_at)?;
     // Frames smaller than the crop are upscaled to 256 like any other; only absurd sizes are refused.
     if img.width() < 8 || img.height() < 8 {
         return Err(input_err(&path, None, format!("image is {}x{}, too small{listed_at}", img.width(), img.height())));
     }
-    Ok(resize_short_side(&img, short))
+    Ok((resize_short_side(&img, short), img.width()))
 }
 
 /// The per-pixel mean of the resized training frames, HWC f32 on the 0-255 scale.

@@ -35,6 +35,12 @@ pub struct TrainConfig {
     /// paper; off in the full config). Older configs lack it: off.
     #[serde(default)]
     pub mirror: bool,
+    /// A random crop's labels are those of the camera turned to look through it
+    /// (`Pose::looking_through_crop`, focal lengths from the scene's reconstruction.nvm):
+    /// the crop's offset is a rotation, not label noise (not in the paper). Older configs
+    /// lack it: off.
+    #[serde(default)]
+    pub crop_rotation: bool,
     /// Steps between validations (0: none).
     pub validate_every: u64,
     /// Validation pairs used each time (0: all).
@@ -144,6 +150,7 @@ impl TrainConfig {
             init_onnx: None,
             random_crops: true,
             mirror: false,
+            crop_rotation: false,
             validate_every: 5 * steps_per_epoch,
             validation_pairs: 0,
             checkpoint_every: 5 * steps_per_epoch,
@@ -204,6 +211,7 @@ impl TrainConfig {
             // off there.
             random_crops: cpu_adapter,
             mirror: false,
+            crop_rotation: false,
             validate_every: steps / 5,
             validation_pairs: 48,
             checkpoint_every: 50,

@@ -10,12 +10,12 @@ use super::evaluate::evaluate;
 use crate::metrics::{floor_summary, Summary};
 use super::progress::Progress;
 use crate::checkpoint::{self, Metadata};
-use crate::data::loader::{Loader, LoaderConfig};
+use crate::data::loader::{CropView, Loader, LoaderConfig};
 use crate::data::pairs::PairRecord;
 use crate::data::scene_pairs::ScenePairs;
 use crate::data::preprocess::MeanImage;
 use crate::error::{input_err, Error, Result};
-use crate::geometry::wxyz;
+use crate::geometry::{wxyz, Pose};
 use crate::gpu::Gpu;
 use crate::nn::googlenet::{self, ModelConfig, Targets};
 use crate::nn::model::Model;
@@ -60,6 +60,40 @@ impl RunDir {
     }
 }
 
+
+/// The focal length of every training frame, for labelling crops with the camera that looks
+/// through them (`TrainConfig::crop_rotation`).
+pub struct CropFocals(std::collections::HashMap<String, f64>);
+
+impl CropFocals {
+    /// From the scene's reconstruction.nvm; every training frame must be in it.
+    pub fn read(scene: &Path, train: &[PairRecord]) -> Result<CropFocals> {
+        let nvm = scene.join("reconstruction.nvm");
+        let all = crate::data::cambridge::read_nvm_focals(&nvm)
+            .map_err(|e| Error::Training(format!("--crop-rotation needs each training frame's focal length: {e}")))?;
+        let mut focals = std::collections::HashMap::new();
+        for image in train.iter().flat_map(|p| [&p.image_a, &p.image_b]) {
+            if !focals.contains_key(image) {
+                focals.insert(image.clone(), crate::data::cambridge::focal_of(&all, &nvm, image)?);
+            }
+        }
+        Ok(CropFocals(focals))
+    }
+
+    /// The batch's pairs with each pose turned to look through its image's crop (`crops`:
+    /// the first images' then the second ones', as the loader lists them).
+    pub fn turned(&self, pairs: &[PairRecord], crops: &[CropView]) -> Vec<PairRecord> {
+        let b = pairs.len();
+        pairs
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let turn = |pose: &Pose, image: &str, c: &CropView| pose.looking_through_crop(c.dx, c.dy, self.0[image] * c.scale);
+                PairRecord { pose_a: turn(&p.pose_a, &p.image_a, &crops[i]), pose_b: turn(&p.pose_b, &p.image_b, &crops[b + i]), ..p.clone() }
+            })
+            .collect()
+    }
+}
 
 /// The loss targets of a batch: absolute poses of the first images then the second ones, and
 /// the relative poses. Quaternions are put on the w >= 0 hemisphere (q and -q are the same
@@ -332,6 +366,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     }
     // What every checkpoint stores beside the parameters, built once.
     let inputs = mean_tensor(&mean);
+    let crop_focals = cfg.crop_rotation.then(|| CropFocals::read(&cfg.scene, &pairs.train)).transpose()?;
     let mut loader = Loader::start(cfg.scene.clone(), pairs.train.clone(), mean.clone(), loader_cfg)?;
     let started = Instant::now();
     let mut recent = std::collections::VecDeque::new();
@@ -341,10 +376,14 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         let t0 = Instant::now();
         let batch = loader.next().ok_or_else(|| Error::Training("the loader stopped early".into()))??;
         let lr = replicas.primary().opt.learning_rate();
+        let labelled = match &crop_focals {
+            Some(focals) => focals.turned(&batch.pairs, &batch.crops),
+            None => batch.pairs.clone(),
+        };
         let losses = replicas.train_step(cfg.batch, step as u32, |gpu, range| {
             let images = share_images(&batch.images, cfg.batch, range.clone());
             let side = cfg.model.input;
-            Ok((Tensor::from_slice(gpu, &[2 * range.len(), 3, side, side], &images)?, targets(gpu, &batch.pairs[range])?))
+            Ok((Tensor::from_slice(gpu, &[2 * range.len(), 3, side, side], &images)?, targets(gpu, &labelled[range])?))
         });
         let losses = losses.map_err(|e| match e {
             Error::TooLarge { .. } => Error::Training(format!("{e}; try a smaller --batch")),
