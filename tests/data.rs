@@ -462,6 +462,29 @@ mod preprocessing_and_loading {
         assert!(centre.crops.iter().all(|v| v.dx.abs() <= 0.5 && v.dy.abs() <= 0.5), "{:?}", centre.crops);
     }
 
+    /// Loaders given one FrameCache decode each frame once between them (`eval --crops N`
+    /// runs one per crop position) and produce what loaders of their own would.
+    #[test]
+    fn loaders_sharing_a_frame_cache_decode_each_frame_once() {
+        let (dir, scene, mean) = loader_inputs();
+        let pairs = pairs_of(&scene, 8);
+        let frames: std::collections::HashSet<&String> = pairs.iter().flat_map(|p| [&p.image_a, &p.image_b]).collect();
+        let cache = rpnet_gpu::data::loader::FrameCache::new();
+        let all = |cfg: LoaderConfig, cache: Option<&rpnet_gpu::data::loader::FrameCache>| -> Vec<f32> {
+            let loader = match cache {
+                Some(c) => Loader::start_with_cache(dir.to_path_buf(), pairs.clone(), mean.clone(), cfg, c.clone()),
+                None => Loader::start(dir.to_path_buf(), pairs.clone(), mean.clone(), cfg),
+            };
+            loader.unwrap().flat_map(|b| b.unwrap().images).collect()
+        };
+        let at = |long_side_at: f64| LoaderConfig { batch_pairs: 3, workers: 1, crop: 96, train: false, long_side_at, ..Default::default() };
+        let (left, right) = (all(at(0.0), Some(&cache)), all(at(1.0), Some(&cache)));
+        assert_eq!(cache.decodes(), frames.len(), "each of the {} frames decoded once over both loaders", frames.len());
+        assert_eq!(left, all(at(0.0), None));
+        assert_eq!(right, all(at(1.0), None));
+        assert_ne!(left, right, "the two crop positions differ");
+    }
+
     #[test]
     fn missing_and_corrupt_images_name_the_file_and_the_listing_line() {
         let dir = scratch("badimg");

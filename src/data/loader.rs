@@ -91,6 +91,30 @@ pub struct CropView {
     pub scale: f64,
 }
 
+/// Resized frames (with their width on disk) kept after their first decode, keyed by short
+/// side and name. Loaders given one cache share it: `eval --crops N` runs a loader per crop
+/// position and decodes each frame once.
+#[derive(Clone, Default)]
+pub struct FrameCache(Arc<Mutex<FrameStore>>);
+
+#[derive(Default)]
+struct FrameStore {
+    frames: HashMap<(u32, String), (Arc<RgbImage>, u32)>,
+    bytes: usize,
+    decodes: usize,
+}
+
+impl FrameCache {
+    pub fn new() -> FrameCache {
+        FrameCache::default()
+    }
+
+    /// Frames decoded through this cache so far (each at most once while it has room).
+    pub fn decodes(&self) -> usize {
+        self.0.lock().unwrap().decodes
+    }
+}
+
 /// A batch to build: which pairs, and the crop windows decided up front from the seed.
 struct Job {
     index: usize,
@@ -104,23 +128,25 @@ struct Shared {
     pairs: Vec<PairRecord>,
     mean: MeanImage,
     cfg: LoaderConfig,
-    cache: Mutex<(HashMap<String, (Arc<RgbImage>, u32)>, usize)>,
+    cache: FrameCache,
     stop: AtomicBool,
 }
 
 impl Shared {
     /// The resized frame and its width on disk.
     fn frame(&self, image: &str, listed_at: &str) -> Result<(Arc<RgbImage>, u32)> {
-        if let Some(entry) = self.cache.lock().unwrap().0.get(image) {
+        let key = (self.cfg.short_side, image.to_string());
+        if let Some(entry) = self.cache.0.lock().unwrap().frames.get(&key) {
             return Ok(entry.clone());
         }
         let (img, width) = load_resized_with_width(&self.root, image, listed_at, self.cfg.short_side)?;
         let img = Arc::new(img);
-        let mut cache = self.cache.lock().unwrap();
+        let mut store = self.cache.0.lock().unwrap();
+        store.decodes += 1;
         let bytes = img.as_raw().len();
-        if cache.1 + bytes <= self.cfg.cache_bytes {
-            cache.1 += bytes;
-            cache.0.insert(image.to_string(), (img.clone(), width));
+        if store.bytes + bytes <= self.cfg.cache_bytes {
+            store.bytes += bytes;
+            store.frames.insert(key, (img.clone(), width));
         }
         Ok((img, width))
     }
@@ -203,6 +229,11 @@ pub struct Loader {
 impl Loader {
     /// Starts the workers. `root` is the scene folder the pairs' image paths are relative to.
     pub fn start(root: PathBuf, pairs: Vec<PairRecord>, mean: MeanImage, cfg: LoaderConfig) -> Result<Loader> {
+        Loader::start_with_cache(root, pairs, mean, cfg, FrameCache::new())
+    }
+
+    /// `start`, keeping decoded frames in `cache` (which other loaders may share).
+    pub fn start_with_cache(root: PathBuf, pairs: Vec<PairRecord>, mean: MeanImage, cfg: LoaderConfig, cache: FrameCache) -> Result<Loader> {
         if pairs.is_empty() {
             return Err(input_err(&root, None, "no pairs to load"));
         }
@@ -215,7 +246,7 @@ impl Loader {
             return Err(Error::Shape { op: "loader", detail: format!("{n} pairs do not fill one batch of {}", cfg.batch_pairs) });
         }
         let total = cfg.epochs.map(|e| e * batches_per_epoch);
-        let shared = Arc::new(Shared { root, pairs, mean, cfg: cfg.clone(), cache: Mutex::new((HashMap::new(), 0)), stop: AtomicBool::new(false) });
+        let shared = Arc::new(Shared { root, pairs, mean, cfg: cfg.clone(), cache, stop: AtomicBool::new(false) });
         // Workers claim batch numbers in order; the bounded channel holds them back when the
         // consumer is slow.
         let (tx, rx) = sync_channel(cfg.queue_depth.max(1));

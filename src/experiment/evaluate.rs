@@ -1,7 +1,7 @@
 //! The network's evaluation: relative poses predicted for pairs (centre or dense crops)
 //! and their errors against the ground truth (the measures themselves are in metrics.rs).
 
-use crate::data::loader::{Loader, LoaderConfig};
+use crate::data::loader::{FrameCache, Loader, LoaderConfig};
 use crate::data::pairs::PairRecord;
 use crate::data::preprocess::MeanImage;
 use crate::error::{Error, Result};
@@ -72,10 +72,12 @@ pub fn evaluate(
 ) -> Result<Vec<PairErrors>> {
     let crops = crops.max(1);
     let mut predictions: Vec<Vec<(DVec3, DQuat)>> = vec![Vec::with_capacity(crops); pairs.len()];
+    // One decode per frame for all crop positions.
+    let frames = FrameCache::new();
     for c in 0..crops {
         let at = if crops == 1 { 0.5 } else { c as f64 / (crops - 1) as f64 };
         let mut done = 0;
-        predict_at(model, scene_root, pairs, mean, short_side, at, |pose| {
+        predict_at(model, scene_root, pairs, mean, short_side, at, &frames, |pose| {
             predictions[done].push(pose);
             done += 1;
             progress(c * pairs.len() + done, crops * pairs.len());
@@ -93,6 +95,7 @@ pub fn evaluate(
 }
 
 /// Predicts every pair from crops at `at` along the long side, in the list's order.
+#[allow(clippy::too_many_arguments)]
 fn predict_at(
     model: &Model,
     scene_root: &Path,
@@ -100,11 +103,12 @@ fn predict_at(
     mean: &MeanImage,
     short_side: u32,
     at: f64,
+    frames: &FrameCache,
     mut each: impl FnMut((DVec3, DQuat)),
 ) -> Result<()> {
     let gpu = model.params[0].gpu().clone();
     let cfg = LoaderConfig { long_side_at: at, ..eval_loader_config(model, short_side, 8) };
-    let loader = Loader::start(scene_root.to_path_buf(), pairs.to_vec(), mean.clone(), cfg)?;
+    let loader = Loader::start_with_cache(scene_root.to_path_buf(), pairs.to_vec(), mean.clone(), cfg, frames.clone())?;
     let crop = model.config.input;
     for batch in loader {
         let batch = batch?;
