@@ -301,6 +301,27 @@ mod preprocessing_and_loading {
         assert!(to_network_input(&img, &mean, Window { x: 3, y: 0 }, 2, &mut out).is_err(), "crop past the edge");
     }
 
+    /// The mean's centre crop, as a mean image and as the network's BGR CHW planes, and a
+    /// photo's test-time input (resize, centre crop, minus that crop of the mean).
+    #[test]
+    fn the_centre_crop_of_the_mean_and_of_a_photo() {
+        let data: Vec<f32> = (0..5 * 4 * 3).map(|i| i as f32).collect();
+        let mean = MeanImage { width: 5, height: 4, images: 1, data };
+        let c = mean.centre_crop(2);
+        // Window (1, 1): rows 1 and 2, columns 1 and 2 of the 5-wide HWC image.
+        assert_eq!(c.data, vec![18.0, 19.0, 20.0, 21.0, 22.0, 23.0, 33.0, 34.0, 35.0, 36.0, 37.0, 38.0]);
+        assert_eq!(mean.centre_crop_bgr_chw(2), vec![20.0, 23.0, 35.0, 38.0, 19.0, 22.0, 34.0, 37.0, 18.0, 21.0, 33.0, 36.0]);
+        // A photo already at the mean's size: its input is the loader's centre crop.
+        let mut img = image::RgbImage::new(5, 4);
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            *p = image::Rgb([(7 * x + y) as u8, (x * y) as u8, 200]);
+        }
+        let (mut got, mut want) = (vec![0.0; 12], vec![0.0; 12]);
+        preprocess::centre_input(&img, &mean, 4, 2, &mut got).unwrap();
+        to_network_input(&img, &mean, centre_window(5, 4, 2), 2, &mut want).unwrap();
+        assert_eq!(got, want);
+    }
+
     #[test]
     fn the_mean_image_is_cached_beside_the_scene_and_refreshed_when_the_split_or_a_frame_changes() {
         let dir = scratch("mean");

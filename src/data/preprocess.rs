@@ -74,18 +74,27 @@ const MEAN_MAGIC: &[u8; 8] = b"RPNMEAN1";
 impl MeanImage {
     /// Its centre `crop` x `crop` window as the network sees images: CHW, BGR.
     pub fn centre_crop_bgr_chw(&self, crop: u32) -> Vec<f32> {
-        let w = centre_window(self.width, self.height, crop);
-        let (crop, plane) = (crop as usize, (crop * crop) as usize);
+        let m = self.centre_crop(crop);
+        let plane = (crop * crop) as usize;
         let mut out = vec![0.0; 3 * plane];
-        for y in 0..crop {
-            for x in 0..crop {
-                let s = ((w.y as usize + y) * self.width as usize + w.x as usize + x) * 3;
-                for (c, ch) in [2usize, 1, 0].into_iter().enumerate() {
-                    out[c * plane + y * crop + x] = self.data[s + ch];
-                }
+        for (i, px) in m.data.chunks_exact(3).enumerate() {
+            for (c, ch) in [2usize, 1, 0].into_iter().enumerate() {
+                out[c * plane + i] = px[ch];
             }
         }
         out
+    }
+
+    /// The mean's centre `crop` x `crop` window, as a mean image of that size.
+    pub fn centre_crop(&self, crop: u32) -> MeanImage {
+        let w = centre_window(self.width, self.height, crop);
+        let data = (0..crop as usize)
+            .flat_map(|y| {
+                let row = ((w.y as usize + y) * self.width as usize + w.x as usize) * 3;
+                self.data[row..row + crop as usize * 3].iter().copied()
+            })
+            .collect();
+        MeanImage { width: crop, height: crop, images: self.images, data }
     }
 
     /// Where the cache of a scene's mean image at a short side lives.
@@ -259,19 +268,7 @@ pub fn centre_input(img: &RgbImage, mean: &MeanImage, short: u32, crop: u32, out
     if img.width() < crop || img.height() < crop {
         return Err(crate::Error::Shape { op: "centre_input", detail: format!("resized to {}x{}, smaller than the {crop} crop", img.width(), img.height()) });
     }
-    let mw = centre_window(mean.width, mean.height, crop);
     let iw = centre_window(img.width(), img.height(), crop);
-    let cropped_mean = MeanImage {
-        width: crop,
-        height: crop,
-        images: mean.images,
-        data: (0..crop as usize)
-            .flat_map(|y| {
-                let row = (mw.y as usize + y) * mean.width as usize * 3 + mw.x as usize * 3;
-                mean.data[row..row + crop as usize * 3].to_vec()
-            })
-            .collect(),
-    };
     let cropped = image::imageops::crop_imm(&img, iw.x, iw.y, crop, crop).to_image();
-    to_network_input(&cropped, &cropped_mean, Window { x: 0, y: 0 }, crop, out)
+    to_network_input(&cropped, &mean.centre_crop(crop), Window { x: 0, y: 0 }, crop, out)
 }
