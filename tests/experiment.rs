@@ -5,7 +5,7 @@
 mod support;
 
 use std::path::Path;
-use support::{metrics_steps, run, scene, scratch, train_args, train_args_on};
+use support::{copy_scene, metrics_steps, run, scene, scratch, train_args, train_args_on};
 
 fn assert_png(path: &Path) {
     let img = image::open(path).unwrap_or_else(|e| panic!("{}: not a readable PNG: {e}", path.display()));
@@ -203,14 +203,8 @@ fn crop_rotation_relabels_crops_from_the_scenes_focal_lengths() {
     assert_eq!(config["crop_rotation"], true);
     // The same scene without its NVM: refused before training, naming what is missing.
     let bare = dir.join("scene");
-    std::fs::create_dir_all(&bare).unwrap();
-    for entry in walk(scene()) {
-        let rel = entry.strip_prefix(scene()).unwrap();
-        if rel != Path::new("reconstruction.nvm") && !rel.to_string_lossy().starts_with("mean_image") {
-            std::fs::create_dir_all(bare.join(rel).parent().unwrap()).unwrap();
-            std::fs::copy(&entry, bare.join(rel)).unwrap();
-        }
-    }
+    copy_scene(scene(), &bare);
+    std::fs::remove_file(bare.join("reconstruction.nvm")).unwrap();
     let r = dir.join("bare_run");
     let mut args = train_args_on(bare.to_str().unwrap(), r.to_str().unwrap(), "1");
     args.extend(["--crop-rotation", "on"]);
@@ -218,20 +212,6 @@ fn crop_rotation_relabels_crops_from_the_scenes_focal_lengths() {
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("--crop-rotation needs each training frame's focal length") && err.contains("reconstruction.nvm"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// Every file below `dir`.
-fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let p = entry.unwrap().path();
-        if p.is_dir() {
-            out.extend(walk(&p));
-        } else {
-            out.push(p);
-        }
-    }
-    out
 }
 
 #[test]

@@ -6,7 +6,7 @@ mod support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use support::{metrics_steps, run, scene, scratch, train_args, train_args_on};
+use support::{copy_scene, metrics_steps, run, scene, scratch, train_args, train_args_on};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_rpnet-gpu"))
@@ -22,19 +22,6 @@ fn assert_same_params(a: &Path, b: &Path) {
     for ((name, va), (_, vb)) in params(a).iter().zip(params(b)) {
         let diff = va.iter().zip(&vb).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
         assert!(diff <= 1e-6, "{name} differs by {diff}");
-    }
-}
-
-/// Copies a scene folder (frames and pose files).
-fn copy_scene(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap().flatten() {
-        let target = to.join(e.file_name());
-        if e.path().is_dir() {
-            copy_scene(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), target).unwrap();
-        }
     }
 }
 

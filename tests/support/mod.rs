@@ -31,6 +31,24 @@ pub fn scene() -> &'static Path {
     })
 }
 
+/// Copies a scene folder (frames, pose files, caches). Hidden files are left out: they are
+/// another process's atomic writes in flight (`.NAME.tmpPID`), which may be gone by the time
+/// they would be copied.
+pub fn copy_scene(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap().flatten() {
+        let target = to.join(e.file_name());
+        if e.file_name().to_string_lossy().starts_with('.') {
+            continue;
+        }
+        if e.path().is_dir() {
+            copy_scene(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).unwrap();
+        }
+    }
+}
+
 /// A tiny network: 48-pixel input at 1/16 of GoogLeNet's width, on the shared scene.
 pub fn train_args<'a>(run_dir: &'a str, steps: &'a str) -> Vec<&'a str> {
     train_args_on(scene().to_str().unwrap(), run_dir, steps)
