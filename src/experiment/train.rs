@@ -376,10 +376,8 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         let t0 = Instant::now();
         let batch = loader.next().ok_or_else(|| Error::Training("the loader stopped early".into()))??;
         let lr = replicas.primary().opt.learning_rate();
-        let labelled = match &crop_focals {
-            Some(focals) => focals.turned(&batch.pairs, &batch.crops),
-            None => batch.pairs.clone(),
-        };
+        let turned = crop_focals.as_ref().map(|focals| focals.turned(&batch.pairs, &batch.crops));
+        let labelled = turned.as_deref().unwrap_or(&batch.pairs);
         let losses = replicas.train_step(cfg.batch, step as u32, |gpu, range| {
             let images = share_images(&batch.images, cfg.batch, range.clone());
             let side = cfg.model.input;
