@@ -25,7 +25,7 @@ impl CheckResult {
 }
 
 /// Uniform values in [-1, 1), f32-exact so both sides see the same input.
-fn data(n: usize, seed: u64) -> Vec<f64> {
+fn uniform(n: usize, seed: u64) -> Vec<f64> {
     let mut rng = crate::rng::Rng::new(seed);
     (0..n).map(|_| (rng.unit() * 2.0 - 1.0) as f32 as f64).collect()
 }
@@ -67,10 +67,11 @@ impl Results {
 pub fn run(gpu: &Gpu) -> Result<Vec<CheckResult>> {
     let mut out = Results(Vec::new());
     let up = |shape: &[usize], v: &[f64]| Tensor::from_f64(gpu, shape, v);
+    // Each draw of test data takes the next seed.
     let mut seed = 0;
     let mut data = |n: usize| {
         seed += 1;
-        data(n, seed)
+        uniform(n, seed)
     };
 
     for (m, k, n) in gemm::cases::CHECKS {

@@ -3,11 +3,11 @@
 
 pub mod cases;
 pub mod reference;
+
 use super::{as_u32, WG};
 use crate::error::{shape_err, Result};
-use crate::gpu::Kernel;
+use crate::gpu::{Kernel, Shader};
 use crate::tensor::Tensor;
-use crate::gpu::Shader;
 
 pub(crate) static CONCAT: Shader = Shader { name: "concat", source: include_str!("concat.wgsl") };
 

@@ -14,9 +14,8 @@ mod direct;
 use super::gemm::{gemm, Bias, Gemm, View};
 use super::{as_u32, plane_launch, reduce};
 use crate::error::{shape_err, Error, Result};
-use crate::gpu::Gpu;
+use crate::gpu::{Gpu, Shader};
 use crate::tensor::Tensor;
-use crate::gpu::Shader;
 
 pub(crate) static CONV_SG: Shader = Shader { name: "conv_sg", source: include_str!("generated/conv_sg.wgsl") };
 pub(crate) static CONV2D: Shader = Shader { name: "conv2d", source: include_str!("conv2d.wgsl") };

@@ -2,11 +2,11 @@
 
 pub mod cases;
 pub mod reference;
+
 use super::{bits, WG};
 use crate::error::{shape_err, Result};
-use crate::gpu::{Kernel, KernelProfile};
+use crate::gpu::{Kernel, KernelProfile, Shader};
 use crate::tensor::Tensor;
-use crate::gpu::Shader;
 
 pub(crate) static ELEMENTWISE: Shader = Shader { name: "elementwise", source: include_str!("elementwise.wgsl") };
 pub(crate) static ELEMENTWISE_VEC4: Shader = Shader { name: "elementwise_vec4", source: include_str!("elementwise_vec4.wgsl") };

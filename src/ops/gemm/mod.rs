@@ -5,11 +5,11 @@
 pub mod generated;
 pub mod cases;
 pub mod reference;
+
 use super::{as_u32, bits, workgroup_grid};
 use crate::error::{shape_err, Error, Result};
-use crate::gpu::{Gpu, Kernel, KernelProfile};
+use crate::gpu::{Gpu, Kernel, KernelProfile, Shader};
 use crate::tensor::Tensor;
-use crate::gpu::Shader;
 
 pub(crate) static GEMM: Shader = Shader { name: "gemm", source: include_str!("gemm.wgsl") };
 pub(crate) static GEMM_VEC4: Shader = Shader { name: "gemm_vec4", source: include_str!("generated/gemm_vec4.wgsl") };

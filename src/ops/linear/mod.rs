@@ -2,6 +2,7 @@
 
 pub mod cases;
 pub mod reference;
+
 use super::gemm::{gemm, Bias, Gemm, View};
 use super::reduce;
 use crate::error::{shape_err, Result};

@@ -2,11 +2,11 @@
 
 pub mod cases;
 pub mod reference;
+
 use super::{as_u32, bits, WG};
 use crate::error::{shape_err, Result};
-use crate::gpu::Kernel;
+use crate::gpu::{Kernel, Shader};
 use crate::tensor::Tensor;
-use crate::gpu::Shader;
 
 pub(crate) static LRN: Shader = Shader { name: "lrn", source: include_str!("lrn.wgsl") };
 

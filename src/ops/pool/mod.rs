@@ -2,10 +2,11 @@
 
 pub mod cases;
 pub mod reference;
+
 use super::{as_u32, plane_launch};
 use crate::error::{shape_err, Result};
-use crate::tensor::Tensor;
 use crate::gpu::Shader;
+use crate::tensor::Tensor;
 
 pub(crate) static POOL: Shader = Shader { name: "pool", source: include_str!("pool.wgsl") };
 

@@ -1,11 +1,11 @@
 //! The relative-pose module and the pose loss on the GPU (shaders/pose.wgsl).
 
 pub mod reference;
+
 use super::{as_u32, bits, reduce};
 use crate::error::{shape_err, Result};
-use crate::gpu::Kernel;
+use crate::gpu::{Kernel, Shader};
 use crate::tensor::Tensor;
-use crate::gpu::Shader;
 
 pub(crate) static POSE: Shader = Shader { name: "pose", source: include_str!("pose.wgsl") };
 

@@ -2,11 +2,11 @@
 
 pub mod cases;
 pub mod reference;
+
 use super::{as_u32, bits};
 use crate::error::{shape_err, Result};
-use crate::gpu::Kernel;
+use crate::gpu::{Kernel, Shader};
 use crate::tensor::Tensor;
-use crate::gpu::Shader;
 
 pub(crate) static REDUCE: Shader = Shader { name: "reduce", source: include_str!("reduce.wgsl") };
 

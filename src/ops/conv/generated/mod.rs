@@ -2,7 +2,7 @@
 //! `ops::gemm::generated`'s any-layout kernel, reading the columns im2col would write straight
 //! from zero-padded input planes. Checked against the committed file by the same test.
 
-use crate::ops::gemm::generated::{accumulators, block_origin, broadcast_fmas, epilogue_decls, n4_fmas, quad_stores, sg_entry, w, Lines, SG, TM_SG, TQ};
+use crate::ops::gemm::generated::{EPILOGUE_DECLS, accumulators, block_origin, broadcast_fmas, n4_fmas, quad_stores, sg_entry, w, Lines, SG, TM_SG, TQ};
 
 /// conv_sg with quad loads (stride 1, K a multiple of 4): a quad of output pixels of one row
 /// reads four consecutive plane elements per tap, at an offset whose remainder mod 4 is the
@@ -86,7 +86,7 @@ fn kernel_conv(name: &str, tm: usize, columns: &str, step: &str, doc: &str) -> S
 
 /// conv_sg.wgsl: the forward, the weight gradient and the quad-load forward.
 pub fn conv_sg() -> String {
-    let header = CONV_HEADER.replace("@TM_SG@", &TM_SG.to_string()).replace("@SG@", &SG.to_string()).replace("@EPILOGUE_DECLS@", epilogue_decls());
+    let header = CONV_HEADER.replace("@TM_SG@", &TM_SG.to_string()).replace("@SG@", &SG.to_string()).replace("@EPILOGUE_DECLS@", EPILOGUE_DECLS);
     let kernels = [
         kernel_conv("conv_sg", TM_SG, "pixel_column", "next_tap", "Columns are output pixels, k runs over taps (R = 1)."),
         kernel_conv("conv_wgrad_sg", TM_SG, "tap_column", "next_pixel", "Columns are taps, k runs over one image's output pixels, R over images."),

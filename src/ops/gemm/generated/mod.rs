@@ -297,11 +297,6 @@ fn kernel_any(name: &str, tm: usize) -> String {
     l.join()
 }
 
-/// The epilogue's override declarations, shared with the convolution kernels.
-pub(crate) fn epilogue_decls() -> &'static str {
-    EPILOGUE_DECLS
-}
-
 /// gemm_vec4.wgsl: the plain vec4 kernels.
 pub fn gemm_vec4() -> String {
     let kernels: Vec<String> = LAYOUTS.iter().map(|&(name, a, b, doc)| kernel(name, a, b, doc, TM, false)).collect();
@@ -324,7 +319,8 @@ fn header() -> String {
     HEADER.replace("@EPILOGUE_DECLS@", EPILOGUE_DECLS)
 }
 
-const EPILOGUE_DECLS: &str = r#"// The epilogue, fixed per pipeline: the launcher sets these from the bias_mode and epilogue
+/// The epilogue's override declarations, shared with the convolution kernels.
+pub(crate) const EPILOGUE_DECLS: &str = r#"// The epilogue, fixed per pipeline: the launcher sets these from the bias_mode and epilogue
 // it also writes into P (the layout gemm.wgsl reads at run time). Lavapipe runs every
 // branch with the lanes masked, taken or not, so flags read from P made each of a lane's
 // 128 stores pay for the loads and stores of every path: half the time of a product
