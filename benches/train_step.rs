@@ -10,7 +10,7 @@
 //! adds the full network on replicas to the full run.
 //!
 //! One line per case:
-//!     model=<full|quick> size=<224> pairs=<4> train_pairs_s=<v> infer_pairs_s=<v> peak_mib=<v>
+//!     model=<full|quick> size=<224> pairs=<4> train_pairs_s=<v> infer_pairs_s=<v> peak_mib=<v> dispatches_per_step=<n>
 //! then `profile kind=<op> pass=<fwd|bwd> ms=<per step> calls=<n>` lines. After the full
 //! network with 4 pairs (the default run and `full4`), the same network in PyTorch on the
 //! same cores (`scripts/torch_rpnet.py 224 4 2`, with `RPNET_PYTHON` or `python3`) and the
@@ -51,11 +51,13 @@ fn case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, steps: usize) ->
     let t = targets(gpu, pairs);
     model.train_step(&mut opt, &x, &t, 0).unwrap(); // warm-up: pipelines, pool
     gpu.reset_peak_memory();
+    let dispatches_before = gpu.dispatch_count();
     let start = Instant::now();
     for s in 0..steps {
         model.train_step(&mut opt, &x, &t, s as u32 + 1).unwrap();
     }
     let train = (steps * pairs) as f64 / start.elapsed().as_secs_f64();
+    let dispatches = (gpu.dispatch_count() - dispatches_before) / steps as u64;
     let peak = gpu.memory_in_use().1 as f64 / 1048576.0;
     model.predict(&x).unwrap();
     let start = Instant::now();
@@ -63,7 +65,7 @@ fn case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, steps: usize) ->
         model.predict(&x).unwrap();
     }
     let infer = (steps * pairs) as f64 / start.elapsed().as_secs_f64();
-    println!("model={label} size={} pairs={pairs} train_pairs_s={train:.3} infer_pairs_s={infer:.3} peak_mib={peak:.0}", cfg.input);
+    println!("model={label} size={} pairs={pairs} train_pairs_s={train:.3} infer_pairs_s={infer:.3} peak_mib={peak:.0} dispatches_per_step={dispatches}", cfg.input);
     (model, train, infer)
 }
 

@@ -22,9 +22,12 @@ pub enum KernelProfile {
     Tiled,
 }
 
-/// Commands (dispatches and copies) recorded before the pending encoder is submitted on its own, so that a long
-/// graph does not hold every temporary buffer alive until its end.
-const MAX_PENDING_DISPATCHES: usize = 512;
+/// Commands (dispatches and copies) recorded before the pending encoder is submitted on its
+/// own: a long graph does not hold every temporary buffer alive until its end, and the device
+/// starts on the first commands while the host records the rest (on lavapipe, whose queue
+/// thread runs them, 64 trains the built-in job's network about a tenth faster than 512 did;
+/// docs/BENCHMARKS.md).
+const MAX_PENDING_DISPATCHES: usize = 64;
 
 pub(crate) struct GpuInner {
     pub(crate) device: wgpu::Device,
@@ -37,6 +40,8 @@ pub(crate) struct GpuInner {
     pipelines: Mutex<pipelines::PipelineCache>,
     pool: Arc<Mutex<BufferPool>>,
     pending: Mutex<Pending>,
+    /// Dispatches recorded since the device opened (benchmarks report them per step).
+    dispatched: std::sync::atomic::AtomicU64,
 }
 
 struct Pending {
@@ -106,6 +111,7 @@ impl Gpu {
                 pipelines: Mutex::new(pipelines::PipelineCache::default()),
                 pool: Arc::new(Mutex::new(BufferPool::default())),
                 pending: Mutex::new(Pending { encoder: None, dispatches: 0 }),
+                dispatched: std::sync::atomic::AtomicU64::new(0),
             }),
         })
     }
@@ -123,6 +129,11 @@ impl Gpu {
 
     pub fn adapter(&self) -> &AdapterSummary {
         &self.inner.summary
+    }
+
+    /// Compute dispatches recorded on this device so far.
+    pub fn dispatch_count(&self) -> u64 {
+        self.inner.dispatched.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     pub fn profile(&self) -> KernelProfile {
@@ -202,6 +213,7 @@ impl Gpu {
         if workgroups.contains(&0) {
             return;
         }
+        self.inner.dispatched.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let pipeline = self.inner.pipelines.lock().unwrap().get(&self.inner.device, kernel);
         let device = &self.inner.device;
         let mut entries = Vec::with_capacity(buffers.len() + 1);
@@ -364,14 +376,16 @@ impl Gpu {
     }
 }
 
-/// Gives every CPU Vulkan (lavapipe) device opened from now on one worker thread, unless
-/// the user set `LP_NUM_THREADS`: lavapipe splits each dispatch over its thread pool and
-/// waits for it, and data-parallel replicas (one device per core) keep the cores busier.
+/// Runs every CPU Vulkan (lavapipe) device opened from now on without a worker pool, unless
+/// the user set `LP_NUM_THREADS`: lavapipe then runs each dispatch on the device's own queue
+/// thread instead of handing it to pool threads and waiting for them (a thread wake-up per
+/// dispatch), and data-parallel replicas (one device per core) keep the cores busy.
+/// `LP_NUM_THREADS=0` measured a few per cent above the `1` used before (docs/BENCHMARKS.md).
 /// Lavapipe reads the variable when an instance enumerates its adapters, so devices opened
 /// before are unchanged; call it before the process starts other threads.
 pub fn one_cpu_thread_per_device() {
     if std::env::var_os("LP_NUM_THREADS").is_none() {
-        std::env::set_var("LP_NUM_THREADS", "1");
+        std::env::set_var("LP_NUM_THREADS", "0");
     }
 }
 
