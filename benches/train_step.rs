@@ -13,8 +13,9 @@
 //!     model=<full|quick> size=<224> pairs=<4> train_pairs_s=<v> infer_pairs_s=<v> peak_mib=<v> dispatches_per_step=<n>
 //! then `profile kind=<op> pass=<fwd|bwd> ms=<per step> calls=<n>` lines. After the full
 //! network with 4 pairs (the default run and `full4`), the same network in PyTorch on the
-//! same cores (`scripts/torch_rpnet.py 224 4 2`, with `RPNET_PYTHON` or `python3`) and the
-//! ratios, in the same run; where Python or torch is missing it says so and goes on.
+//! same cores (`scripts/torch_rpnet.py 224 4 2`, with `RPNET_PYTHON` or `python3`, run
+//! before our device opens) and the ratios, in the same run; where Python or torch is
+//! missing it says so and goes on.
 
 use rpnet_gpu::nn::googlenet::{ModelConfig, Targets, Variant};
 use rpnet_gpu::nn::model::{Init, Model};
@@ -130,16 +131,23 @@ fn parse_torch_line(text: &str) -> Option<(f64, f64)> {
     Some((train, infer))
 }
 
-/// Ours beside PyTorch's for the full network with `pairs` pairs at 224, on as many threads
-/// as this machine's workers.
-fn compare_with_pytorch(train: f64, infer: f64, pairs: usize) {
+/// PyTorch's figures for the full network with `pairs` pairs at 224, on as many threads as
+/// this machine's workers; measured before our device opens (as a child of a process that
+/// holds a lavapipe device, its training step ran at half its own speed, 2.5-4.0 against 5.4
+/// pairs/s, with most of its time in the kernel).
+fn pytorch_first(pairs: usize) -> (usize, Result<(f64, f64), String>) {
     let threads = rpnet_gpu::workers::default_count();
-    match pytorch_pairs_per_s(224, pairs, threads) {
-        Ok((t, i)) => {
+    (threads, pytorch_pairs_per_s(224, pairs, threads))
+}
+
+/// Ours beside PyTorch's (measured by `pytorch_first`).
+fn compare_with_pytorch(train: f64, infer: f64, pairs: usize, pytorch: &(usize, Result<(f64, f64), String>)) {
+    match pytorch {
+        (threads, Ok((t, i))) => {
             println!("pytorch size=224 pairs={pairs} threads={threads} train_pairs_s={t:.3} infer_pairs_s={i:.3}");
             println!("ratio size=224 pairs={pairs} train={:.2} infer={:.2} (ours / PyTorch)", train / t, infer / i);
         }
-        Err(why) => println!("# PyTorch not measured: {why}"),
+        (_, Err(why)) => println!("# PyTorch not measured: {why}"),
     }
 }
 
@@ -187,6 +195,7 @@ fn main() {
         }
         return;
     }
+    let pytorch = (!quick_only).then(|| pytorch_first(4));
     let gpu = Gpu::new(None).expect("a GPU adapter");
     let a = gpu.adapter();
     println!("# adapter: {} ({}, {}), kernels: {:?}, gemm: {:?}", a.name, a.backend, a.device_type, gpu.profile(), rpnet_gpu::ops::gemm::Schedule::for_gpu(&gpu));
@@ -200,7 +209,7 @@ fn main() {
     }
     let full = ModelConfig::full(Variant::RpNet);
     let (model, train, infer) = case(&gpu, "full", full, 4, 2);
-    compare_with_pytorch(train, infer, 4);
+    compare_with_pytorch(train, infer, 4, pytorch.as_ref().expect("measured unless quick"));
     if !full4_only {
         case(&gpu, "full", full, 8, 1);
     }
