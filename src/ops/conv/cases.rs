@@ -10,14 +10,16 @@ const fn shape(batch: usize, in_channels: usize, height: usize, width: usize, ou
 }
 
 /// Shapes that reach every path of the launcher: im2col and not, each schedule's kernels,
-/// the stride-1 input gradient on padded planes, quad loads.
-pub const CHECKS: [ConvShape; 15] = [
+/// the stride-1 input gradient on padded planes, quad loads, the 32-row and the
+/// one-row-per-lane (M <= 8) forms of each conv_sg kernel.
+pub const CHECKS: [ConvShape; 16] = [
     shape(2, 3, 9, 9, 4, 3, 1, 1),   // inception 3x3
     shape(2, 5, 11, 10, 6, 5, 2, 2), // 5x5, stride 2, non-square input
     shape(3, 3, 15, 15, 8, 7, 2, 3), // conv1's 7x7/2 pad 3
     shape(2, 16, 7, 7, 8, 1, 1, 0),  // pointwise: the GEMM path without im2col
     shape(2, 4, 6, 6, 5, 1, 2, 0),   // 1x1 with stride 2 goes through im2col
     shape(1, 2, 5, 5, 3, 3, 2, 0),   // no padding, stride 2, odd size
+    shape(2, 3, 9, 9, 12, 3, 2, 1),  // M past the one-row-per-lane forms' 8, scalar planes (stride 2)
     shape(2, 8, 6, 6, 20, 3, 1, 1),  // 4-aligned sizes: every pass on the vec4 kernels
     shape(3, 8, 4, 4, 12, 1, 1, 0),  // pointwise, 4-aligned
     // Stride 1: on the subgroup schedule the input gradient too reads padded planes (conv::direct):
@@ -59,6 +61,7 @@ pub const BUILTIN_JOB_IMAGES: usize = 16;
 pub fn builtin_job() -> Vec<(&'static str, ConvShape)> {
     let b = BUILTIN_JOB_IMAGES;
     vec![
+        ("demo_conv7x7s2", shape(b, 3, 64, 64, 8, 7, 2, 3)),
         ("demo_conv3x3", shape(b, 8, 16, 16, 24, 3, 1, 1)),
         ("demo_conv3x3", shape(b, 12, 8, 8, 16, 3, 1, 1)),
         ("demo_conv3x3", shape(b, 12, 4, 4, 26, 3, 1, 1)),

@@ -16,6 +16,25 @@ use crate::tensor::Tensor;
 /// 4 x TQ).
 const ROWS: usize = 32;
 const COLS: usize = 16;
+/// Rows per workgroup of the small forms (conv_sg_m8, ...): one per lane.
+const SMALL_ROWS: usize = 8;
+
+/// The entry point for a product of `m` rows and its rows per workgroup: the one-row-per-lane
+/// form where m fits it (lavapipe runs a clamped duplicate row's FMAs like any other, so
+/// a narrow layer's m = 8 on the 32-row form did four times its work). Only there: for
+/// m = 16 or 24 the 32-row form was faster (the small form loads B once per 8 rows).
+fn block_rows(entry: &'static str, m: usize) -> (&'static str, usize) {
+    if m > SMALL_ROWS {
+        return (entry, ROWS);
+    }
+    let small = match entry {
+        "conv_sg" => "conv_sg_m8",
+        "conv_wgrad_sg" => "conv_wgrad_sg_m8",
+        "conv_sg4" => "conv_sg4_m8",
+        _ => return (entry, ROWS),
+    };
+    (small, SMALL_ROWS)
+}
 
 /// Whether a convolution takes this path on `gpu`.
 pub(super) fn applies(g: &Geometry, gpu: &Gpu) -> bool {
@@ -128,8 +147,9 @@ fn record(g: &Geometry, layout: Planes, planes: &Tensor, per: usize, p: Product)
         p.epilogue | (quads as u32) << 2,
         u(columns_row)?, u(layout.copy_floats(g, per) / 4)?,
     ];
-    let kernel = with_epilogue(Kernel::new(&CONV_SG, p.entry).with("WGX", REGISTER_WGX as f64), params[19], params[20]);
-    let grid = workgroup_grid(gpu, "conv2d", [p.n.div_ceil(COLS * REGISTER_WGX), p.m.div_ceil(ROWS), 1], || format!("{} x {} outputs", p.m, p.n))?;
+    let (entry, rows) = block_rows(p.entry, p.m);
+    let kernel = with_epilogue(Kernel::new(&CONV_SG, entry).with("WGX", REGISTER_WGX as f64), params[19], params[20]);
+    let grid = workgroup_grid(gpu, "conv2d", [p.n.div_ceil(COLS * REGISTER_WGX), p.m.div_ceil(rows), 1], || format!("{} x {} outputs", p.m, p.n))?;
     let bias = p.bias.unwrap_or(a).buffer();
     let (a_slot, b_slot) = if layout == Planes::Quads { (6, 5) } else { (1, 2) };
     gpu.dispatch(&kernel, &params, &[(a_slot, a.buffer()), (b_slot, planes.buffer()), (3, bias), (4, c.buffer())], grid);

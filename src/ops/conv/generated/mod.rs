@@ -87,10 +87,16 @@ fn kernel_conv(name: &str, tm: usize, columns: &str, step: &str, doc: &str) -> S
 /// conv_sg.wgsl: the forward, the weight gradient and the quad-load forward.
 pub fn conv_sg() -> String {
     let header = CONV_HEADER.replace("@TM_SG@", &TM_SG.to_string()).replace("@SG@", &SG.to_string()).replace("@EPILOGUE_DECLS@", EPILOGUE_DECLS);
+    let forward = "Columns are output pixels, k runs over taps (R = 1).";
+    let wgrad = "Columns are taps, k runs over one image's output pixels, R over images.";
     let kernels = [
-        kernel_conv("conv_sg", TM_SG, "pixel_column", "next_tap", "Columns are output pixels, k runs over taps (R = 1)."),
-        kernel_conv("conv_wgrad_sg", TM_SG, "tap_column", "next_pixel", "Columns are taps, k runs over one image's output pixels, R over images."),
+        kernel_conv("conv_sg", TM_SG, "pixel_column", "next_tap", forward),
+        kernel_conv("conv_wgrad_sg", TM_SG, "tap_column", "next_pixel", wgrad),
         kernel_conv4("conv_sg4", TM_SG),
+        // One row per lane, for products of at most SG rows (a narrow network's layers).
+        kernel_conv(&format!("conv_sg_m{SG}"), SG, "pixel_column", "next_tap", forward),
+        kernel_conv(&format!("conv_wgrad_sg_m{SG}"), SG, "tap_column", "next_pixel", wgrad),
+        kernel_conv4(&format!("conv_sg4_m{SG}"), SG),
     ];
     format!("{header}\n{}\n", kernels.join("\n\n"))
 }
