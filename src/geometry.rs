@@ -77,10 +77,25 @@ impl Pose {
     /// centre (yaw about its y axis, then pitch about the new x axis). The crop is that
     /// camera's image up to a small homography, so a random crop is a rotated view.
     pub fn looking_through_crop(&self, dx: f64, dy: f64, focal: f64) -> Pose {
-        let yaw = DQuat::from_rotation_y(-dx.atan2(focal));
-        let pitch = DQuat::from_rotation_x(dy.atan2(dx.hypot(focal)));
-        Pose { centre: self.centre, rotation: pitch * yaw * self.rotation }
+        Pose { centre: self.centre, rotation: crop_turn(dx, dy, focal) * self.rotation }
     }
+}
+
+/// The turn from a camera to the one looking through a crop of its image (see
+/// `Pose::looking_through_crop`): that camera's rotation is this times the frame's.
+pub fn crop_turn(dx: f64, dy: f64, focal: f64) -> DQuat {
+    let yaw = DQuat::from_rotation_y(-dx.atan2(focal));
+    let pitch = DQuat::from_rotation_x(dy.atan2(dx.hypot(focal)));
+    pitch * yaw
+}
+
+/// The relative pose of two frames' cameras from the one between the cameras that look
+/// through crops of them (`turn_1`, `turn_2`: their `crop_turn`s), which is what a network
+/// trained on crop-turned labels predicts: with R_i' = turn_i R_i, q12' = turn_2 q12
+/// turn_1^-1 and T12' = turn_2 T12.
+pub fn relative_pose_of_frames(t12_crops: DVec3, q12_crops: DQuat, turn_1: DQuat, turn_2: DQuat) -> (DVec3, DQuat) {
+    let back = turn_2.conjugate();
+    (back * t12_crops, back * q12_crops * turn_1)
 }
 
 /// The pose of camera 2 relative to camera 1, in camera 2's frame: (T12, q12).
@@ -218,6 +233,24 @@ mod tests {
         }
         let turned = p.looking_through_crop(33.0, 0.0, focal);
         assert!((rotation_error_deg(turned.rotation, p.rotation) - (33.0f64 / focal).atan().to_degrees()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_relative_pose_between_crops_turns_back_to_the_frames_one() {
+        let p1 = Pose::new(DVec3::new(1.0, -2.0, 0.5), quat_wxyz(0.7, 0.1, -0.5, 0.2).normalize());
+        let p2 = Pose::new(DVec3::new(-0.5, 0.3, 2.0), quat_wxyz(0.2, 0.9, 0.1, -0.3).normalize());
+        let (t12, q12) = relative_pose(&p1, &p2);
+        for ((dx1, dy1), (dx2, dy2)) in [((0.0, 0.0), (0.0, 0.0)), ((33.0, 0.0), (-20.0, 4.5)), ((-12.0, -7.0), (25.0, 9.0))] {
+            let (turn_1, turn_2) = (crop_turn(dx1, dy1, 112.6), crop_turn(dx2, dy2, 98.0));
+            let (c1, c2) = (p1.looking_through_crop(dx1, dy1, 112.6), p2.looking_through_crop(dx2, dy2, 98.0));
+            let (t_crops, q_crops) = relative_pose(&c1, &c2);
+            let (t, q) = relative_pose_of_frames(t_crops, q_crops, turn_1, turn_2);
+            assert!((t - t12).length() < 1e-12 && rotation_error_deg(q, q12) < 1e-9, "{t} {t12} {q} {q12}");
+            // Off-centre crops do change the pose between them (the undo is not a no-op).
+            if dx1 != 0.0 {
+                assert!(rotation_error_deg(q_crops, q12) > 1.0 && (t_crops - t12).length() > 1e-3);
+            }
+        }
     }
 
 }

@@ -179,7 +179,9 @@ fn averaged_poses_respect_the_quaternion_double_cover() {
 
 /// `--crop-rotation on` labels each random crop with the camera turned to look through it:
 /// the first step's loss differs from the same run without it, and a scene without its
-/// reconstruction.nvm is refused naming the file.
+/// reconstruction.nvm is refused naming the file. Its checkpoint says so, and `eval` turns
+/// its predictions back to the frames' cameras, which needs the test frames' focal
+/// lengths: on a scene without the NVM eval refuses it and still judges the plain model.
 #[test]
 fn crop_rotation_relabels_crops_from_the_scenes_focal_lengths() {
     let dir = scratch("croprot");
@@ -210,7 +212,16 @@ fn crop_rotation_relabels_crops_from_the_scenes_focal_lengths() {
     args.extend(["--crop-rotation", "on"]);
     let (code, _, err) = run(&args);
     assert_eq!(code, 1, "{err}");
-    assert!(err.contains("--crop-rotation needs each training frame's focal length") && err.contains("reconstruction.nvm"), "{err}");
+    assert!(err.contains("--crop-rotation needs each frame's focal length") && err.contains("reconstruction.nvm"), "{err}");
+    let eval_on_bare = |run_dir: &str| {
+        let ckpt = dir.join(run_dir).join("last.safetensors");
+        run(&["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", bare.to_str().unwrap(), "--crops", "3", "--json"])
+    };
+    let (code, out, err) = eval_on_bare("plain");
+    assert_eq!(code, 0, "{out}{err}");
+    let (code, _, err) = eval_on_bare("turned");
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--crop-rotation needs each frame's focal length") && err.contains("reconstruction.nvm"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -5,7 +5,7 @@
 use super::evaluate::evaluate;
 use super::progress::Progress;
 use super::report::Evaluation;
-use super::train::{mean_from_checkpoint, short_side_from_checkpoint};
+use super::train::{mean_from_checkpoint, short_side_from_checkpoint, CropFocals};
 use crate::data::scene_pairs::ScenePairs;
 use crate::checkpoint;
 use crate::error::{input_err, Error, Result};
@@ -39,7 +39,9 @@ pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: 
     let short_side = short_side_from_checkpoint(&loaded);
     let mut progress = Progress::new(&format!("evaluating {split} pairs"), 0, (crops.max(1) * list.len()) as u64, quiet);
     let started = std::time::Instant::now();
-    let errors = evaluate(&loaded.model, &scene, list, &mean, short_side, crops, |done, _| progress.update(done as u64, ""))?;
+    // A model trained on crop-turned labels predicts between the crops' cameras.
+    let crop_focals = (loaded.metadata.get("crop_rotation").map(String::as_str) == Some("true")).then(|| CropFocals::read(&scene, list)).transpose()?;
+    let errors = evaluate(&loaded.model, &scene, list, &mean, short_side, crops, crop_focals.as_ref(), |done, _| progress.update(done as u64, ""))?;
     progress.finish();
     let step = loaded.optimizer.step;
     let mut eval = Evaluation::new(loaded.model.config.variant.paper_name(), &pairs.scene.name(), split, &format!("{}, step {step}", path.display()), list, &errors);

@@ -5,10 +5,11 @@ use crate::data::loader::{FrameCache, Loader, LoaderConfig};
 use crate::data::pairs::PairRecord;
 use crate::data::preprocess::MeanImage;
 use crate::error::{Error, Result};
-use crate::geometry::{relative_pose, Pose};
+use crate::geometry::{relative_pose, relative_pose_of_frames, Pose};
 use crate::metrics::PairErrors;
 use crate::nn::googlenet::Variant;
 use crate::nn::model::Model;
+use super::train::CropFocals;
 use glam::{DQuat, DVec3};
 use std::path::Path;
 
@@ -60,7 +61,11 @@ pub fn eval_loader_config(model: &Model, short_side: u32, batch: usize) -> Loade
 /// Predicts every pair and returns its errors, in the list's order. `crops` 1 judges the
 /// centre crop; more average the relative poses predicted from that many crops spaced
 /// evenly along the frames' long side (PoseNet's dense test-time cropping: a centre crop
-/// of a wide frame sees half of it). `progress(done, total)` counts pairs times crops.
+/// of a wide frame sees half of it). A model trained with crop-turned labels
+/// (`--crop-rotation`) predicts the pose between the cameras that look through the crops:
+/// given `crop_focals`, each prediction is turned back to the frames' cameras before the
+/// average. `progress(done, total)` counts pairs times crops.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     model: &Model,
     scene_root: &Path,
@@ -68,6 +73,7 @@ pub fn evaluate(
     mean: &MeanImage,
     short_side: u32,
     crops: usize,
+    crop_focals: Option<&CropFocals>,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Vec<PairErrors>> {
     let crops = crops.max(1);
@@ -77,7 +83,7 @@ pub fn evaluate(
     for c in 0..crops {
         let at = if crops == 1 { 0.5 } else { c as f64 / (crops - 1) as f64 };
         let mut done = 0;
-        predict_at(model, scene_root, pairs, mean, short_side, at, &frames, |pose| {
+        predict_at(model, scene_root, pairs, mean, short_side, at, &frames, crop_focals, |pose| {
             predictions[done].push(pose);
             done += 1;
             progress(c * pairs.len() + done, crops * pairs.len());
@@ -104,6 +110,7 @@ fn predict_at(
     short_side: u32,
     at: f64,
     frames: &FrameCache,
+    crop_focals: Option<&CropFocals>,
     mut each: impl FnMut((DVec3, DQuat)),
 ) -> Result<()> {
     let gpu = model.params[0].gpu().clone();
@@ -112,9 +119,17 @@ fn predict_at(
     let crop = model.config.input;
     for batch in loader {
         let batch = batch?;
-        let n = 2 * batch.pairs.len();
-        let images = crate::tensor::Tensor::from_slice(&gpu, &[n, 3, crop, crop], &batch.images)?;
-        predict_relative(model, &images)?.into_iter().for_each(&mut each);
+        let b = batch.pairs.len();
+        let images = crate::tensor::Tensor::from_slice(&gpu, &[2 * b, 3, crop, crop], &batch.images)?;
+        for (i, (t, q)) in predict_relative(model, &images)?.into_iter().enumerate() {
+            each(match crop_focals {
+                Some(focals) => {
+                    let p = &batch.pairs[i];
+                    relative_pose_of_frames(t, q, focals.turn(&p.image_a, &batch.crops[i])?, focals.turn(&p.image_b, &batch.crops[b + i])?)
+                }
+                None => (t, q),
+            });
+        }
     }
     Ok(())
 }

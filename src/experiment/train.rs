@@ -61,23 +61,30 @@ impl RunDir {
 }
 
 
-/// The focal length of every training frame, for labelling crops with the camera that looks
-/// through them (`TrainConfig::crop_rotation`).
+/// The focal length of every frame of some pairs, for labelling crops with the camera that
+/// looks through them (`TrainConfig::crop_rotation`) and for turning such a model's
+/// predictions back to the frames' cameras (`evaluate`).
 pub struct CropFocals(std::collections::HashMap<String, f64>);
 
 impl CropFocals {
-    /// From the scene's reconstruction.nvm; every training frame must be in it.
-    pub fn read(scene: &Path, train: &[PairRecord]) -> Result<CropFocals> {
+    /// From the scene's reconstruction.nvm; every frame of `pairs` must be in it.
+    pub fn read(scene: &Path, pairs: &[PairRecord]) -> Result<CropFocals> {
         let nvm = scene.join("reconstruction.nvm");
         let all = crate::data::cambridge::read_nvm_focals(&nvm)
-            .map_err(|e| Error::Training(format!("--crop-rotation needs each training frame's focal length: {e}")))?;
+            .map_err(|e| Error::Training(format!("--crop-rotation needs each frame's focal length: {e}")))?;
         let mut focals = std::collections::HashMap::new();
-        for image in train.iter().flat_map(|p| [&p.image_a, &p.image_b]) {
+        for image in pairs.iter().flat_map(|p| [&p.image_a, &p.image_b]) {
             if !focals.contains_key(image) {
                 focals.insert(image.clone(), crate::data::cambridge::focal_of(&all, &nvm, image)?);
             }
         }
         Ok(CropFocals(focals))
+    }
+
+    /// The turn from `image`'s camera to the one that looks through `crop` of it.
+    pub fn turn(&self, image: &str, crop: &CropView) -> Result<glam::DQuat> {
+        let focal = self.0.get(image).ok_or_else(|| Error::Training(format!("no focal length read for {image}")))?;
+        Ok(crate::geometry::crop_turn(crop.dx, crop.dy, focal * crop.scale))
     }
 
     /// The batch's pairs with each pose turned to look through its image's crop (`crops`:
@@ -210,6 +217,10 @@ fn checkpoint_metadata(cfg: &TrainConfig, best: Option<(f64, u64)>) -> Metadata 
         m.insert("scene_fingerprint".into(), fp.clone());
     }
     m.insert("pair_seed".into(), cfg.pair_seed.to_string());
+    if cfg.crop_rotation {
+        // Its predictions are between crop-turned cameras: eval turns them back.
+        m.insert("crop_rotation".into(), "true".into());
+    }
     if let Some((score, step)) = best {
         m.insert("best_score".into(), score.to_string());
         m.insert("best_step".into(), step.to_string());
@@ -367,6 +378,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     // What every checkpoint stores beside the parameters, built once.
     let inputs = mean_tensor(&mean);
     let crop_focals = cfg.crop_rotation.then(|| CropFocals::read(&cfg.scene, &pairs.train)).transpose()?;
+    let validation_focals = cfg.crop_rotation.then(|| CropFocals::read(&cfg.scene, &validation)).transpose()?;
     let mut loader = Loader::start(cfg.scene.clone(), pairs.train.clone(), mean.clone(), loader_cfg)?;
     let started = Instant::now();
     let mut recent = std::collections::VecDeque::new();
@@ -413,7 +425,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
 
         if cfg.validate_every > 0 && done % cfg.validate_every == 0 || done == cfg.steps {
             if let Some(floor) = &floor {
-                let errors = evaluate(&replicas.primary().model, &cfg.scene, &validation, &mean, cfg.short_side, 1, |_, _| {})?;
+                let errors = evaluate(&replicas.primary().model, &cfg.scene, &validation, &mean, cfg.short_side, 1, validation_focals.as_ref(), |_, _| {})?;
                 let s = Summary::of("validation", &errors);
                 let score = validation_score(&s, floor);
                 let improved = best.is_none_or(|(b, _)| score < b);
