@@ -23,11 +23,13 @@ pub enum KernelProfile {
 }
 
 /// Commands (dispatches and copies) recorded before the pending encoder is submitted on its
-/// own: a long graph does not hold every temporary buffer alive until its end, and the device
-/// starts on the first commands while the host records the rest (on lavapipe, whose queue
-/// thread runs them, 64 trains the built-in job's network about a tenth faster than 512 did;
-/// docs/BENCHMARKS.md).
-const MAX_PENDING_DISPATCHES: usize = 64;
+/// own, so that a long graph does not hold every temporary buffer alive until its end. On a
+/// CPU adapter a short encoder also lets the device start on the first commands while the
+/// host records the rest (lavapipe's queue thread runs them: 64 rather than 512 trained the
+/// built-in job's network a few per cent faster, docs/BENCHMARKS.md); a GPU keeps the long
+/// encoder, two submissions per training step of the full network.
+const MAX_PENDING_DISPATCHES_CPU: usize = 64;
+const MAX_PENDING_DISPATCHES_GPU: usize = 512;
 
 pub(crate) struct GpuInner {
     pub(crate) device: wgpu::Device,
@@ -40,6 +42,8 @@ pub(crate) struct GpuInner {
     pipelines: Mutex<pipelines::PipelineCache>,
     pool: Arc<Mutex<BufferPool>>,
     pending: Mutex<Pending>,
+    /// MAX_PENDING_DISPATCHES_CPU or _GPU, by the adapter's type.
+    max_pending: usize,
     /// Dispatches recorded since the device opened (benchmarks report them per step).
     dispatched: std::sync::atomic::AtomicU64,
 }
@@ -111,6 +115,7 @@ impl Gpu {
                 pipelines: Mutex::new(pipelines::PipelineCache::default()),
                 pool: Arc::new(Mutex::new(BufferPool::default())),
                 pending: Mutex::new(Pending { encoder: None, dispatches: 0 }),
+                max_pending: if info.device_type == wgpu::DeviceType::Cpu { MAX_PENDING_DISPATCHES_CPU } else { MAX_PENDING_DISPATCHES_GPU },
                 dispatched: std::sync::atomic::AtomicU64::new(0),
             }),
         })
@@ -249,7 +254,7 @@ impl Gpu {
             pass.set_bind_group(0, &bind_group, &[]);
             pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
         });
-        if pending_dispatches >= MAX_PENDING_DISPATCHES {
+        if pending_dispatches >= self.inner.max_pending {
             self.flush();
         }
     }
