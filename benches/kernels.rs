@@ -113,9 +113,9 @@ fn peak_case(b: &Bench) {
     const ITERATIONS: u32 = 2048;
     let out = Tensor::uninit(&b.gpu, &[INVOCATIONS * 4]).unwrap();
     let flops = (INVOCATIONS * ITERATIONS as usize * 8 * 4 * 2) as f64;
-    let kernel = || Kernel::new(&PEAK, "fma_peak");
+    let kernel = Kernel::new(&PEAK, "fma_peak");
     b.case("peak_fma", &format!("{INVOCATIONS}x{ITERATIONS}"), "fwd", flops, (INVOCATIONS * 16) as f64, || {
-        b.gpu.dispatch(&kernel(), &[ITERATIONS], &[(1, out.buffer())], b.gpu.grid_1d(INVOCATIONS, 64));
+        b.gpu.dispatch(&kernel, &[ITERATIONS], &[(1, out.buffer())], b.gpu.grid_1d(INVOCATIONS, 64));
     });
 }
 

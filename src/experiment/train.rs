@@ -81,23 +81,26 @@ impl CropFocals {
         Ok(CropFocals(focals))
     }
 
+    /// `image`'s focal length in the pixels of `crop`'s resized frame.
+    fn focal_in(&self, image: &str, crop: &CropView) -> Result<f64> {
+        let focal = self.0.get(image).ok_or_else(|| Error::Training(format!("no focal length read for {image}")))?;
+        Ok(focal * crop.scale)
+    }
+
     /// The turn from `image`'s camera to the one that looks through `crop` of it.
     pub fn turn(&self, image: &str, crop: &CropView) -> Result<glam::DQuat> {
-        let focal = self.0.get(image).ok_or_else(|| Error::Training(format!("no focal length read for {image}")))?;
-        Ok(crate::geometry::crop_turn(crop.dx, crop.dy, focal * crop.scale))
+        Ok(crate::geometry::crop_turn(crop.dx, crop.dy, self.focal_in(image, crop)?))
     }
 
     /// The batch's pairs with each pose turned to look through its image's crop (`crops`:
     /// the first images' then the second ones', as the loader lists them).
-    pub fn turned(&self, pairs: &[PairRecord], crops: &[CropView]) -> Vec<PairRecord> {
+    pub fn turned(&self, pairs: &[PairRecord], crops: &[CropView]) -> Result<Vec<PairRecord>> {
         let b = pairs.len();
+        let turn = |pose: &Pose, image: &str, c: &CropView| Ok::<_, Error>(pose.looking_through_crop(c.dx, c.dy, self.focal_in(image, c)?));
         pairs
             .iter()
             .enumerate()
-            .map(|(i, p)| {
-                let turn = |pose: &Pose, image: &str, c: &CropView| pose.looking_through_crop(c.dx, c.dy, self.0[image] * c.scale);
-                PairRecord { pose_a: turn(&p.pose_a, &p.image_a, &crops[i]), pose_b: turn(&p.pose_b, &p.image_b, &crops[b + i]), ..p.clone() }
-            })
+            .map(|(i, p)| Ok(PairRecord { pose_a: turn(&p.pose_a, &p.image_a, &crops[i])?, pose_b: turn(&p.pose_b, &p.image_b, &crops[b + i])?, ..p.clone() }))
             .collect()
     }
 }
@@ -388,7 +391,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         let t0 = Instant::now();
         let batch = loader.next().ok_or_else(|| Error::Training("the loader stopped early".into()))??;
         let lr = replicas.primary().opt.learning_rate();
-        let turned = crop_focals.as_ref().map(|focals| focals.turned(&batch.pairs, &batch.crops));
+        let turned = crop_focals.as_ref().map(|focals| focals.turned(&batch.pairs, &batch.crops)).transpose()?;
         let labelled = turned.as_deref().unwrap_or(&batch.pairs);
         let losses = replicas.train_step(cfg.batch, step as u32, |gpu, range| {
             let images = share_images(&batch.images, cfg.batch, range.clone());
