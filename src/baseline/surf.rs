@@ -96,8 +96,25 @@ struct Layer {
 /// (i, j) is the filter whose top-left corner is at (j, i) * step, stored shifted by the
 /// margin as OpenCV does, so (i, j) of every layer of an octave is the same point.
 fn layer(int: &Integral, size: i64, step: i64, rows: usize, cols: usize) -> Layer {
-    let (dxx, dyy, dxy) = (scaled(&DXX, size), scaled(&DYY, size), scaled(&DXY, size));
-    let apply = |boxes: &[(i64, i64, i64, i64, f64)], x: i64, y: i64| boxes.iter().map(|b| b.4 * int.sum(x + b.0, y + b.1, x + b.2, y + b.3)).sum::<f64>();
+    // Every sample's filter lies inside the image (the grid stops at h - size and w -
+    // size), so its boxes are read at fixed offsets from the sample's corner in the
+    // integral image, without `Integral::sum`'s clamping: the same sums in the same order.
+    let stride = int.w + 1;
+    let corners = |pattern: &[[i64; 5]]| -> Vec<([usize; 4], f64)> {
+        scaled(pattern, size)
+            .into_iter()
+            .map(|(x0, y0, x1, y1, weight)| {
+                let at = |x: i64, y: i64| y as usize * stride + x as usize;
+                ([at(x1, y1), at(x0, y1), at(x1, y0), at(x0, y0)], weight)
+            })
+            .collect()
+    };
+    let (dxx, dyy, dxy) = (corners(&DXX), corners(&DYY), corners(&DXY));
+    let s = &int.s;
+    let apply = |boxes: &[([usize; 4], f64)], x: i64, y: i64| {
+        let base = y as usize * stride + x as usize;
+        boxes.iter().map(|&([a, b, c, d], weight)| weight * (s[base + a] - s[base + b] - s[base + c] + s[base + d])).sum::<f64>()
+    };
     let margin = (size / 2) / step;
     let samples_i = 1 + (int.h as i64 - size) / step;
     let samples_j = 1 + (int.w as i64 - size) / step;
