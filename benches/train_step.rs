@@ -45,7 +45,7 @@ fn targets(gpu: &Gpu, pairs: usize) -> Targets<Tensor> {
 fn case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, steps: usize) -> (Model, f64, f64) {
     let mut model = Model::new(gpu, cfg, Init::Xavier, 1).unwrap();
     let mut opt = Optimizer::new(
-        OptimizerConfig { kind: OptimizerKind::Sgd { momentum: 0.9, nesterov: true }, schedule: StepSchedule::constant(1e-5), weight_decay: 0.01 },
+        OptimizerConfig { kind: OptimizerKind::Sgd { momentum: 0.9, nesterov: true }, schedule: StepSchedule::constant(1e-5), weight_decay: 0.01, xyz_decay: true },
         model.specs.len(),
     );
     let x = random(gpu, &[2 * pairs, 3, cfg.input, cfg.input], 100.0, 5);
@@ -75,7 +75,7 @@ fn case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, steps: usize) ->
 fn replica_case(gpu: &Gpu, label: &str, cfg: ModelConfig, pairs: usize, count: usize, steps: usize) {
     let model = Model::new(gpu, cfg, Init::Xavier, 1).unwrap();
     let opt = Optimizer::new(
-        OptimizerConfig { kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 }, schedule: StepSchedule::constant(1e-5), weight_decay: 0.01 },
+        OptimizerConfig { kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 }, schedule: StepSchedule::constant(1e-5), weight_decay: 0.01, xyz_decay: true },
         model.specs.len(),
     );
     let mut replicas = Replicas::new(Replica { gpu: gpu.clone(), model, opt }, count).unwrap();

@@ -100,6 +100,10 @@ pub struct TrainArgs {
     /// Weight decay (L2 on the weights, not the biases).
     #[arg(long = "weight-decay", value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     weight_decay: Option<f32>,
+    /// Weight decay also on the layers that output positions (`*_fc_xyz`); off, they are
+    /// exempt, so the decay does not pull the predicted positions towards the origin.
+    #[arg(long = "xyz-decay", value_enum, conflicts_with = "resume")]
+    xyz_decay: Option<Switch>,
     /// Rotation weight over translation weight in the pose loss (the paper's beta).
     #[arg(long, value_parser = finite::<f32>, allow_negative_numbers = true, conflicts_with = "resume")]
     beta: Option<f32>,
@@ -297,6 +301,9 @@ impl TrainArgs {
         if let Some(v) = self.weight_decay {
             o.weight_decay = v;
         }
+        if let Some(s) = self.xyz_decay {
+            o.xyz_decay = s.on();
+        }
         if let Some(v) = self.seed {
             cfg.seed = v;
         }
@@ -334,7 +341,7 @@ fn describe(cfg: &TrainConfig) -> String {
         OptimizerKind::Adam { .. } => "adam".into(),
     };
     format!(
-        "{} on {}: input {} (frames resized to {}), width {}, batch {} pairs, {} steps, {opt} lr {} (x{} every {}), weight decay {}, tested at the {} checkpoint",
+        "{} on {}: input {} (frames resized to {}), width {}, batch {} pairs, {} steps, {opt} lr {} (x{} every {}), weight decay {}{}, {}tested at the {} checkpoint",
         m.variant.paper_name(),
         cfg.scene.display(),
         m.input,
@@ -346,6 +353,12 @@ fn describe(cfg: &TrainConfig) -> String {
         cfg.optimizer.schedule.gamma,
         cfg.optimizer.schedule.every,
         cfg.optimizer.weight_decay,
+        if cfg.optimizer.weight_decay > 0.0 && !cfg.optimizer.xyz_decay { " (not on the xyz outputs)" } else { "" },
+        match (cfg.random_crops, cfg.crop_rotation) {
+            (false, _) => "",
+            (true, false) => "random crops, ",
+            (true, true) => "random crops labelled with their turn, ",
+        },
         cfg.test_checkpoint.name()
     )
 }

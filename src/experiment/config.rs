@@ -142,6 +142,7 @@ impl TrainConfig {
                 kind: OptimizerKind::Sgd { momentum: 0.9, nesterov: true },
                 schedule: StepSchedule { base: lr, gamma: 0.9, every: 80 * steps_per_epoch },
                 weight_decay: 1e-2,
+                xyz_decay: true,
             },
             batch,
             steps: 400 * steps_per_epoch,
@@ -199,6 +200,7 @@ impl TrainConfig {
                 // 1.4 deg on them against 7.9 deg on the test walks at step 1000), with it
                 // the test rotation stays near 6 deg over three seeds.
                 weight_decay: if cpu_adapter { 0.01 } else { 0.0 },
+                xyz_decay: true,
             },
             batch,
             steps,

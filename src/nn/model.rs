@@ -3,7 +3,7 @@
 
 use super::backend::{self, ParamSpec};
 use super::googlenet::{self, ModelConfig, Targets};
-use super::optim::Optimizer;
+use super::optim::{is_xyz_output, Optimizer};
 use crate::autograd::Tape;
 use crate::rng::Rng;
 use crate::error::{shape_err, Result};
@@ -145,8 +145,10 @@ impl Model {
         if grads.len() != self.params.len() {
             return shape_err("apply_gradients", format!("{} gradients for {} parameters", grads.len(), self.params.len()));
         }
+        let xyz_decay = opt.config.xyz_decay;
+        let decays = |s: &ParamSpec| s.decays && (xyz_decay || !is_xyz_output(&s.name));
         let updates: Vec<(usize, &Tensor, &Tensor, bool)> =
-            self.params.iter().zip(grads).zip(&self.specs).enumerate().map(|(i, ((p, g), s))| (i, p, g, s.decays)).collect();
+            self.params.iter().zip(grads).zip(&self.specs).enumerate().map(|(i, ((p, g), s))| (i, p, g, decays(s))).collect();
         opt.update(&updates)
     }
 

@@ -40,6 +40,22 @@ pub struct OptimizerConfig {
     pub kind: OptimizerKind,
     pub schedule: StepSchedule,
     pub weight_decay: f32,
+    /// Whether the weight decay also reaches the layers that output positions in metres
+    /// (`*_fc_xyz.weight`). Decaying them pulls every predicted position towards the
+    /// origin, which a relative translation inherits as a length that is too short
+    /// (docs/EXPERIMENTS.md). Runs written before the option decayed them.
+    #[serde(default = "decays_xyz_by_default")]
+    pub xyz_decay: bool,
+}
+
+fn decays_xyz_by_default() -> bool {
+    true
+}
+
+/// A layer that outputs positions (absolute centres, or RPNetFC's T12), which
+/// `OptimizerConfig::xyz_decay` may exempt from the weight decay.
+pub fn is_xyz_output(parameter: &str) -> bool {
+    parameter.ends_with("_fc_xyz.weight")
 }
 
 /// The state of one parameter: SGD's velocity, or Adam's two moments.

@@ -20,7 +20,7 @@ fn trained(variant: Variant) -> (Model, Optimizer) {
     cfg.dropout = false;
     let mut model = Model::new(&g, cfg, Init::He, 3).unwrap();
     let mut opt = Optimizer::new(
-        OptimizerConfig { kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 }, schedule: StepSchedule::constant(1e-3), weight_decay: 0.01 },
+        OptimizerConfig { kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 }, schedule: StepSchedule::constant(1e-3), weight_decay: 0.01, xyz_decay: true },
         model.specs.len(),
     );
     let mut rng = Rng::new(4);

@@ -41,7 +41,7 @@ fn model_and_optimizer(g: &Gpu) -> (Model, Optimizer) {
     // SGD with momentum: unlike Adam its update scales with the gradient, so a share
     // averaged instead of summed (or dropped) shows, and the momentum carries step 1 into 2.
     let opt = Optimizer::new(
-        OptimizerConfig { kind: OptimizerKind::Sgd { momentum: 0.9, nesterov: false }, schedule: StepSchedule::constant(1e-4), weight_decay: 0.01 },
+        OptimizerConfig { kind: OptimizerKind::Sgd { momentum: 0.9, nesterov: false }, schedule: StepSchedule::constant(1e-4), weight_decay: 0.01, xyz_decay: true },
         model.specs.len(),
     );
     (model, opt)

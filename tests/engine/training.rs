@@ -34,7 +34,7 @@ fn overfit(variant: Variant, steps: usize, lr: f32) -> (f32, f32) {
         rel_q: upload(&[pairs, 4], &unit(&mut rng, pairs)),
     };
     let mut opt = Optimizer::new(
-        OptimizerConfig { kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 }, schedule: StepSchedule { base: lr, gamma: 0.5, every: 100 }, weight_decay: 0.0 },
+        OptimizerConfig { kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 }, schedule: StepSchedule { base: lr, gamma: 0.5, every: 100 }, weight_decay: 0.0, xyz_decay: true },
         model.specs.len(),
     );
     let first = model.train_step(&mut opt, &x, &targets, 0).unwrap().total;
@@ -60,4 +60,39 @@ fn rpnet_overfits_a_handful_of_pairs() {
 fn rpnet_fc_overfits_a_handful_of_pairs() {
     let (first, last) = overfit(Variant::RpNetFc, 200, 3e-3);
     assert!(last * 10.0 <= first, "RPNetFC: loss {first} -> {last}");
+}
+
+/// With `xyz_decay` off the weight decay skips the layers that output positions and only
+/// them: one SGD step on zero gradients (lr 1, decay 0.5, no momentum) halves every other
+/// weight, leaves the biases, and leaves the xyz outputs' weights exactly as they were.
+#[test]
+fn xyz_decay_off_exempts_only_the_position_outputs() {
+    let g = gpu();
+    for (variant, xyz_decay) in [(Variant::RpNet, false), (Variant::RpNet, true), (Variant::RpNetFc, false)] {
+        let mut cfg = ModelConfig::quick(variant, INPUT, 0.125);
+        cfg.dropout = false;
+        let mut model = Model::new(&g, cfg, Init::Xavier, 7).unwrap();
+        let before: Vec<Vec<f32>> = model.params.iter().map(|p| p.to_vec().unwrap()).collect();
+        let zeros: Vec<_> = model.specs.iter().map(|s| rpnet_gpu::tensor::Tensor::zeros(&g, &s.shape).unwrap()).collect();
+        let sgd = OptimizerKind::Sgd { momentum: 0.0, nesterov: false };
+        let mut opt = Optimizer::new(OptimizerConfig { kind: sgd, schedule: StepSchedule::constant(1.0), weight_decay: 0.5, xyz_decay }, model.specs.len());
+        model.apply_gradients(&mut opt, &zeros).unwrap();
+        let mut exempt = 0;
+        for ((s, p), w0) in model.specs.iter().zip(&model.params).zip(&before) {
+            let w = p.to_vec().unwrap();
+            let xyz = s.name.ends_with("_fc_xyz.weight");
+            exempt += (xyz && !xyz_decay) as usize;
+            let factor = if s.decays && (xyz_decay || !xyz) { 0.5 } else { 1.0 };
+            for (a, b) in w.iter().zip(w0) {
+                assert_eq!(*a, b * factor, "{variant:?} xyz_decay {xyz_decay}: {} moved from {b} to {a}", s.name);
+            }
+        }
+        // RPNet's main and two auxiliary heads, RPNetFC's one.
+        let expected = match (variant, xyz_decay) {
+            (_, true) => 0,
+            (Variant::RpNetFc, false) => 1,
+            _ => 3,
+        };
+        assert_eq!(exempt, expected, "{variant:?}");
+    }
 }

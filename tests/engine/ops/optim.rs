@@ -16,7 +16,7 @@ fn sgd_nesterov_sgd_and_adam_follow_the_reference() {
         let n = 1000;
         let w0 = rng.vec_f32(n, 1.0);
         let schedule = StepSchedule { base: 0.01, gamma: 0.5, every: 2 };
-        let cfg = OptimizerConfig { kind, schedule, weight_decay: 0.01 };
+        let cfg = OptimizerConfig { kind, schedule, weight_decay: 0.01, xyz_decay: true };
         let rule = match kind {
             OptimizerKind::Sgd { momentum, nesterov } => Rule::Sgd { momentum: momentum as f64, nesterov },
             OptimizerKind::Adam { beta1, beta2, eps } => Rule::Adam { beta1: beta1 as f64, beta2: beta2 as f64, eps: eps as f64 },
