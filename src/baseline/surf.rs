@@ -92,6 +92,18 @@ struct Layer {
     trace_sign: Vec<i8>,
 }
 
+/// A box pattern scaled to `size` as offsets into an integral image of rows `stride` long:
+/// each box's corners (x1, y1), (x0, y1), (x1, y0), (x0, y0) from the filter's top-left
+/// corner, and its weight.
+fn corner_offsets<const N: usize>(pattern: &[[i64; 5]; N], size: i64, stride: usize) -> [([usize; 4], f64); N] {
+    let boxes = scaled(pattern, size);
+    std::array::from_fn(|k| {
+        let (x0, y0, x1, y1, weight) = boxes[k];
+        let at = |x: i64, y: i64| y as usize * stride + x as usize;
+        ([at(x1, y1), at(x0, y1), at(x1, y0), at(x0, y0)], weight)
+    })
+}
+
 /// det and trace of the Hessian of one filter size on the sampling grid of `step`; entry
 /// (i, j) is the filter whose top-left corner is at (j, i) * step, stored shifted by the
 /// margin as OpenCV does, so (i, j) of every layer of an octave is the same point.
@@ -100,20 +112,14 @@ fn layer(int: &Integral, size: i64, step: i64, rows: usize, cols: usize) -> Laye
     // size), so its boxes are read at fixed offsets from the sample's corner in the
     // integral image, without `Integral::sum`'s clamping: the same sums in the same order.
     let stride = int.w + 1;
-    let corners = |pattern: &[[i64; 5]]| -> Vec<([usize; 4], f64)> {
-        scaled(pattern, size)
-            .into_iter()
-            .map(|(x0, y0, x1, y1, weight)| {
-                let at = |x: i64, y: i64| y as usize * stride + x as usize;
-                ([at(x1, y1), at(x0, y1), at(x1, y0), at(x0, y0)], weight)
-            })
-            .collect()
-    };
-    let (dxx, dyy, dxy) = (corners(&DXX), corners(&DYY), corners(&DXY));
+    let (dxx, dyy, dxy) = (corner_offsets(&DXX, size, stride), corner_offsets(&DYY, size, stride), corner_offsets(&DXY, size, stride));
     let s = &int.s;
-    let apply = |boxes: &[([usize; 4], f64)], x: i64, y: i64| {
-        let base = y as usize * stride + x as usize;
-        boxes.iter().map(|&([a, b, c, d], weight)| weight * (s[base + a] - s[base + b] - s[base + c] + s[base + d])).sum::<f64>()
+    let apply = |boxes: &[([usize; 4], f64)], base: usize| {
+        let mut total = 0.0;
+        for &([a, b, c, d], weight) in boxes {
+            total += weight * (s[base + a] - s[base + b] - s[base + c] + s[base + d]);
+        }
+        total
     };
     let margin = (size / 2) / step;
     let samples_i = 1 + (int.h as i64 - size) / step;
@@ -121,8 +127,8 @@ fn layer(int: &Integral, size: i64, step: i64, rows: usize, cols: usize) -> Laye
     let mut l = Layer { det: vec![0.0; rows * cols], trace_sign: vec![0; rows * cols] };
     for i in 0..samples_i.max(0) {
         for j in 0..samples_j.max(0) {
-            let (x, y) = (j * step, i * step);
-            let (a, b, c) = (apply(&dxx, x, y), apply(&dyy, x, y), apply(&dxy, x, y));
+            let base = (i * step) as usize * stride + (j * step) as usize;
+            let (a, b, c) = (apply(&dxx, base), apply(&dyy, base), apply(&dxy, base));
             let (r, cc) = ((i + margin) as usize, (j + margin) as usize);
             if r < rows && cc < cols {
                 l.det[r * cols + cc] = (a * b - 0.81 * c * c) as f32;
@@ -150,10 +156,12 @@ pub fn detect(img: &[f32], w: usize, h: usize, cfg: &SurfConfig) -> Vec<Keypoint
             let size = sizes[li];
             let margin = ((sizes[li + 1] / 2) / step + 1) as usize;
             let at = |l: usize, r: usize, c: usize| layers[l].det[r * cols + c] as f64;
+            let threshold = cfg.hessian_threshold as f64;
             for r in margin..rows.saturating_sub(margin) {
+                let row = &layers[li].det[r * cols..(r + 1) * cols];
                 for c in margin..cols.saturating_sub(margin) {
-                    let v = at(li, r, c);
-                    if v <= cfg.hessian_threshold as f64 {
+                    let v = row[c] as f64;
+                    if v <= threshold {
                         continue;
                     }
                     let is_max = (li - 1..=li + 1).all(|l| {
