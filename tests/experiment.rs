@@ -196,7 +196,7 @@ fn crop_rotation_relabels_crops_from_the_scenes_focal_lengths() {
         });
         (code, format!("{out}{err}"), loss.unwrap_or(f64::NAN))
     };
-    let (code, out, plain) = first_loss(&dir.join("plain"), &[]);
+    let (code, out, plain) = first_loss(&dir.join("plain"), &["--crop-rotation", "off"]);
     assert_eq!(code, 0, "{out}");
     let (code, out, turned) = first_loss(&dir.join("turned"), &["--crop-rotation", "on"]);
     assert_eq!(code, 0, "{out}");
@@ -212,7 +212,7 @@ fn crop_rotation_relabels_crops_from_the_scenes_focal_lengths() {
     args.extend(["--crop-rotation", "on"]);
     let (code, _, err) = run(&args);
     assert_eq!(code, 1, "{err}");
-    assert!(err.contains("--crop-rotation needs each frame's focal length") && err.contains("reconstruction.nvm"), "{err}");
+    assert!(err.contains("crop rotation (--crop-rotation, on in the quick config on a CPU) needs each frame's focal length") && err.contains("reconstruction.nvm"), "{err}");
     let eval_on_bare = |run_dir: &str| {
         let ckpt = dir.join(run_dir).join("last.safetensors");
         run(&["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", bare.to_str().unwrap(), "--crops", "3", "--json"])
@@ -221,7 +221,7 @@ fn crop_rotation_relabels_crops_from_the_scenes_focal_lengths() {
     assert_eq!(code, 0, "{out}{err}");
     let (code, _, err) = eval_on_bare("turned");
     assert_eq!(code, 1, "{err}");
-    assert!(err.contains("--crop-rotation needs each frame's focal length") && err.contains("reconstruction.nvm"), "{err}");
+    assert!(err.contains("crop rotation (--crop-rotation, on in the quick config on a CPU) needs each frame's focal length") && err.contains("reconstruction.nvm"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

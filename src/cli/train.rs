@@ -53,7 +53,7 @@ pub enum WhichCheckpoint {
 #[command(after_help = "Without --scene (and without --resume) this is the built-in job: it renders a synthetic street into \
     rpnet-data/synthetic once, trains RPNet's quick config on it and prints the paper's comparison; about 10 minutes on \
     2 CPU cores. Defaults not shown are the config's: the authors' settings for the variant with --scene, the quick \
-    config with --quick or without a scene (input 64, width 1/8, 1000 steps of 32 pairs, Adam 1e-3 on a CPU adapter).")]
+    config with --quick or without a scene (input 64, width 1/8, 1500 steps of 32 pairs, Adam 1e-3, random crops labelled with their turn on a CPU adapter).")]
 pub struct TrainArgs {
     /// The scene folder (Cambridge layout). Given with --resume: where the run's scene is now.
     #[arg(long)]

@@ -168,11 +168,12 @@ impl TrainConfig {
     /// (beta) for RPNet and 5x for RPNetFC, because at beta 1 a net this small learns the
     /// translation and leaves the rotation at the identity floor.
     pub fn quick(variant: Variant, scene: &Path, cpu_adapter: bool) -> TrainConfig {
-        // On a CPU adapter 1000 steps of 32 pairs (about 90 pairs/s on two cores, 4.5
-        // minutes) fit the 10-minute budget beside the render and the baselines; against
-        // 2000 steps of 8 they see twice the pairs at less time per pair, and the test
-        // errors fell (docs/EXPERIMENTS.md: translation 0.53 against 0.63-0.74 of its floor).
-        let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 1000, 32) } else { (224, 1.0, 3000, 16) };
+        // On a CPU adapter 1500 steps of 32 pairs (about 150 pairs/s on two cores, 5.5
+        // minutes) fit the 10-minute budget beside the render and the baselines. Batches
+        // of 32 see more pairs per second than batches of 8, and the test errors fell
+        // (docs/EXPERIMENTS.md); 1500 steps rather than 1000 lower the translation error,
+        // and the crops' turns as labels (below) keep the rotation from overfitting then.
+        let (input, width, steps, batch) = if cpu_adapter { (64, 0.125, 1500, 32) } else { (224, 1.0, 3000, 16) };
         let mut model = ModelConfig::quick(variant, input, width);
         model.dropout = false;
         // RPNetFC's FC head trades translation for rotation more steeply than RPNet's
@@ -195,12 +196,14 @@ impl TrainConfig {
                 // weights (on the built-in job: test rotation 7.10 deg at the end against
                 // 7.85 deg when halved, the translation alike).
                 schedule: StepSchedule { base: 1e-3, gamma: 0.25, every: steps / 3 },
-                // Measured on the earlier built-in job (docs/EXPERIMENTS.md): without it the rotation error
-                // rises after ~500 steps (the net learns the training walks' headings:
-                // 1.4 deg on them against 7.9 deg on the test walks at step 1000), with it
-                // the test rotation stays near 6 deg over three seeds.
-                weight_decay: if cpu_adapter { 0.01 } else { 0.0 },
-                xyz_decay: true,
+                // Without it the rotation error rises after ~500 steps (the net learns the
+                // training walks' headings: 1.4 deg on them against 7.9 deg on the test
+                // walks at step 1000, on the earlier built-in job). At 1500 steps 0.03
+                // gave the lowest rotation errors of 0.01-0.03 (docs/EXPERIMENTS.md).
+                weight_decay: if cpu_adapter { 0.03 } else { 0.0 },
+                // Decaying the position outputs shortened the predicted translations (the
+                // built-in job, seed 2: 2.44 m with it, 2.14 m without; docs/EXPERIMENTS.md).
+                xyz_decay: false,
             },
             batch,
             steps,
@@ -213,7 +216,11 @@ impl TrainConfig {
             // off there.
             random_crops: cpu_adapter,
             mirror: false,
-            crop_rotation: false,
+            // A random crop of the built-in job's 130x73 frames looks up to 16 degrees aside;
+            // labelling it with that turn lowered the worst seed's rotation error at 1000
+            // steps and kept 1500 steps from overfitting it (docs/EXPERIMENTS.md). Needs the
+            // scene's focal lengths (reconstruction.nvm).
+            crop_rotation: cpu_adapter,
             validate_every: steps / 5,
             validation_pairs: 48,
             checkpoint_every: 50,

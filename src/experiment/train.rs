@@ -71,7 +71,7 @@ impl CropFocals {
     pub fn read(scene: &Path, pairs: &[PairRecord]) -> Result<CropFocals> {
         let nvm = scene.join("reconstruction.nvm");
         let all = crate::data::cambridge::read_nvm_focals(&nvm)
-            .map_err(|e| Error::Training(format!("--crop-rotation needs each frame's focal length: {e}")))?;
+            .map_err(|e| Error::Training(format!("crop rotation (--crop-rotation, on in the quick config on a CPU) needs each frame's focal length: {e}")))?;
         let mut focals = std::collections::HashMap::new();
         for image in pairs.iter().flat_map(|p| [&p.image_a, &p.image_b]) {
             if !focals.contains_key(image) {
