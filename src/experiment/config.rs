@@ -168,8 +168,9 @@ impl TrainConfig {
     /// (beta) for RPNet and 5x for RPNetFC, because at beta 1 a net this small learns the
     /// translation and leaves the rotation at the identity floor.
     pub fn quick(variant: Variant, scene: &Path, cpu_adapter: bool) -> TrainConfig {
-        // On a CPU adapter 1500 steps of 32 pairs (about 150 pairs/s on two cores, 5.5
-        // minutes) fit the 10-minute budget beside the render and the baselines. Batches
+        // On a CPU adapter 1500 steps of 32 pairs (about 145 pairs/s on two cores, 6
+        // minutes): the built-in job takes about 8 minutes with the keypoint baselines,
+        // 10m21s on a first run that also renders the scene (docs/BENCHMARKS.md). Batches
         // of 32 see more pairs per second than batches of 8, and the test errors fell
         // (docs/EXPERIMENTS.md); 1500 steps rather than 1000 lower the translation error,
         // and the crops' turns as labels (below) keep the rotation from overfitting then.
