@@ -67,9 +67,21 @@ pub fn detail(size: f64, footprint: f64) -> f64 {
 /// of the one before. Octaves the footprint cannot resolve fade out (and are not computed).
 pub fn fbm(u: f64, v: f64, seed: u64, frequency: f64, octaves: u32, gain: f64, footprint: f64) -> f64 {
     let (mut f, mut amp, mut sum, mut norm) = (frequency, 1.0, 0.0, 0.0);
+    // An octave's detail size over the footprint, halved each octave: the same value as
+    // `detail`'s ratio, since halving is exact, without its two divisions per octave
+    // (the noise is most of a render's time and the divisions were a fifth of it).
+    let mut ratio = (0.5 / f) / footprint.max(1e-9);
     for k in 0..octaves {
         norm += amp;
-        let keep = detail(0.5 / f, footprint);
+        // `detail`, with its clamp's ends known without dividing.
+        let keep = if ratio >= 4.0 {
+            1.0
+        } else if ratio <= 1.5 {
+            0.0
+        } else {
+            ((ratio - 1.5) / 2.5).clamp(0.0, 1.0)
+        };
+        ratio *= 0.5;
         if keep <= 0.0 {
             // Finer octaves are finer still.
             let rest: f64 = (k + 1..octaves).map(|j| gain.powi((j - k) as i32)).sum();
@@ -175,5 +187,43 @@ mod tests {
         let far: f64 = (0..200).map(|i| fbm(i as f64 * 0.37, 0.5, 3, 8.0, 6, 0.6, 10.0).abs()).sum::<f64>() / 200.0;
         let near: f64 = (0..200).map(|i| fbm(i as f64 * 0.37, 0.5, 3, 8.0, 6, 0.6, 0.001).abs()).sum::<f64>() / 200.0;
         assert!(far < 1e-9 && near > 0.05, "far {far}, near {near}");
+    }
+
+    /// `fbm` as it was written first, with `detail` per octave: the renders must not change.
+    fn fbm_by_detail(u: f64, v: f64, seed: u64, frequency: f64, octaves: u32, gain: f64, footprint: f64) -> f64 {
+        let (mut f, mut amp, mut sum, mut norm) = (frequency, 1.0, 0.0, 0.0);
+        for k in 0..octaves {
+            norm += amp;
+            let keep = detail(0.5 / f, footprint);
+            if keep <= 0.0 {
+                let rest: f64 = (k + 1..octaves).map(|j| gain.powi((j - k) as i32)).sum();
+                norm += amp * rest;
+                break;
+            }
+            sum += amp * keep * (2.0 * value_noise(u * f + 17.3 * k as f64, v * f - 31.7 * k as f64, seed.wrapping_add(k as u64)) - 1.0);
+            f *= 2.0;
+            amp *= gain;
+        }
+        sum / norm
+    }
+
+    #[test]
+    fn fbm_is_bit_identical_to_its_per_octave_detail_form() {
+        let mut rng = crate::rng::Rng::new(7);
+        for i in 0..200_000 {
+            let (u, v) = (rng.unit() * 200.0 - 100.0, rng.unit() * 50.0);
+            let frequency = [0.05, 0.3, 1.0, 2.7, 11.0][i % 5] * (0.5 + rng.unit());
+            // Footprints from far finer than the finest octave to coarser than the first,
+            // and exactly on the clamp's ends.
+            let footprint = match i % 7 {
+                0 => 0.5 / frequency / 4.0,
+                1 => 0.5 / frequency / 1.5,
+                2 => 0.0,
+                _ => (rng.unit() * 12.0 - 9.0).exp(),
+            };
+            let (octaves, gain) = (1 + (i % 7) as u32, 0.35 + 0.3 * rng.unit());
+            let (a, b) = (fbm(u, v, i as u64, frequency, octaves, gain, footprint), fbm_by_detail(u, v, i as u64, frequency, octaves, gain, footprint));
+            assert_eq!(a.to_bits(), b.to_bits(), "u {u} v {v} f {frequency} octaves {octaves} gain {gain} footprint {footprint}");
+        }
     }
 }
