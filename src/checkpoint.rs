@@ -1,6 +1,7 @@
 //! Checkpoints as safetensors: the parameters (`param/<name>`), the optimiser state
-//! (`optim/<name>/0`, `optim/<name>/1`), and in the metadata the step, the model config and
-//! the optimiser config as JSON. Written atomically; loading checks every name and shape
+//! (`optim/<name>/0`, `optim/<name>/1`), a run's weight average where it keeps one
+//! (`average/<name>`, the snapshot count as `averaged`), and in the metadata the step, the
+//! model config and the optimiser config as JSON. Written atomically; loading checks every name and shape
 //! against the config and names the first one that is wrong.
 //!
 //! The format (read and written by the `safetensors` crate): an 8-byte little-endian header
@@ -11,6 +12,7 @@
 use crate::error::{input_err, Error, Result};
 use crate::gpu::Gpu;
 use crate::nn::googlenet::{self, ModelConfig};
+use crate::nn::average::WeightAverage;
 use crate::nn::model::Model;
 use crate::nn::optim::{Optimizer, OptimizerConfig, Slot};
 use crate::tensor::Tensor;
@@ -32,7 +34,23 @@ pub type HostTensor = (String, Vec<usize>, Vec<f32>);
 /// As `save`, with tensors about the input the model needs to be used on new images (the
 /// training mean image), stored as `input/<name>`.
 pub fn save_with_inputs(path: &Path, model: &Model, opt: &Optimizer, extra: &Metadata, inputs: &[HostTensor]) -> Result<()> {
+    save_run_state(path, model, opt, extra, inputs, None)
+}
+
+/// As `save_with_inputs`, with a run's weight average, so one atomic file holds all a
+/// resume needs.
+pub fn save_run_state(path: &Path, model: &Model, opt: &Optimizer, extra: &Metadata, inputs: &[HostTensor], average: Option<&WeightAverage>) -> Result<()> {
     let mut tensors: Vec<HostTensor> = inputs.iter().map(|(n, s, v)| (format!("input/{n}"), s.clone(), v.clone())).collect();
+    let mut meta = extra.clone();
+    if let Some(a) = average.filter(|a| a.count > 0) {
+        if a.mean.len() != model.specs.len() {
+            return Err(Error::Shape { op: "checkpoint", detail: format!("a weight average of {} tensors for {} parameters", a.mean.len(), model.specs.len()) });
+        }
+        meta.insert("averaged".into(), a.count.to_string());
+        for (spec, m) in model.specs.iter().zip(&a.mean) {
+            tensors.push((format!("average/{}", spec.name), spec.shape.clone(), m.clone()));
+        }
+    }
     for (i, (spec, t)) in model.specs.iter().zip(&model.params).enumerate() {
         tensors.push((format!("param/{}", spec.name), spec.shape.clone(), t.to_vec()?));
         if let Some(slot) = opt.slot(i) {
@@ -47,7 +65,6 @@ pub fn save_with_inputs(path: &Path, model: &Model, opt: &Optimizer, extra: &Met
     if let Some(bad) = first_non_finite(tensors.iter().map(|(n, _, v)| (n.as_str(), v.as_slice()))) {
         return Err(Error::NonFinite(format!("{} not written: {bad}", path.display())));
     }
-    let mut meta = extra.clone();
     meta.insert("format".into(), FORMAT.into());
     meta.insert("step".into(), opt.step.to_string());
     meta.insert("model".into(), serde_json::to_string(&model.config).expect("config serialises"));
@@ -123,6 +140,8 @@ pub struct Loaded {
     pub metadata: Metadata,
     /// The `input/<name>` tensors, by name without the prefix.
     pub inputs: BTreeMap<String, (Vec<usize>, Vec<f32>)>,
+    /// The run's weight average, where the checkpoint holds one.
+    pub average: Option<WeightAverage>,
 }
 
 /// Loads a checkpoint: the model config from its metadata, every parameter checked by name
@@ -152,6 +171,11 @@ pub fn load(path: &Path, gpu: &Gpu) -> Result<Loaded> {
             Some((s, v)) => Ok(Some(Tensor::from_slice(gpu, s, v)?)),
         }
     };
+    let averaged: Option<u64> = match st.metadata.get("averaged") {
+        None => None,
+        Some(n) => Some(n.parse().map_err(|_| bad(format!("metadata averaged {n:?} is not a count")))?),
+    };
+    let mut average = averaged.map(|count| WeightAverage::resume(count, Vec::with_capacity(specs.len())));
     let mut params = Vec::with_capacity(specs.len());
     let mut optimizer = Optimizer::new(opt_config, specs.len());
     optimizer.step = step;
@@ -162,12 +186,23 @@ pub fn load(path: &Path, gpu: &Gpu) -> Result<Loaded> {
             let second = tensor(&format!("optim/{}/1", spec.name), &spec.shape)?;
             optimizer.set_slot(i, Slot { first, second });
         }
+        if let Some(a) = average.as_mut() {
+            let name = format!("average/{}", spec.name);
+            match st.tensors.get(&name) {
+                Some((s, v)) if s == &spec.shape => a.mean.push(v.clone()),
+                Some((s, _)) => return Err(bad(format!("tensor {name} is {s:?} but the model needs {:?}", spec.shape))),
+                None => return Err(bad(format!("missing tensor {name} (the metadata says the run averaged its weights)"))),
+            }
+        }
     }
-    let known: std::collections::HashSet<String> =
-        specs.iter().flat_map(|s| [format!("param/{}", s.name), format!("optim/{}/0", s.name), format!("optim/{}/1", s.name)]).collect();
+    let known: std::collections::HashSet<String> = specs
+        .iter()
+        .flat_map(|s| [format!("param/{}", s.name), format!("optim/{}/0", s.name), format!("optim/{}/1", s.name)])
+        .chain(averaged.is_some().then(|| specs.iter().map(|s| format!("average/{}", s.name))).into_iter().flatten())
+        .collect();
     if let Some(extra) = st.tensors.keys().find(|k| !known.contains(*k) && !k.starts_with("input/")) {
         return Err(bad(format!("tensor {extra} is not part of this model")));
     }
     let inputs = st.tensors.into_iter().filter_map(|(k, v)| k.strip_prefix("input/").map(|n| (n.to_string(), v))).collect();
-    Ok(Loaded { model: Model { config, specs, params }, optimizer, metadata: st.metadata, inputs })
+    Ok(Loaded { model: Model { config, specs, params }, optimizer, metadata: st.metadata, inputs, average })
 }

@@ -162,6 +162,112 @@ fn train_resume_eval_predict_report() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The parameters of a checkpoint under `prefix` ("param/" or "average/"), by name.
+fn checkpoint_tensors(path: &Path, prefix: &str) -> std::collections::BTreeMap<String, Vec<f32>> {
+    let st = rpnet_gpu::checkpoint::read_safetensors(path).unwrap();
+    st.tensors.into_iter().filter_map(|(n, (_, v))| Some((n.strip_prefix(prefix)?.to_string(), v))).collect()
+}
+
+#[test]
+fn the_weight_average_is_the_mean_of_its_snapshots_and_survives_a_resume() {
+    let dir = scratch("average");
+    let (whole, parts) = (dir.join("whole"), dir.join("parts"));
+    let averaging = ["--average-from", "2", "--average-every", "1", "--no-eval"];
+    let mut args = train_args(whole.to_str().unwrap(), "4");
+    args.extend_from_slice(&averaging);
+    let (code, out, err) = run(&args);
+    assert_eq!(code, 0, "{out}{err}");
+
+    // The same run in three invocations, the weights after steps 2 and 3 kept on the way.
+    let p = parts.to_str().unwrap();
+    let mut args = train_args(p, "2");
+    args.extend_from_slice(&averaging);
+    let (code, out, err) = run(&args);
+    assert_eq!(code, 0, "{out}{err}");
+    let mut snapshots = vec![checkpoint_tensors(&parts.join("last.safetensors"), "param/")];
+    for steps in ["3", "4"] {
+        let (code, out, err) = run(&["train", "--resume", p, "--steps", steps, "--quiet", "--no-eval"]);
+        assert_eq!(code, 0, "{out}{err}");
+        snapshots.push(checkpoint_tensors(&parts.join("last.safetensors"), "param/"));
+    }
+    let average = checkpoint_tensors(&whole.join("average.safetensors"), "param/");
+    assert_eq!(checkpoint_tensors(&parts.join("average.safetensors"), "param/"), average, "a resumed run averages as one never stopped");
+    assert_eq!(checkpoint_tensors(&whole.join("last.safetensors"), "average/"), average, "the run's state carries the average");
+    assert_eq!(snapshots[2], checkpoint_tensors(&whole.join("last.safetensors"), "param/"));
+    // The running mean of the weights after steps 2, 3 and 4, in the same f32 arithmetic.
+    let mut changed = 0;
+    for (name, got) in &average {
+        let mut mean = snapshots[0][name].clone();
+        for (n, snap) in snapshots[1..].iter().enumerate() {
+            let w = 1.0 / (n + 2) as f32;
+            for (m, x) in mean.iter_mut().zip(&snap[name]) {
+                *m += (x - *m) * w;
+            }
+        }
+        assert_eq!(got, &mean, "{name}");
+        changed += usize::from(got != &snapshots[2][name]);
+    }
+    assert!(changed > 50, "the average differs from the last weights in only {changed} tensors");
+
+    // It is a checkpoint eval reads, and the one a run tests when asked.
+    let avg = whole.join("average.safetensors");
+    let (code, out, err) = run(&["eval", "--checkpoint", avg.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{out}{err}");
+    let tested = dir.join("tested");
+    let mut args = train_args(tested.to_str().unwrap(), "3");
+    args.extend_from_slice(&["--average-from", "2", "--test-checkpoint", "average"]);
+    let (code, out, err) = run(&args);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("average.safetensors, step 3)"), "{out}");
+    let config = std::fs::read_to_string(tested.join("config.json")).unwrap();
+    assert!(config.contains("\"average\"") && config.contains("\"every\": 10"), "{config}");
+    let (code, _, err) = run(&["train", "--scene", scene().to_str().unwrap(), "--average-every", "5", "--run", dir.join("x").to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--average-from"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_jobs_keypoint_rows_are_kept_with_the_scene_and_redone_when_a_frame_changes() {
+    use rpnet_gpu::baseline::evaluate::FeatureKind;
+    use rpnet_gpu::baseline::{BaselineConfig, Mode};
+    use rpnet_gpu::experiment::keypoints::{cached_row, paper_rows};
+    use rpnet_gpu::experiment::report::Evaluation;
+    let dir = scratch("keypoint-rows");
+    let s = dir.join("scene");
+    copy_scene(scene(), &s);
+    let first = paper_rows(&s, 1, true).unwrap();
+    let full = BaselineConfig { mode: Mode::Full, ..BaselineConfig::default() };
+    let kept = cached_row(&s, 1, FeatureKind::Surf, &full).unwrap();
+    assert!(kept.exists() && cached_row(&s, 1, FeatureKind::Surf, &BaselineConfig::default()).unwrap().exists());
+    // Marked, so that reading it back shows: the second job reads, it does not recompute.
+    let mut marked = Evaluation::load(&kept).unwrap();
+    marked.source = "kept by the first job".into();
+    std::fs::write(&kept, serde_json::to_string(&marked).unwrap()).unwrap();
+    let again = paper_rows(&s, 1, true).unwrap();
+    assert_eq!(again[1].source, "kept by the first job");
+    // The same rows, to the last digit or so: serde_json's default float parsing can land
+    // an ulp away from the value written.
+    assert_eq!(again[0].pairs.len(), first[0].pairs.len());
+    for (a, b) in again[0].pairs.iter().zip(&first[0].pairs) {
+        assert_eq!((&a.image_a, &a.image_b, &a.failure, a.errors.failed), (&b.image_a, &b.image_b, &b.failure, b.errors.failed));
+        for (x, y) in [(a.errors.translation_m, b.errors.translation_m), (a.errors.rotation_deg, b.errors.rotation_deg), (a.errors.direction_deg, b.errors.direction_deg)] {
+            assert!((x - y).abs() <= 1e-12 * y.abs().max(1.0), "{}-{}: read back {x}, computed {y}", a.image_a, a.image_b);
+        }
+    }
+    // A frame written again (a new modification time) is another input: computed again,
+    // and the row kept for the old frame removed.
+    let frame = s.join(&first[1].pairs[0].image_a);
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    std::fs::write(&frame, std::fs::read(&frame).unwrap()).unwrap();
+    let moved = cached_row(&s, 1, FeatureKind::Surf, &full).unwrap();
+    assert_ne!(moved, kept);
+    let redone = paper_rows(&s, 1, true).unwrap();
+    assert_ne!(redone[1].source, "kept by the first job");
+    assert!(moved.exists() && !kept.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn averaged_poses_respect_the_quaternion_double_cover() {
     use glam::{DQuat, DVec3};

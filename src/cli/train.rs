@@ -4,7 +4,7 @@
 use super::data::parse_variant;
 use super::{finite, open_gpu, usage, Failure, Outcome, Switch};
 use clap::{Args, ValueEnum};
-use rpnet_gpu::experiment::config::{short_side_for, TestCheckpoint, TrainConfig};
+use rpnet_gpu::experiment::config::{short_side_for, TestCheckpoint, TrainConfig, WeightAveraging};
 use rpnet_gpu::metrics::{table_header, table_row};
 use rpnet_gpu::experiment::progress::duration;
 use rpnet_gpu::experiment::report::{self, Evaluation};
@@ -43,6 +43,8 @@ pub enum WhichCheckpoint {
     Best,
     /// The end of the training budget.
     Last,
+    /// The mean of the weights from --average-from on.
+    Average,
 }
 
 /// Options of `train`. Those that change a new run's config.json
@@ -169,6 +171,13 @@ pub struct TrainArgs {
     /// The checkpoint evaluated on the test pairs at the end.
     #[arg(long = "test-checkpoint", value_enum, conflicts_with = "resume")]
     test_checkpoint: Option<WhichCheckpoint>,
+    /// Average the weights from this step on (written as average.safetensors; test it with
+    /// --test-checkpoint average); `off` for none.
+    #[arg(long = "average-from", value_name = "STEP|off", value_parser = parse_average_from, conflicts_with = "resume")]
+    average_from: Option<AverageFrom>,
+    /// Steps between the snapshots averaged [default: 10].
+    #[arg(long = "average-every", value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "resume")]
+    average_every: Option<u64>,
     /// Data-parallel replicas on the adapter, or auto (one per core on a CPU adapter).
     #[arg(long, default_value = "auto", value_parser = parse_replicas)]
     replicas: Replicas,
@@ -178,6 +187,17 @@ pub struct TrainArgs {
     /// No progress output.
     #[arg(long)]
     quiet: bool,
+}
+
+/// `--average-from`: a step, or none (`off`).
+#[derive(Clone, Copy, Debug)]
+pub struct AverageFrom(Option<u64>);
+
+fn parse_average_from(v: &str) -> Result<AverageFrom, String> {
+    match v {
+        "off" => Ok(AverageFrom(None)),
+        _ => v.parse().map(|s| AverageFrom(Some(s))).map_err(|_| "expects a step or off".into()),
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -237,7 +257,17 @@ impl TrainArgs {
             cfg.test_checkpoint = match v {
                 WhichCheckpoint::Best => TestCheckpoint::Best,
                 WhichCheckpoint::Last => TestCheckpoint::Last,
+                WhichCheckpoint::Average => TestCheckpoint::Average,
             };
+        }
+        if let Some(AverageFrom(from)) = self.average_from {
+            cfg.average = from.map(|from| WeightAveraging { from, every: cfg.average.map_or(10, |a| a.every) });
+        }
+        if let Some(every) = self.average_every {
+            match cfg.average.as_mut() {
+                Some(a) => a.every = every,
+                None => return Err(usage("--average-every needs --average-from (the step the averaging starts at)")),
+            }
         }
         for (switch, slot) in [(self.dropout, &mut m.dropout), (self.random_crops, &mut cfg.random_crops), (self.mirror, &mut cfg.mirror), (self.crop_rotation, &mut cfg.crop_rotation)] {
             if let Some(s) = switch {
@@ -341,7 +371,7 @@ fn describe(cfg: &TrainConfig) -> String {
         OptimizerKind::Adam { .. } => "adam".into(),
     };
     format!(
-        "{} on {}: input {} (frames resized to {}), width {}, batch {} pairs, {} steps, {opt} lr {} (x{} every {}), weight decay {}{}, {}tested at the {} checkpoint",
+        "{} on {}: input {} (frames resized to {}), width {}, batch {} pairs, {} steps, {opt} lr {} (x{} every {}), weight decay {}{}, {}{}tested at the {} checkpoint",
         m.variant.paper_name(),
         cfg.scene.display(),
         m.input,
@@ -359,6 +389,7 @@ fn describe(cfg: &TrainConfig) -> String {
             (true, false) => "random crops, ",
             (true, true) => "random crops labelled with their turn, ",
         },
+        cfg.average.map_or(String::new(), |a| format!("weights averaged from step {} every {}, ", a.from, a.every)),
         cfg.test_checkpoint.name()
     )
 }

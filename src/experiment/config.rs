@@ -53,6 +53,10 @@ pub struct TrainConfig {
     /// it: the best on validation.
     #[serde(default)]
     pub test_checkpoint: TestCheckpoint,
+    /// The running mean of the weights over the end of the run (`average.safetensors`).
+    /// Older configs lack it: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub average: Option<WeightAveraging>,
     /// Every command that trained in the run folder: the start, then each resume.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub history: Vec<Invocation>,
@@ -92,6 +96,21 @@ pub fn utc_now() -> String {
     format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
 }
 
+/// Snapshots of the weights from step `from` on, one every `every` steps, averaged
+/// (`nn::average`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct WeightAveraging {
+    pub from: u64,
+    pub every: u64,
+}
+
+impl WeightAveraging {
+    /// Whether the weights after `done` steps are one of the snapshots.
+    pub fn takes(&self, done: u64) -> bool {
+        done >= self.from && (done - self.from) % self.every.max(1) == 0
+    }
+}
+
 /// Which checkpoint a run is judged by.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -101,6 +120,9 @@ pub enum TestCheckpoint {
     Best,
     /// The end of the fixed training budget.
     Last,
+    /// The running mean of the weights (`TrainConfig::average`; the last when the run
+    /// averages none).
+    Average,
 }
 
 impl TestCheckpoint {
@@ -109,11 +131,12 @@ impl TestCheckpoint {
         match self {
             TestCheckpoint::Best => "best",
             TestCheckpoint::Last => "last",
+            TestCheckpoint::Average => "average",
         }
     }
 
     pub fn from_name(name: &str) -> Option<TestCheckpoint> {
-        [TestCheckpoint::Best, TestCheckpoint::Last].into_iter().find(|c| c.name() == name)
+        [TestCheckpoint::Best, TestCheckpoint::Last, TestCheckpoint::Average].into_iter().find(|c| c.name() == name)
     }
 }
 
@@ -157,6 +180,7 @@ impl TrainConfig {
             checkpoint_every: 5 * steps_per_epoch,
             pair_seed: 1,
             test_checkpoint: TestCheckpoint::Best,
+            average: None,
             history: Vec::new(),
         }
     }
@@ -231,6 +255,7 @@ impl TrainConfig {
             // steadily to the last step while the best validation score can come at step
             // 100), so a minutes-long run is judged at the end of its budget.
             test_checkpoint: TestCheckpoint::Last,
+            average: None,
             history: Vec::new(),
         }
     }
@@ -243,6 +268,14 @@ impl TrainConfig {
         }
         if self.steps == 0 {
             return Err("--steps must be at least 1".into());
+        }
+        if let Some(a) = self.average {
+            if a.every == 0 {
+                return Err("--average-every must be at least 1".into());
+            }
+            if a.from > self.steps {
+                return Err(format!("--average-from {} lies past the run's {} steps", a.from, self.steps));
+            }
         }
         if crate::nn::googlenet::parameter_specs(m).is_err() {
             return Err(format!("--input {} is too small for GoogLeNet's five poolings (48 works)", m.input));

@@ -18,6 +18,7 @@ use crate::error::{input_err, Error, Result};
 use crate::geometry::{wxyz, Pose};
 use crate::gpu::Gpu;
 use crate::nn::googlenet::{self, ModelConfig, Targets};
+use crate::nn::average::WeightAverage;
 use crate::nn::model::Model;
 use crate::nn::optim::Optimizer;
 use crate::nn::replicas::{Replica, Replicas};
@@ -46,16 +47,21 @@ impl RunDir {
     pub fn best(&self) -> PathBuf {
         self.0.join("best.safetensors")
     }
+    /// The running mean of the weights (`TrainConfig::average`): parameters only, the
+    /// snapshot count in its metadata (`averaged_snapshots`).
+    pub fn average(&self) -> PathBuf {
+        self.0.join("average.safetensors")
+    }
     /// The progress log: a line every tenth of the run, validations, the stop.
     pub fn log(&self) -> PathBuf {
         self.0.join("train.log")
     }
     /// The checkpoint to evaluate: the last, or the best on validation when asked and there is one.
     pub fn final_checkpoint(&self, which: TestCheckpoint) -> PathBuf {
-        if which == TestCheckpoint::Best && self.best().exists() {
-            self.best()
-        } else {
-            self.last()
+        match which {
+            TestCheckpoint::Best if self.best().exists() => self.best(),
+            TestCheckpoint::Average if self.average().exists() => self.average(),
+            _ => self.last(),
         }
     }
 }
@@ -335,15 +341,16 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     // A folder with a config but no checkpoint is a start that failed (a bad frame found by
     // the loader, a kill in the first steps): it holds nothing to keep, so it is started
     // again rather than blocking a retry with the same --run.
-    let (model, opt, mut best) = if !fresh {
+    let (model, opt, mut best, mut average) = if !fresh {
         let loaded = checkpoint::load(&run.last(), gpu)?;
         if loaded.model.config != cfg.model {
             return Err(input_err(&run.last(), None, "the checkpoint's model differs from the run's config.json"));
         }
         let best = loaded.metadata.get("best_score").zip(loaded.metadata.get("best_step")).and_then(|(s, t)| Some((s.parse().ok()?, t.parse().ok()?)));
-        (loaded.model, loaded.optimizer, best)
+        (loaded.model, loaded.optimizer, best, loaded.average.unwrap_or_default())
     } else {
-        fresh_model(gpu, &cfg)?
+        let (model, opt, best) = fresh_model(gpu, &cfg)?;
+        (model, opt, best, WeightAverage::default())
     };
     let start = opt.step;
     // A fresh start's history begins again (a stub's is dropped); a resume adds its line.
@@ -425,6 +432,10 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         append_line(&run.metrics(), &serde_json::json!({ "step": step, "loss": losses.total, "terms": terms, "lr": lr, "pairs_per_s": pairs_per_s, "seconds": dt }))?;
         let done = step + 1;
         progress.update(done, &format!("loss {:.3}  {pairs_per_s:.1} pairs/s", losses.total));
+        if cfg.average.is_some_and(|a| a.takes(done)) {
+            let snapshot = replicas.primary().model.params.iter().map(Tensor::to_vec).collect::<Result<Vec<_>>>()?;
+            average.add(&snapshot)?;
+        }
 
         if cfg.validate_every > 0 && done % cfg.validate_every == 0 || done == cfg.steps {
             if let Some(floor) = &floor {
@@ -452,10 +463,13 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
             }
         }
         if done % cfg.checkpoint_every.max(1) == 0 || done == cfg.steps {
-            checkpoint::save_with_inputs(&run.last(), &replicas.primary().model, &replicas.primary().opt, &checkpoint_metadata(&cfg, best), &inputs).map_err(|e| match e {
-                Error::NonFinite(what) => diverged(format!("the parameters became non-finite ({what})"), &mut progress),
-                e => e,
-            })?;
+            let primary = replicas.primary();
+            checkpoint::save_run_state(&run.last(), &primary.model, &primary.opt, &checkpoint_metadata(&cfg, best), &inputs, Some(&average))
+                .and_then(|()| save_average(run, &cfg, &primary.model, &average, done, &inputs))
+                .map_err(|e| match e {
+                    Error::NonFinite(what) => diverged(format!("the parameters became non-finite ({what})"), &mut progress),
+                    e => e,
+                })?;
             last_saved = done;
         }
     }
@@ -534,6 +548,27 @@ pub fn write_curves(run: &RunDir) -> Result<Vec<PathBuf>> {
         written.push(png);
     }
     Ok(written)
+}
+
+/// The weight average as a checkpoint of its own (`RunDir::average`), for `eval` and
+/// `predict`: the mean as the parameters, no optimiser state. The run's state, average
+/// included, lives in last.safetensors; this file is rewritten from it at every checkpoint.
+fn save_average(run: &RunDir, cfg: &TrainConfig, model: &Model, average: &WeightAverage, step: u64, inputs: &[checkpoint::HostTensor]) -> Result<()> {
+    if average.count == 0 {
+        return Ok(());
+    }
+    let mut mean = Model { config: model.config, specs: model.specs.clone(), params: model.params.clone() };
+    mean.set_parameters(model.params[0].gpu(), &average.mean)?;
+    let mut opt = Optimizer::new(cfg.optimizer, mean.specs.len());
+    opt.step = step;
+    let mut meta = checkpoint_metadata(cfg, None);
+    // Not "averaged": that key says a file carries a run's average beside its weights.
+    meta.insert("averaged_snapshots".into(), average.count.to_string());
+    if let Some(a) = cfg.average {
+        meta.insert("averaged_from".into(), a.from.to_string());
+        meta.insert("averaged_every".into(), a.every.to_string());
+    }
+    checkpoint::save_with_inputs(&run.average(), &mean, &opt, &meta, inputs)
 }
 
 /// Removes the temporary files of atomic writes that a kill interrupted (`.NAME.tmpPID`).
