@@ -59,11 +59,64 @@ pub fn evaluate_split(scene: &Path, split: &str, pair_seed: u64, kind: FeatureKi
 }
 
 /// The paper's two keypoint rows on a scene's test pairs: SURFSmall and SURFFull, with the
-/// authors' settings, on every core.
+/// authors' settings, on every core. They depend on no network, so each is kept in the
+/// scene's folder (`cached_row`) and a later job on the same frames reads it back.
 pub fn paper_rows(scene: &Path, pair_seed: u64, quiet: bool) -> Result<Vec<Evaluation>> {
     let workers = crate::workers::default_count();
     [Mode::Small, Mode::Full]
         .into_iter()
-        .map(|mode| evaluate_split(scene, "test", pair_seed, FeatureKind::Surf, &BaselineConfig { mode, ..BaselineConfig::default() }, workers, quiet))
+        .map(|mode| {
+            let cfg = BaselineConfig { mode, ..BaselineConfig::default() };
+            let cache = cached_row(scene, pair_seed, FeatureKind::Surf, &cfg)?;
+            if let Ok(eval) = Evaluation::load(&cache) {
+                if !quiet {
+                    eprintln!("{}: the results of an earlier job on the same frames, pairs and settings ({})", eval.method, cache.display());
+                }
+                return Ok(eval);
+            }
+            let eval = evaluate_split(scene, "test", pair_seed, FeatureKind::Surf, &cfg, workers, quiet)?;
+            forget_other_rows(&cache);
+            crate::fsutil::write_atomic(&cache, serde_json::to_string(&eval).expect("results serialise").as_bytes())?;
+            Ok(eval)
+        })
         .collect()
+}
+
+/// Where a keypoint row is kept: `keypoint_row_<feature>_<mode>_<key>.json` in the scene,
+/// the key a fingerprint of all it was computed from: this build, the pose files and the
+/// focal lengths, the test pairs, each frame's size and modification time, the settings.
+/// A change to any of them names another file.
+pub fn cached_row(scene: &Path, pair_seed: u64, kind: FeatureKind, cfg: &BaselineConfig) -> Result<std::path::PathBuf> {
+    use crate::data::fingerprint::Fnv64;
+    let pairs = ScenePairs::load(scene, pair_seed)?;
+    let mut h = Fnv64::default();
+    h.bytes(crate::VERSION.as_bytes()).bytes(crate::data::fingerprint::scene(scene)?.as_bytes());
+    h.bytes(&std::fs::read(scene.join("reconstruction.nvm")).unwrap_or_default());
+    h.bytes(format!("{kind:?} {cfg:?}").as_bytes());
+    for p in &pairs.test {
+        for image in [&p.image_a, &p.image_b] {
+            h.bytes(image.as_bytes()).bytes(&[0]);
+            if let Ok(meta) = std::fs::metadata(scene.join(image)) {
+                let modified = meta.modified().ok().and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos());
+                h.bytes(&meta.len().to_le_bytes()).bytes(&modified.to_le_bytes());
+            }
+        }
+    }
+    Ok(scene.join(format!("{}{}.json", row_stem(kind, cfg.mode), h.hex())))
+}
+
+fn row_stem(kind: FeatureKind, mode: Mode) -> String {
+    format!("keypoint_row_{}_{}_", kind.name().to_lowercase(), if mode == Mode::Small { "small" } else { "full" })
+}
+
+/// Removes the rows of the same method kept for earlier frames or settings beside `keep`.
+fn forget_other_rows(keep: &Path) {
+    let (Some(dir), Some(name)) = (keep.parent(), keep.file_name().and_then(|n| n.to_str())) else { return };
+    let Some(stem) = name.rfind('_').map(|i| &name[..=i]) else { return };
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let other = e.file_name().to_string_lossy().into_owned();
+        if other != name && other.starts_with(stem) && other.ends_with(".json") {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
