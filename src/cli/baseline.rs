@@ -7,7 +7,7 @@ use rpnet_gpu::baseline::evaluate::FeatureKind;
 use rpnet_gpu::baseline::{BaselineConfig, Mode};
 use rpnet_gpu::experiment::keypoints;
 use rpnet_gpu::experiment::report;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -55,9 +55,9 @@ pub struct BaselineArgs {
     /// Threads [default: one per core].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     workers: Option<u64>,
-    /// Where the results and plots go.
-    #[arg(long, default_value = ".")]
-    out: PathBuf,
+    /// Where the results and plots go [default: baselines/NAME, NAME the scene folder's].
+    #[arg(long)]
+    out: Option<PathBuf>,
     /// Print the summary as JSON (implies --quiet).
     #[arg(long)]
     json: bool,
@@ -83,7 +83,10 @@ pub fn baseline(a: BaselineArgs) -> Outcome {
     let quiet = a.quiet || a.json;
     let eval = keypoints::evaluate_split(&a.scene, &a.split, 1, kind, &cfg, workers, quiet)?;
     let prefix = format!("baseline_{}_{}_{}_", kind.name().to_ascii_lowercase(), if mode == Mode::Small { "small" } else { "full" }, a.split);
-    let (json, plots) = report::write_evaluation(&a.out, &prefix, &eval)?;
+    // A folder of their own, as runs have runs/: eight files would litter the working directory.
+    let out = a.out.clone().unwrap_or_else(|| Path::new("baselines").join(a.scene.canonicalize().ok().and_then(|p| p.file_name().map(|n| n.to_owned())).unwrap_or_else(|| "scene".into())));
+    std::fs::create_dir_all(&out).map_err(|e| rpnet_gpu::error::input_err(&out, None, format!("cannot create: {e}")))?;
+    let (json, plots) = report::write_evaluation(&out, &prefix, &eval)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "summary": eval.summary, "floor": eval.floor, "seconds_per_pair": eval.seconds_per_pair, "results": json, "plots": plots })).expect("serialises"));
     } else {
