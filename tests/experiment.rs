@@ -220,7 +220,8 @@ fn the_weight_average_is_the_mean_of_its_snapshots_and_survives_a_resume() {
     assert_eq!(code, 0, "{out}{err}");
     assert!(out.contains("average.safetensors, step 3)"), "{out}");
     let config = std::fs::read_to_string(tested.join("config.json")).unwrap();
-    assert!(config.contains("\"average\"") && config.contains("\"every\": 10"), "{config}");
+    // --average-from is the user's step, not rescaled with --steps as the config's own steps are.
+    assert!(config.contains("\"average\"") && config.contains("\"from\": 2") && config.contains("\"every\": 10"), "{config}");
     let (code, _, err) = run(&["train", "--scene", scene().to_str().unwrap(), "--average-every", "5", "--run", dir.join("x").to_str().unwrap()]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--average-from"), "{err}");

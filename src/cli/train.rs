@@ -306,6 +306,10 @@ impl TrainArgs {
         let rescale = |v: u64| if v == 0 { 0 } else { (v * cfg.steps / default_steps.max(1)).max(1) };
         cfg.optimizer.schedule.every = rescale(cfg.optimizer.schedule.every);
         cfg.validate_every = rescale(cfg.validate_every);
+        // A config's own averaging too; a step given with --average-from is the user's.
+        if let (None, Some(a)) = (self.average_from, cfg.average.as_mut()) {
+            a.from = rescale(a.from);
+        }
         let o = &mut cfg.optimizer;
         match self.optimizer {
             None => {}
