@@ -27,6 +27,16 @@ impl Fnv64 {
         self.0
     }
 
+    /// Feeds a file's size and modification time, or nothing when it is missing (whoever
+    /// reads it next says so): cheap stand-ins for its bytes.
+    pub fn file_stamp(&mut self, path: &Path) -> &mut Fnv64 {
+        if let Ok(meta) = std::fs::metadata(path) {
+            let modified = meta.modified().ok().and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos());
+            self.bytes(&meta.len().to_le_bytes()).bytes(&modified.to_le_bytes());
+        }
+        self
+    }
+
     pub fn hex(&self) -> String {
         format!("{:016x}", self.0)
     }
@@ -52,11 +62,7 @@ pub fn frames(root: &Path, split: Split, frames: &[Frame]) -> Result<u64> {
     let mut h = Fnv64::default();
     h.bytes(&read(&root.join(split.file_name()))?);
     for f in frames {
-        h.bytes(f.image.as_bytes());
-        if let Ok(meta) = std::fs::metadata(root.join(&f.image)) {
-            let modified = meta.modified().ok().and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos());
-            h.bytes(&meta.len().to_le_bytes()).bytes(&modified.to_le_bytes());
-        }
+        h.bytes(f.image.as_bytes()).file_stamp(&root.join(&f.image));
     }
     Ok(h.value())
 }

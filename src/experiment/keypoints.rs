@@ -95,11 +95,7 @@ pub fn cached_row(scene: &Path, pair_seed: u64, kind: FeatureKind, cfg: &Baselin
     h.bytes(format!("{kind:?} {cfg:?}").as_bytes());
     for p in &pairs.test {
         for image in [&p.image_a, &p.image_b] {
-            h.bytes(image.as_bytes()).bytes(&[0]);
-            if let Ok(meta) = std::fs::metadata(scene.join(image)) {
-                let modified = meta.modified().ok().and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos());
-                h.bytes(&meta.len().to_le_bytes()).bytes(&modified.to_le_bytes());
-            }
+            h.bytes(image.as_bytes()).bytes(&[0]).file_stamp(&scene.join(image));
         }
     }
     Ok(scene.join(format!("{}{}.json", row_stem(kind, cfg.mode), h.hex())))
