@@ -13,6 +13,7 @@ use crate::error::{input_err, Error, Result};
 use crate::gpu::Gpu;
 use crate::nn::googlenet::{self, ModelConfig};
 use crate::nn::average::WeightAverage;
+use crate::nn::backend::ParamSpec;
 use crate::nn::model::Model;
 use crate::nn::optim::{Optimizer, OptimizerConfig, Slot};
 use crate::tensor::Tensor;
@@ -40,7 +41,7 @@ pub fn save_with_inputs(path: &Path, model: &Model, opt: &Optimizer, extra: &Met
 /// As `save_with_inputs`, with a run's weight average, so one atomic file holds all a
 /// resume needs.
 pub fn save_run_state(path: &Path, model: &Model, opt: &Optimizer, extra: &Metadata, inputs: &[HostTensor], average: Option<&WeightAverage>) -> Result<()> {
-    let mut tensors: Vec<HostTensor> = inputs.iter().map(|(n, s, v)| (format!("input/{n}"), s.clone(), v.clone())).collect();
+    let mut tensors = input_tensors(inputs);
     let mut meta = extra.clone();
     if let Some(a) = average.filter(|a| a.count > 0) {
         if a.mean.len() != model.specs.len() {
@@ -60,15 +61,41 @@ pub fn save_run_state(path: &Path, model: &Model, opt: &Optimizer, extra: &Metad
             }
         }
     }
+    write(path, tensors, meta, &model.config, &opt.config, opt.step)
+}
+
+/// A checkpoint of weights held on the host (a run's weight average), with no optimiser
+/// state: loadable for evaluation and prediction like any other, without a trip through
+/// the device.
+pub fn save_host_weights(path: &Path, config: &ModelConfig, specs: &[ParamSpec], weights: &[Vec<f32>], opt: &OptimizerConfig, step: u64, extra: &Metadata, inputs: &[HostTensor]) -> Result<()> {
+    if weights.len() != specs.len() {
+        return Err(Error::Shape { op: "checkpoint", detail: format!("{} weight tensors for {} parameters", weights.len(), specs.len()) });
+    }
+    let mut tensors = input_tensors(inputs);
+    for (spec, w) in specs.iter().zip(weights) {
+        if w.len() != spec.shape.iter().product::<usize>() {
+            return Err(Error::Shape { op: "checkpoint", detail: format!("{} needs {} values, got {}", spec.name, spec.shape.iter().product::<usize>(), w.len()) });
+        }
+        tensors.push((format!("param/{}", spec.name), spec.shape.clone(), w.clone()));
+    }
+    write(path, tensors, extra.clone(), config, opt, step)
+}
+
+fn input_tensors(inputs: &[HostTensor]) -> Vec<HostTensor> {
+    inputs.iter().map(|(n, s, v)| (format!("input/{n}"), s.clone(), v.clone())).collect()
+}
+
+/// Encodes the tensors and the metadata every checkpoint carries, and writes them atomically.
+fn write(path: &Path, tensors: Vec<HostTensor>, mut meta: Metadata, model: &ModelConfig, opt: &OptimizerConfig, step: u64) -> Result<()> {
     // A checkpoint is what a run falls back on: one holding a NaN or an infinity would be
     // a "last good" state that is not, so it is never written.
     if let Some(bad) = first_non_finite(tensors.iter().map(|(n, _, v)| (n.as_str(), v.as_slice()))) {
         return Err(Error::NonFinite(format!("{} not written: {bad}", path.display())));
     }
     meta.insert("format".into(), FORMAT.into());
-    meta.insert("step".into(), opt.step.to_string());
-    meta.insert("model".into(), serde_json::to_string(&model.config).expect("config serialises"));
-    meta.insert("optimizer".into(), serde_json::to_string(&opt.config).expect("config serialises"));
+    meta.insert("step".into(), step.to_string());
+    meta.insert("model".into(), serde_json::to_string(model).expect("config serialises"));
+    meta.insert("optimizer".into(), serde_json::to_string(opt).expect("config serialises"));
     let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
         .iter()
         .map(|(name, shape, data)| {

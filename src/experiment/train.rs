@@ -557,10 +557,6 @@ fn save_average(run: &RunDir, cfg: &TrainConfig, model: &Model, average: &Weight
     if average.count == 0 {
         return Ok(());
     }
-    let mut mean = Model { config: model.config, specs: model.specs.clone(), params: model.params.clone() };
-    mean.set_parameters(model.params[0].gpu(), &average.mean)?;
-    let mut opt = Optimizer::new(cfg.optimizer, mean.specs.len());
-    opt.step = step;
     let mut meta = checkpoint_metadata(cfg, None);
     // Not "averaged": that key says a file carries a run's average beside its weights.
     meta.insert("averaged_snapshots".into(), average.count.to_string());
@@ -568,7 +564,7 @@ fn save_average(run: &RunDir, cfg: &TrainConfig, model: &Model, average: &Weight
         meta.insert("averaged_from".into(), a.from.to_string());
         meta.insert("averaged_every".into(), a.every.to_string());
     }
-    checkpoint::save_with_inputs(&run.average(), &mean, &opt, &meta, inputs)
+    checkpoint::save_host_weights(&run.average(), &model.config, &model.specs, &average.mean, &cfg.optimizer, step, &meta, inputs)
 }
 
 /// Removes the temporary files of atomic writes that a kill interrupted (`.NAME.tmpPID`).
