@@ -247,13 +247,13 @@ fn the_jobs_keypoint_rows_are_kept_with_the_scene_and_redone_when_a_frame_change
     std::fs::write(&kept, serde_json::to_string(&marked).unwrap()).unwrap();
     let again = paper_rows(&s, 1, true).unwrap();
     assert_eq!(again[1].source, "kept by the first job");
-    // The same rows, to the last digit or so: serde_json's default float parsing can land
-    // an ulp away from the value written.
+    // The same rows, bit for bit (results files are written shortest-round-trip and read
+    // back exactly).
     assert_eq!(again[0].pairs.len(), first[0].pairs.len());
     for (a, b) in again[0].pairs.iter().zip(&first[0].pairs) {
         assert_eq!((&a.image_a, &a.image_b, &a.failure, a.errors.failed), (&b.image_a, &b.image_b, &b.failure, b.errors.failed));
         for (x, y) in [(a.errors.translation_m, b.errors.translation_m), (a.errors.rotation_deg, b.errors.rotation_deg), (a.errors.direction_deg, b.errors.direction_deg)] {
-            assert!((x - y).abs() <= 1e-12 * y.abs().max(1.0), "{}-{}: read back {x}, computed {y}", a.image_a, a.image_b);
+            assert_eq!(x.to_bits(), y.to_bits(), "{}-{}: read back {x}, computed {y}", a.image_a, a.image_b);
         }
     }
     // A frame written again (a new modification time) is another input: computed again,
