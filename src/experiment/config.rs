@@ -217,10 +217,13 @@ impl TrainConfig {
             short_side: short_side_for(input),
             optimizer: OptimizerConfig {
                 kind: OptimizerKind::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8 },
-                // Quartered every third of the run: the last third at 6.25e-5 settles the
-                // weights (on the built-in job: test rotation 7.10 deg at the end against
-                // 7.85 deg when halved, the translation alike).
-                schedule: StepSchedule { base: 1e-3, gamma: 0.25, every: steps / 3 },
+                // Cut every third of the run. On a CPU adapter halved (last third at
+                // 2.5e-4): over the built-in job's seeds 0-4 its worst test medians were
+                // 0.344 / 0.326 of the floors against 0.372 / 0.349 when quartered, and its
+                // translation lower on every seed (docs/EXPERIMENTS.md, seventh session; an
+                // earlier, smaller job had favoured quartering). The GPU config keeps the
+                // quartering, which was not measured against halving there.
+                schedule: StepSchedule { base: 1e-3, gamma: if cpu_adapter { 0.5 } else { 0.25 }, every: steps / 3 },
                 // Without it the rotation error rises after ~500 steps (the net learns the
                 // training walks' headings: 1.4 deg on them against 7.9 deg on the test
                 // walks at step 1000, on the earlier built-in job). At 1500 steps 0.03
