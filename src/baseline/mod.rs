@@ -53,8 +53,8 @@ struct DescriptorMatrix {
 use simd::LANES;
 
 impl DescriptorMatrix {
-    fn new(rows: &[Vec<f32>]) -> DescriptorMatrix {
-        let dim = rows.iter().map(Vec::len).max().unwrap_or(0);
+    /// Rows of up to `dim` values (both sides of a match share it, so their rows line up).
+    fn new(rows: &[Vec<f32>], dim: usize) -> DescriptorMatrix {
         let stride = dim.div_ceil(LANES).max(1) * LANES;
         let mut data = vec![0.0f32; stride * rows.len()];
         for (r, row) in rows.iter().enumerate() {
@@ -64,12 +64,24 @@ impl DescriptorMatrix {
         DescriptorMatrix { stride, data, norms }
     }
 
-    fn row(&self, r: usize) -> &[f32] {
-        &self.data[r * self.stride..(r + 1) * self.stride]
-    }
-
     fn len(&self) -> usize {
         self.norms.len()
+    }
+
+    /// The rows in blocks of LANES, each block stored dimension by dimension (one row per
+    /// lane), the last block padded with zero rows whose norms are infinite (never nearest).
+    fn transposed(&self) -> (Vec<f32>, Vec<f32>) {
+        let blocks = self.len().div_ceil(LANES);
+        let mut data = vec![0.0f32; blocks * LANES * self.stride];
+        for (r, row) in self.data.chunks_exact(self.stride).enumerate() {
+            let block = &mut data[(r / LANES) * LANES * self.stride..][..LANES * self.stride];
+            for (d, v) in row.iter().enumerate() {
+                block[d * LANES + r % LANES] = *v;
+            }
+        }
+        let mut norms = self.norms.clone();
+        norms.resize(blocks * LANES, f32::INFINITY);
+        (data, norms)
     }
 }
 
@@ -81,6 +93,8 @@ struct Nearest {
     d2: f32,
 }
 
+/// The sequential search the blocked kernel replaces, kept as the tests' oracle.
+#[cfg(test)]
 impl Nearest {
     const NONE: Nearest = Nearest { index: 0, d1: f32::INFINITY, d2: f32::INFINITY };
 
@@ -97,25 +111,38 @@ impl Nearest {
     }
 }
 
-/// Each row's nearest rows in the other matrix, both ways, from one pass over the squared
-/// distances |a|^2 + |b|^2 - 2 a.b.
-fn nearest_both(a: &DescriptorMatrix, b: &DescriptorMatrix) -> (Vec<Nearest>, Vec<Nearest>) {
-    let (na, nb) = (a.len(), b.len());
-    let (mut for_a, mut for_b) = (vec![Nearest::NONE; na], vec![Nearest::NONE; nb]);
-    let zero = vec![0.0f32; a.stride];
-    let mut dots = vec![0.0f32; 4 * nb];
-    for i0 in (0..na).step_by(4) {
-        let rows = [0, 1, 2, 3].map(|k| if i0 + k < na { a.row(i0 + k) } else { &zero[..] });
-        simd::dots4(rows, &b.data, b.stride, &mut dots);
-        for k in 0..4.min(na - i0) {
-            for j in 0..nb {
-                let d = (a.norms[i0 + k] + b.norms[j] - 2.0 * dots[k * nb + j]).max(0.0);
-                for_a[i0 + k].offer(j, d);
-                for_b[j].offer(i0 + k, d);
+impl Nearest {
+    /// The nearest over all lanes: the smallest distance, the first index that gave it,
+    /// and the second smallest of everything offered (a tie in another lane included), as
+    /// one sequential search over the same candidates would find.
+    fn merge(lanes: &simd::LaneBest) -> Nearest {
+        let mut best = 0;
+        for l in 1..LANES {
+            let (d, i) = (lanes.d1[l], lanes.index[l]);
+            if d < lanes.d1[best] || (d == lanes.d1[best] && i < lanes.index[best]) {
+                best = l;
             }
         }
+        let d2 = (0..LANES).filter(|&l| l != best).map(|l| lanes.d1[l]).fold(lanes.d2[best], f32::min);
+        Nearest { index: lanes.index[best] as usize, d1: lanes.d1[best], d2 }
     }
-    (for_a, for_b)
+}
+
+/// Each row's nearest rows in the other matrix, both ways, from one pass over the squared
+/// distances |a|^2 + |b|^2 - 2 a.b (`simd::nearest_blocks`).
+fn nearest_both(a: &DescriptorMatrix, b: &DescriptorMatrix) -> (Vec<Nearest>, Vec<Nearest>) {
+    nearest_both_with(a, b, simd::nearest_blocks)
+}
+
+type BlockKernel = fn(&[f32], &[f32], &[f32], &[f32], usize, &mut [simd::LaneBest], &mut [simd::LaneBest]);
+
+fn nearest_both_with(a: &DescriptorMatrix, b: &DescriptorMatrix, kernel: BlockKernel) -> (Vec<Nearest>, Vec<Nearest>) {
+    let (bt, b_norms) = b.transposed();
+    let mut for_a = vec![simd::LaneBest::NONE; a.len()];
+    let mut for_b = vec![simd::LaneBest::NONE; b_norms.len() / LANES];
+    kernel(&a.data, &a.norms, &bt, &b_norms, a.stride, &mut for_a, &mut for_b);
+    let for_b = for_b.iter().flat_map(|blk| (0..LANES).map(|l| Nearest { index: blk.index[l] as usize, d1: blk.d1[l], d2: blk.d2[l] }));
+    (for_a.iter().map(Nearest::merge).collect(), for_b.take(b.len()).collect())
 }
 
 /// Brute-force L2 matching with cross-check (a's nearest in b has a as its nearest in a),
@@ -124,7 +151,8 @@ pub fn match_descriptors(a: &[Vec<f32>], b: &[Vec<f32>], keep: usize, ratio: Opt
     if a.is_empty() || b.is_empty() {
         return Vec::new();
     }
-    let (ab, ba) = nearest_both(&DescriptorMatrix::new(a), &DescriptorMatrix::new(b));
+    let dim = a.iter().chain(b).map(Vec::len).max().unwrap_or(0);
+    let (ab, ba) = nearest_both(&DescriptorMatrix::new(a, dim), &DescriptorMatrix::new(b, dim));
     let mut out: Vec<Match> = ab
         .iter()
         .enumerate()
@@ -316,6 +344,62 @@ fn orthonormal(r: DMat3) -> DMat3 {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+
+    /// The matcher before its blocked kernel: each distance from a dot product summed in
+    /// LANES-wide chunks, offered one candidate at a time in index order. The oracle the
+    /// blocked kernel must match bit for bit (so results do not move with the kernel).
+    fn nearest_both_sequential(a: &DescriptorMatrix, b: &DescriptorMatrix) -> (Vec<Nearest>, Vec<Nearest>) {
+        let (mut for_a, mut for_b) = (vec![Nearest::NONE; a.len()], vec![Nearest::NONE; b.len()]);
+        for i in 0..a.len() {
+            for j in 0..b.len() {
+                let (x, y) = (&a.data[i * a.stride..][..a.stride], &b.data[j * b.stride..][..b.stride]);
+                let mut acc = [0.0f32; LANES];
+                for (cx, cy) in x.chunks_exact(LANES).zip(y.chunks_exact(LANES)) {
+                    for l in 0..LANES {
+                        acc[l] += cx[l] * cy[l];
+                    }
+                }
+                let dot: f32 = acc.iter().sum();
+                let d = (a.norms[i] + b.norms[j] - 2.0 * dot).max(0.0);
+                for_a[i].offer(j, d);
+                for_b[j].offer(i, d);
+            }
+        }
+        (for_a, for_b)
+    }
+
+    /// The blocked kernel finds the same nearest, second-nearest distance and index, bit
+    /// for bit, as the sequential search, ties included: descriptors on a coarse grid with
+    /// repeated rows make many distances equal.
+    #[test]
+    fn blocked_nearest_search_is_the_sequential_one_bit_for_bit() {
+        let mut rng = Rng::new(11);
+        for (na, nb, dim, grid) in [(37, 53, 64, 0.0), (64, 30, 128, 0.0), (5, 1, 12, 0.0), (1, 9, 7, 0.0), (29, 41, 64, 4.0), (16, 8, 64, 2.0), (3, 17, 16, 1.0)] {
+            let mut random = |n: usize| -> Vec<Vec<f32>> {
+                (0..n)
+                    .map(|_| (0..dim).map(|_| if grid > 0.0 { (rng.unit() * grid).floor() as f32 / grid as f32 } else { rng.unit() as f32 - 0.5 }).collect())
+                    .collect()
+            };
+            let (mut a, mut b) = (random(na), random(nb));
+            if na > 3 && nb > 3 {
+                a[na - 1] = a[0].clone();
+                b[nb - 1] = b[1].clone();
+                b[2] = a[1].clone();
+            }
+            let (ma, mb) = (DescriptorMatrix::new(&a, dim), DescriptorMatrix::new(&b, dim));
+            let (want_a, want_b) = nearest_both_sequential(&ma, &mb);
+            // The dispatched kernel (AVX2 where the CPU has it) and the portable one.
+            for (kernel, name) in [(simd::nearest_blocks as BlockKernel, "dispatched"), (|a, an, bt, bn, s, fa, fb| simd::nearest_blocks_generic(a, an, bt, bn, s, fa, fb), "portable")] {
+                let (got_a, got_b) = nearest_both_with(&ma, &mb, kernel);
+                for (side, got, want) in [("a", &got_a, &want_a), ("b", &got_b, &want_b)] {
+                    assert_eq!(got.len(), want.len());
+                    for (r, (g, w)) in got.iter().zip(want).enumerate() {
+                        assert_eq!((g.index, g.d1.to_bits(), g.d2.to_bits()), (w.index, w.d1.to_bits(), w.d2.to_bits()), "{name}, {na}x{nb}, {dim}-d, grid {grid}: {side} row {r}: {g:?} against {w:?}");
+                    }
+                }
+            }
+        }
+    }
 
     /// The one-pass matcher finds what comparing every pair of descriptors directly finds.
     #[test]

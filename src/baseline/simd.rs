@@ -41,34 +41,141 @@ dispatch! {
     }
 }
 
-/// Lanes of the dot products (the matcher pads rows to a multiple).
+/// Lanes of the matcher's blocks (the matcher pads rows to a multiple).
 pub const LANES: usize = 8;
 
-/// For each of four rows of `a` (row-major, `stride` values each, padded to LANES) the dot
-/// products with every row of `b`, written to `out[k * rows_b + j]`.
-#[inline(always)]
-fn dots4_generic(a: [&[f32]; 4], b: &[f32], stride: usize, out: &mut [f32]) {
-    let rows_b = b.len() / stride;
-    for j in 0..rows_b {
-        let row = &b[j * stride..(j + 1) * stride];
-        let mut acc = [[0.0f32; LANES]; 4];
-        for (c, bc) in row.chunks_exact(LANES).enumerate() {
-            for (k, acc) in acc.iter_mut().enumerate() {
-                let ac = &a[k][c * LANES..(c + 1) * LANES];
-                for l in 0..LANES {
-                    acc[l] += ac[l] * bc[l];
-                }
-            }
-        }
-        for k in 0..4 {
-            out[k * rows_b + j] = acc[k].iter().sum();
+/// Per lane, the smallest and second-smallest squared distance offered and the index of
+/// the first that gave the smallest: a running nearest-neighbour search split over
+/// LANES interleaved candidate streams, merged at the end.
+#[derive(Debug, Clone, Copy)]
+pub struct LaneBest {
+    pub d1: [f32; LANES],
+    pub d2: [f32; LANES],
+    pub index: [u32; LANES],
+}
+
+impl LaneBest {
+    pub const NONE: LaneBest = LaneBest { d1: [f32::INFINITY; LANES], d2: [f32::INFINITY; LANES], index: [0; LANES] };
+
+    /// Each lane takes its candidate as a sequential search would (strictly smaller wins,
+    /// so on a tie the first index seen stays), written as selects so that it vectorises.
+    #[inline(always)]
+    pub fn offer(&mut self, d: [f32; LANES], index: [u32; LANES]) {
+        for l in 0..LANES {
+            let (better, second) = (d[l] < self.d1[l], d[l] < self.d2[l]);
+            self.d2[l] = if better { self.d1[l] } else if second { d[l] } else { self.d2[l] };
+            self.d1[l] = if better { d[l] } else { self.d1[l] };
+            self.index[l] = if better { index[l] } else { self.index[l] };
         }
     }
 }
 
-dispatch! {
-    fn dots4(a: [&[f32]; 4], b: &[f32], stride: usize, out: &mut [f32]) {
-        dots4_generic(a, b, stride, out)
+/// Rows of `a` taken together against one block of `b`, so the block is read from L1.
+const GROUP: usize = 4;
+
+/// Squared distances |a|^2 + |b|^2 - 2 a.b between every row of `a` (row-major, `stride`
+/// values each, a multiple of LANES) and every row of `b`, given transposed in blocks of
+/// LANES rows (`bt[block][dim][lane]`, norms padded with infinity), each offered to the a
+/// row's lanes (`for_a[i]`, lane = b row mod LANES) and to the b block's (`for_b[block]`).
+/// Each dot product sums dimension d into partial sum d mod LANES and then adds the
+/// partials in order: the order of a dot product over LANES-wide chunks, so distances are
+/// the same on every machine.
+#[inline(always)]
+pub(super) fn nearest_blocks_generic(a: &[f32], a_norms: &[f32], bt: &[f32], b_norms: &[f32], stride: usize, for_a: &mut [LaneBest], for_b: &mut [LaneBest]) {
+    let block = stride * LANES;
+    for g in (0..a_norms.len()).step_by(GROUP) {
+        let rows = g..(g + GROUP).min(a_norms.len());
+        for (blk, (bb, (nb, fb))) in bt.chunks_exact(block).zip(b_norms.chunks_exact(LANES).zip(for_b.iter_mut())).enumerate() {
+            let j: [u32; LANES] = std::array::from_fn(|l| (blk * LANES + l) as u32);
+            for i in rows.clone() {
+                let row = &a[i * stride..(i + 1) * stride];
+                let mut partial = [[0.0f32; LANES]; LANES];
+                for (chunk, columns) in row.chunks_exact(LANES).zip(bb.chunks_exact(LANES * LANES)) {
+                    let chunk: &[f32; LANES] = chunk.try_into().expect("LANES values");
+                    for l in 0..LANES {
+                        let column: &[f32; LANES] = columns[l * LANES..(l + 1) * LANES].try_into().expect("LANES values");
+                        for lane in 0..LANES {
+                            partial[l][lane] += chunk[l] * column[lane];
+                        }
+                    }
+                }
+                let nb: &[f32; LANES] = nb.try_into().expect("LANES norms");
+                let mut d = [0.0f32; LANES];
+                for lane in 0..LANES {
+                    let mut dot = partial[0][lane];
+                    for p in &partial[1..] {
+                        dot += p[lane];
+                    }
+                    d[lane] = (a_norms[i] + nb[lane] - 2.0 * dot).max(0.0);
+                }
+                for_a[i].offer(d, j);
+                fb.offer(d, [i as u32; LANES]);
+            }
+        }
+    }
+}
+
+/// `nearest_blocks_generic`, in AVX2 intrinsics where the CPU has them (LLVM vectorises
+/// either the dot products or the selects of the generic form, not both): the same
+/// multiplies, adds and comparisons in the same order, so the same bits.
+pub fn nearest_blocks(a: &[f32], a_norms: &[f32], bt: &[f32], b_norms: &[f32], stride: usize, for_a: &mut [LaneBest], for_b: &mut [LaneBest]) {
+    assert!(stride % LANES == 0 && a.len() == a_norms.len() * stride && bt.len() == b_norms.len() * stride && b_norms.len() == for_b.len() * LANES && for_a.len() == a_norms.len());
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above); the slices' lengths agree (asserted).
+        return unsafe { avx2::nearest_blocks(a, a_norms, bt, b_norms, stride, for_a, for_b) };
+    }
+    nearest_blocks_generic(a, a_norms, bt, b_norms, stride, for_a, for_b)
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{LaneBest, GROUP, LANES};
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn offer(best: &mut LaneBest, d: __m256, index: __m256i) {
+        let (d1, d2) = (_mm256_loadu_ps(best.d1.as_ptr()), _mm256_loadu_ps(best.d2.as_ptr()));
+        let idx = _mm256_loadu_si256(best.index.as_ptr() as *const __m256i);
+        let better = _mm256_cmp_ps::<_CMP_LT_OQ>(d, d1);
+        let second = _mm256_cmp_ps::<_CMP_LT_OQ>(d, d2);
+        _mm256_storeu_ps(best.d2.as_mut_ptr(), _mm256_blendv_ps(_mm256_blendv_ps(d2, d, second), d1, better));
+        _mm256_storeu_ps(best.d1.as_mut_ptr(), _mm256_blendv_ps(d1, d, better));
+        // idx + ((index - idx) & better), not a blend: LLVM turns a blend before a store into
+        // a masked store, which is slow on AMD CPUs.
+        let idx = _mm256_add_epi32(idx, _mm256_and_si256(_mm256_sub_epi32(index, idx), _mm256_castps_si256(better)));
+        _mm256_storeu_si256(best.index.as_mut_ptr() as *mut __m256i, idx);
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn nearest_blocks(a: &[f32], a_norms: &[f32], bt: &[f32], b_norms: &[f32], stride: usize, for_a: &mut [LaneBest], for_b: &mut [LaneBest]) {
+        let block = stride * LANES;
+        let (zero, two) = (_mm256_setzero_ps(), _mm256_set1_ps(2.0));
+        for g in (0..a_norms.len()).step_by(GROUP) {
+            let rows = g..(g + GROUP).min(a_norms.len());
+            for (blk, fb) in for_b.iter_mut().enumerate() {
+                let bb = bt.as_ptr().add(blk * block);
+                let nb = _mm256_loadu_ps(b_norms.as_ptr().add(blk * LANES));
+                let j = _mm256_add_epi32(_mm256_set1_epi32((blk * LANES) as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+                for i in rows.clone() {
+                    let row = a.as_ptr().add(i * stride);
+                    let mut p = [zero; LANES];
+                    for c in 0..stride / LANES {
+                        let (x, columns) = (row.add(c * LANES), bb.add(c * LANES * LANES));
+                        for (l, p) in p.iter_mut().enumerate() {
+                            *p = _mm256_add_ps(*p, _mm256_mul_ps(_mm256_broadcast_ss(&*x.add(l)), _mm256_loadu_ps(columns.add(l * LANES))));
+                        }
+                    }
+                    let mut dot = p[0];
+                    for q in &p[1..] {
+                        dot = _mm256_add_ps(dot, *q);
+                    }
+                    let d = _mm256_max_ps(_mm256_sub_ps(_mm256_add_ps(_mm256_set1_ps(a_norms[i]), nb), _mm256_mul_ps(two, dot)), zero);
+                    offer(&mut for_a[i], d, j);
+                    offer(fb, d, _mm256_set1_epi32(i as i32));
+                }
+            }
+        }
     }
 }
 
@@ -85,15 +192,5 @@ mod tests {
         assert!(out.iter().enumerate().all(|(i, v)| *v == 1.0 + 2.0 * (a[i] + b[i])));
         scaled_into(&mut out, 0.5, &a);
         assert!(out.iter().enumerate().all(|(i, v)| *v == 0.5 * a[i]));
-        let rows: Vec<Vec<f32>> = (0..4).map(|k| (0..16).map(|i| (k * 16 + i) as f32).collect()).collect();
-        let bm: Vec<f32> = (0..48).map(|i| (i % 7) as f32).collect();
-        let mut dots = vec![0.0f32; 12];
-        dots4([&rows[0], &rows[1], &rows[2], &rows[3]], &bm, 16, &mut dots);
-        for k in 0..4 {
-            for j in 0..3 {
-                let want: f32 = (0..16).map(|i| rows[k][i] * bm[j * 16 + i]).sum();
-                assert_eq!(dots[k * 3 + j], want);
-            }
-        }
     }
 }
