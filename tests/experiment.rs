@@ -395,8 +395,9 @@ fn bad_input_fails_in_one_line() {
 }
 
 /// `experiment` on the tiny scene, two steps a variant: every variant's run and results,
-/// both keypoint rows, one report with Fig. 2 and 3 and the split by pair kind; run again,
-/// it finds everything done and rewrites nothing but the report.
+/// both keypoint rows (kept with the scene for the next experiment), one report with Fig. 2
+/// and 3 and the split by pair kind; run again, it finds everything done and rewrites
+/// nothing but the report.
 #[test]
 fn the_experiment_command_compares_every_variant_with_the_keypoints() {
     let out = scratch("suite");
@@ -422,6 +423,19 @@ fn the_experiment_command_compares_every_variant_with_the_keypoints() {
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("comparison.json")).unwrap()).unwrap();
     assert_eq!(json["summaries"].as_array().unwrap().len(), 6);
     assert!(!json["by_kind"].as_array().unwrap().is_empty(), "the tiny scene's pairs have kinds");
+
+    // The keypoint rows are kept with the scene, as the built-in job keeps them, so an
+    // experiment elsewhere on the same scene reads them back instead of redoing them.
+    let kept = |mode: &str| std::fs::read_dir(scene()).unwrap().flatten().any(|e| e.file_name().to_string_lossy().starts_with(&format!("keypoint_row_surf_{mode}_")));
+    assert!(kept("small") && kept("full"), "no keypoint rows kept in {}", scene().display());
+    let elsewhere = scratch("suite-elsewhere");
+    let (code, stdout, err) = run(&["experiment", "--scene", scene().to_str().unwrap(), "--quick", "--steps", "2", "--variants", "rpnet", "--out", elsewhere.to_str().unwrap()]);
+    assert_eq!(code, 0, "{stdout}{err}");
+    assert!(err.contains("SURFSmall (classical): the results of an earlier run") && err.contains("SURFFull (classical): the results of an earlier run"), "{err}");
+    let pairs = |dir: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(dir.join("baseline_surf_full_test_results.json")).unwrap()).unwrap()["pairs"].clone()
+    };
+    assert_eq!(pairs(&elsewhere), pairs(&out));
 
     let stamp = |f: &str| std::fs::metadata(out.join(f)).unwrap().modified().unwrap();
     let before = (stamp("rpnet/test_results.json"), stamp("baseline_surf_full_test_results.json"));

@@ -59,27 +59,27 @@ pub fn evaluate_split(scene: &Path, split: &str, pair_seed: u64, kind: FeatureKi
 }
 
 /// The paper's two keypoint rows on a scene's test pairs: SURFSmall and SURFFull, with the
-/// authors' settings, on every core. They depend on no network, so each is kept in the
-/// scene's folder (`cached_row`) and a later job on the same frames reads it back.
+/// authors' settings, on every core (`kept_row`).
 pub fn paper_rows(scene: &Path, pair_seed: u64, quiet: bool) -> Result<Vec<Evaluation>> {
-    let workers = crate::workers::default_count();
-    [Mode::Small, Mode::Full]
-        .into_iter()
-        .map(|mode| {
-            let cfg = BaselineConfig { mode, ..BaselineConfig::default() };
-            let cache = cached_row(scene, pair_seed, FeatureKind::Surf, &cfg)?;
-            if let Ok(eval) = Evaluation::load(&cache) {
-                if !quiet {
-                    eprintln!("{}: the results of an earlier job on the same frames, pairs and settings ({})", eval.method, cache.display());
-                }
-                return Ok(eval);
-            }
-            let eval = evaluate_split(scene, "test", pair_seed, FeatureKind::Surf, &cfg, workers, quiet)?;
-            forget_other_rows(&cache);
-            crate::fsutil::write_atomic(&cache, serde_json::to_string(&eval).expect("results serialise").as_bytes())?;
-            Ok(eval)
-        })
-        .collect()
+    [Mode::Small, Mode::Full].into_iter().map(|mode| kept_row(scene, pair_seed, mode, quiet)).collect()
+}
+
+/// One of the paper's keypoint rows (SURF, the authors' settings, `mode`) on a scene's test
+/// pairs. It depends on no network, so it is kept in the scene's folder (`cached_row`) and
+/// a later job or experiment on the same frames reads it back.
+pub fn kept_row(scene: &Path, pair_seed: u64, mode: Mode, quiet: bool) -> Result<Evaluation> {
+    let cfg = BaselineConfig { mode, ..BaselineConfig::default() };
+    let cache = cached_row(scene, pair_seed, FeatureKind::Surf, &cfg)?;
+    if let Ok(eval) = Evaluation::load(&cache) {
+        if !quiet {
+            eprintln!("{}: the results of an earlier run on the same frames, pairs and settings ({})", eval.method, cache.display());
+        }
+        return Ok(eval);
+    }
+    let eval = evaluate_split(scene, "test", pair_seed, FeatureKind::Surf, &cfg, crate::workers::default_count(), quiet)?;
+    forget_other_rows(&cache);
+    crate::fsutil::write_atomic(&cache, serde_json::to_string(&eval).expect("results serialise").as_bytes())?;
+    Ok(eval)
 }
 
 /// Where a keypoint row is kept: `keypoint_row_<feature>_<mode>_<key>.json` in the scene,

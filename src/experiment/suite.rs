@@ -12,7 +12,7 @@ use super::report::{self, Evaluation};
 use super::train::{self, RunDir, TrainOptions};
 use crate::data::scene_pairs::ScenePairs;
 use crate::baseline::evaluate::FeatureKind;
-use crate::baseline::{BaselineConfig, Mode};
+use crate::baseline::Mode;
 use crate::error::Result;
 use crate::gpu::Gpu;
 use crate::nn::googlenet::Variant;
@@ -84,8 +84,7 @@ pub fn run(gpu: &Gpu, opts: &SuiteOptions, mut log: impl FnMut(Event)) -> Result
             continue;
         }
         log(Event::Keypoints(&label));
-        let cfg = BaselineConfig { mode, ..BaselineConfig::default() };
-        let eval = keypoints::evaluate_split(&opts.scene, "test", 1, FeatureKind::Surf, &cfg, crate::workers::default_count(), opts.quiet)?;
+        let eval = keypoints::kept_row(&opts.scene, 1, mode, opts.quiet)?;
         let prefix = file.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix("results.json")).unwrap_or("baseline_").to_string();
         report::write_evaluation(&opts.out, &prefix, &eval)?;
         evals.push(eval);
