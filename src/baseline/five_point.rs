@@ -52,24 +52,34 @@ impl P3 {
     }
 
     fn eval(&self, x: f64, y: f64, z: f64) -> f64 {
-        LEX.iter().map(|&(a, b, c)| self.0[a][b][c] * x.powi(a as i32) * y.powi(b as i32) * z.powi(c as i32)).sum()
+        let (px, py, pz) = (powers(x), powers(y), powers(z));
+        LEX.iter().map(|&(a, b, c)| self.0[a][b][c] * px[a] * py[b] * pz[c]).sum()
     }
 
     /// The gradient in (x, y, z).
     fn grad(&self, x: f64, y: f64, z: f64) -> [f64; 3] {
         let mut g = [0.0; 3];
-        let pw = |v: f64, e: usize| if e == 0 { 0.0 } else { e as f64 * v.powi(e as i32 - 1) };
+        let (px, py, pz) = (powers(x), powers(y), powers(z));
+        let pw = |p: &[f64; 4], e: usize| if e == 0 { 0.0 } else { e as f64 * p[e - 1] };
         for &(a, b, c) in &LEX {
             let k = self.0[a][b][c];
             if k == 0.0 {
                 continue;
             }
-            g[0] += k * pw(x, a) * y.powi(b as i32) * z.powi(c as i32);
-            g[1] += k * x.powi(a as i32) * pw(y, b) * z.powi(c as i32);
-            g[2] += k * x.powi(a as i32) * y.powi(b as i32) * pw(z, c);
+            g[0] += k * pw(&px, a) * py[b] * pz[c];
+            g[1] += k * px[a] * pw(&py, b) * pz[c];
+            g[2] += k * px[a] * py[b] * pw(&pz, c);
         }
         g
     }
+}
+
+/// v^0 .. v^3 as `powi` computes them (binary powering: v^3 = v * (v * v)), without the
+/// library call a runtime exponent costs (a sixth of the small mode's RANSAC time).
+#[inline(always)]
+fn powers(v: f64) -> [f64; 4] {
+    let square = v * v;
+    [1.0, v, square, v * square]
 }
 
 /// The 20 monomials of degree <= 3 as (x, y, z) exponents, in Nister's order: the ten
@@ -261,4 +271,27 @@ fn polish(eqs: &[P3], mut x: f64, mut y: f64, mut z: f64) -> (f64, f64, f64) {
 pub fn essential_from_pose(r: DMat3, t: DVec3) -> DMat3 {
     let tx = DMat3::from_cols(DVec3::new(0.0, t.z, -t.y), DVec3::new(-t.z, 0.0, t.x), DVec3::new(t.y, -t.x, 0.0));
     tx * r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The powers table is `powi`, bit for bit (so polishing finds the same roots as
+    /// before), on values of every size and sign.
+    #[test]
+    fn powers_are_powi_bit_for_bit() {
+        let mut rng = crate::rng::Rng::new(3);
+        for k in 0..100_000 {
+            let v = (rng.unit() - 0.5) * 10f64.powi(k % 40 - 20);
+            for (e, p) in powers(v).iter().enumerate() {
+                assert_eq!(p.to_bits(), v.powi(std::hint::black_box(e as i32)).to_bits(), "{v}^{e}");
+            }
+        }
+        for v in [0.0, -0.0, f64::MIN_POSITIVE, 1e200, -1e-200] {
+            for (e, p) in powers(v).iter().enumerate() {
+                assert_eq!(p.to_bits(), v.powi(std::hint::black_box(e as i32)).to_bits(), "{v}^{e}");
+            }
+        }
+    }
 }
