@@ -41,6 +41,30 @@ dispatch! {
     }
 }
 
+// SURF's box filters: `out[j] += weight * box sum` for the samples `start + j * step` of
+// one row of an integral image, the box given by its corners' offsets (x1 y1, x0 y1, x1 y0,
+// x0 y0).
+dispatch! {
+    fn add_box_row(out: &mut [f64], s: &[f64], start: usize, step: usize, corners: [usize; 4], weight: f64) {
+        let [p, q, r, t] = corners.map(|k| start + k);
+        let n = out.len();
+        if n == 0 {
+            return;
+        }
+        if step == 1 {
+            let (sp, sq, sr, st) = (&s[p..p + n], &s[q..q + n], &s[r..r + n], &s[t..t + n]);
+            for ((((o, a), b), c), d) in out.iter_mut().zip(sp).zip(sq).zip(sr).zip(st) {
+                *o += weight * (a - b - c + d);
+            }
+        } else {
+            for (j, o) in out.iter_mut().enumerate() {
+                let k = j * step;
+                *o += weight * (s[p + k] - s[q + k] - s[r + k] + s[t + k]);
+            }
+        }
+    }
+}
+
 /// Lanes of the matcher's blocks (the matcher pads rows to a multiple).
 pub const LANES: usize = 8;
 

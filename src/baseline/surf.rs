@@ -108,35 +108,57 @@ fn corner_offsets<const N: usize>(pattern: &[[i64; 5]; N], size: i64, stride: us
 /// (i, j) is the filter whose top-left corner is at (j, i) * step, stored shifted by the
 /// margin as OpenCV does, so (i, j) of every layer of an octave is the same point.
 fn layer(int: &Integral, size: i64, step: i64, rows: usize, cols: usize) -> Layer {
-    // Every sample's filter lies inside the image (the grid stops at h - size and w -
-    // size), so its boxes are read at fixed offsets from the sample's corner in the
-    // integral image, without `Integral::sum`'s clamping: the same sums in the same order.
-    let stride = int.w + 1;
-    let (dxx, dyy, dxy) = (corner_offsets(&DXX, size, stride), corner_offsets(&DYY, size, stride), corner_offsets(&DXY, size, stride));
-    let s = &int.s;
-    let apply = |boxes: &[([usize; 4], f64)], base: usize| {
-        let mut total = 0.0;
-        for &([a, b, c, d], weight) in boxes {
-            total += weight * (s[base + a] - s[base + b] - s[base + c] + s[base + d]);
-        }
-        total
-    };
     let margin = (size / 2) / step;
-    let samples_i = 1 + (int.h as i64 - size) / step;
-    let samples_j = 1 + (int.w as i64 - size) / step;
     let mut l = Layer { det: vec![0.0; rows * cols], trace_sign: vec![0; rows * cols] };
-    for i in 0..samples_i.max(0) {
-        for j in 0..samples_j.max(0) {
-            let base = (i * step) as usize * stride + (j * step) as usize;
-            let (a, b, c) = (apply(&dxx, base), apply(&dyy, base), apply(&dxy, base));
-            let (r, cc) = ((i + margin) as usize, (j + margin) as usize);
+    let mut responses = HessianRows::new(int, size, step);
+    for i in 0..responses.rows {
+        let (a, b, c) = responses.row(i);
+        let r = i + margin as usize;
+        for j in 0..a.len() {
+            let cc = j + margin as usize;
             if r < rows && cc < cols {
-                l.det[r * cols + cc] = (a * b - 0.81 * c * c) as f32;
-                l.trace_sign[r * cols + cc] = (a + b).signum() as i8;
+                l.det[r * cols + cc] = (a[j] * b[j] - 0.81 * c[j] * c[j]) as f32;
+                l.trace_sign[r * cols + cc] = (a[j] + b[j]).signum() as i8;
             }
         }
     }
     l
+}
+
+/// The box-filter responses Dxx, Dyy, Dxy of one filter size, a row of samples at a time.
+/// Every sample's filter lies inside the image (the grid stops at h - size and w - size),
+/// so its boxes are read at fixed offsets from the sample's corner in the integral image,
+/// without `Integral::sum`'s clamping. One box at a time over the row, so that at step 1
+/// each box's four corners are four contiguous runs (vectorised); each sample still sums
+/// its boxes in the pattern's order from 0.0, so the responses are the same bits as one
+/// sample at a time.
+struct HessianRows<'a> {
+    int: &'a Integral,
+    step: i64,
+    rows: usize,
+    boxes: [Vec<([usize; 4], f64)>; 3],
+    totals: [Vec<f64>; 3],
+}
+
+impl<'a> HessianRows<'a> {
+    fn new(int: &'a Integral, size: i64, step: i64) -> HessianRows<'a> {
+        let stride = int.w + 1;
+        let samples = |extent: usize| (1 + (extent as i64 - size) / step).max(0) as usize;
+        let boxes = [corner_offsets(&DXX, size, stride).to_vec(), corner_offsets(&DYY, size, stride).to_vec(), corner_offsets(&DXY, size, stride).to_vec()];
+        HessianRows { int, step, rows: samples(int.h), boxes, totals: std::array::from_fn(|_| vec![0.0; samples(int.w)]) }
+    }
+
+    /// Dxx, Dyy and Dxy of the samples of row `i`.
+    fn row(&mut self, i: usize) -> (&[f64], &[f64], &[f64]) {
+        let start = i * self.step as usize * (self.int.w + 1);
+        for (total, boxes) in self.totals.iter_mut().zip(&self.boxes) {
+            total.fill(0.0);
+            for &(corners, weight) in boxes {
+                super::simd::add_box_row(total, &self.int.s, start, self.step as usize, corners, weight);
+            }
+        }
+        (&self.totals[0], &self.totals[1], &self.totals[2])
+    }
 }
 
 /// Keypoints of a grey image (0-255, row-major).
@@ -314,4 +336,39 @@ pub fn describe(img: &[f32], w: usize, h: usize, keypoints: &[Keypoint]) -> Vec<
             d.iter().map(|v| (v / n) as f32).collect()
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The row-wise responses are those of one sample at a time, each sample's boxes summed
+    /// in the pattern's order (the form before), bit for bit in f64.
+    #[test]
+    fn row_wise_box_filters_give_the_per_sample_responses_bit_for_bit() {
+        let mut rng = crate::rng::Rng::new(7);
+        let (w, h) = (83, 61);
+        let img: Vec<f32> = (0..w * h).map(|_| (rng.unit() * 255.0) as f32).collect();
+        let int = Integral::new(&img, w, h);
+        let stride = w + 1;
+        for (size, step) in [(9, 1), (15, 1), (27, 2), (51, 4)] {
+            let patterns = [corner_offsets(&DXX, size, stride).to_vec(), corner_offsets(&DYY, size, stride).to_vec(), corner_offsets(&DXY, size, stride).to_vec()];
+            let mut rows = HessianRows::new(&int, size, step);
+            assert!(rows.rows > 0);
+            for i in 0..rows.rows {
+                let (a, b, c) = rows.row(i);
+                for (k, got) in [a, b, c].into_iter().enumerate() {
+                    assert_eq!(got.len(), 1 + (w - size as usize) / step as usize);
+                    for (j, g) in got.iter().enumerate() {
+                        let base = i * step as usize * stride + j * step as usize;
+                        let mut want = 0.0;
+                        for &([p, q, r, t], weight) in &patterns[k] {
+                            want += weight * (int.s[base + p] - int.s[base + q] - int.s[base + r] + int.s[base + t]);
+                        }
+                        assert_eq!(g.to_bits(), f64::to_bits(want), "size {size}, step {step}, filter {k}, sample ({i}, {j})");
+                    }
+                }
+            }
+        }
+    }
 }
