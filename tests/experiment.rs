@@ -232,15 +232,17 @@ fn the_weight_average_is_the_mean_of_its_snapshots_and_survives_a_resume() {
 fn the_jobs_keypoint_rows_are_kept_with_the_scene_and_redone_when_a_frame_changes() {
     use rpnet_gpu::baseline::evaluate::FeatureKind;
     use rpnet_gpu::baseline::{BaselineConfig, Mode};
+    use rpnet_gpu::data::scene_pairs::ScenePairs;
     use rpnet_gpu::experiment::keypoints::{cached_row, paper_rows};
     use rpnet_gpu::experiment::report::Evaluation;
     let dir = scratch("keypoint-rows");
     let s = dir.join("scene");
     copy_scene(scene(), &s);
     let first = paper_rows(&s, 1, true).unwrap();
+    let pairs = ScenePairs::load(&s, 1).unwrap();
     let full = BaselineConfig { mode: Mode::Full, ..BaselineConfig::default() };
-    let kept = cached_row(&s, 1, FeatureKind::Surf, &full).unwrap();
-    assert!(kept.exists() && cached_row(&s, 1, FeatureKind::Surf, &BaselineConfig::default()).unwrap().exists());
+    let kept = cached_row(&pairs, FeatureKind::Surf, &full).unwrap();
+    assert!(kept.exists() && cached_row(&pairs, FeatureKind::Surf, &BaselineConfig::default()).unwrap().exists());
     // Marked, so that reading it back shows: the second job reads, it does not recompute.
     let mut marked = Evaluation::load(&kept).unwrap();
     marked.source = "kept by the first job".into();
@@ -261,7 +263,7 @@ fn the_jobs_keypoint_rows_are_kept_with_the_scene_and_redone_when_a_frame_change
     let frame = s.join(&first[1].pairs[0].image_a);
     std::thread::sleep(std::time::Duration::from_millis(20));
     std::fs::write(&frame, std::fs::read(&frame).unwrap()).unwrap();
-    let moved = cached_row(&s, 1, FeatureKind::Surf, &full).unwrap();
+    let moved = cached_row(&pairs, FeatureKind::Surf, &full).unwrap();
     assert_ne!(moved, kept);
     let redone = paper_rows(&s, 1, true).unwrap();
     assert_ne!(redone[1].source, "kept by the first job");

@@ -81,7 +81,8 @@ pub fn baseline(a: BaselineArgs) -> Outcome {
     let cfg = BaselineConfig { mode, keep_matches: a.matches as usize, ratio: a.ratio, threshold: a.threshold, refine: a.refine };
     let workers = a.workers.map_or_else(rpnet_gpu::workers::default_count, |w| w as usize);
     let quiet = a.quiet || a.json;
-    let eval = keypoints::evaluate_split(&a.scene, &a.split, 1, kind, &cfg, workers, quiet)?;
+    let pairs = rpnet_gpu::data::scene_pairs::ScenePairs::load(&a.scene, 1)?;
+    let eval = keypoints::evaluate_split(&pairs, &a.split, kind, &cfg, workers, quiet)?;
     let prefix = format!("baseline_{}_{}_{}_", kind.name().to_ascii_lowercase(), if mode == Mode::Small { "small" } else { "full" }, a.split);
     // A folder of their own, as runs have runs/: eight files would litter the working directory.
     let out = a.out.clone().unwrap_or_else(|| Path::new("baselines").join(a.scene.canonicalize().ok().and_then(|p| p.file_name().map(|n| n.to_owned())).unwrap_or_else(|| "scene".into())));

@@ -16,10 +16,10 @@ pub fn method_label(kind: FeatureKind, mode: Mode) -> String {
     format!("{}{} (classical)", kind.name(), if mode == Mode::Small { "Small" } else { "Full" })
 }
 
-/// Runs the baseline on a split of the scene's pairs (generated with `pair_seed` unless
-/// the scene has pair lists) on `workers` threads, with progress bars unless `quiet`.
-pub fn evaluate_split(scene: &Path, split: &str, pair_seed: u64, kind: FeatureKind, cfg: &BaselineConfig, workers: usize, quiet: bool) -> Result<Evaluation> {
-    let pairs = ScenePairs::load(scene, pair_seed)?;
+/// Runs the baseline on a split of a scene's pairs on `workers` threads, with progress
+/// bars unless `quiet`.
+pub fn evaluate_split(pairs: &ScenePairs, split: &str, kind: FeatureKind, cfg: &BaselineConfig, workers: usize, quiet: bool) -> Result<Evaluation> {
+    let scene = pairs.scene.root.as_path();
     let list = pairs.split(split).ok_or_else(|| Error::Training(format!("--split expects train, validation or test, got {split:?}")))?;
     if list.is_empty() {
         return Err(Error::Training(format!("{}: the {split} split has no pairs", scene.display())));
@@ -60,23 +60,25 @@ pub fn evaluate_split(scene: &Path, split: &str, pair_seed: u64, kind: FeatureKi
 
 /// The paper's two keypoint rows on a scene's test pairs: SURFSmall and SURFFull, with the
 /// authors' settings, on every core (`kept_row`).
+/// The pairs are generated with `pair_seed` unless the scene has pair lists.
 pub fn paper_rows(scene: &Path, pair_seed: u64, quiet: bool) -> Result<Vec<Evaluation>> {
-    [Mode::Small, Mode::Full].into_iter().map(|mode| kept_row(scene, pair_seed, mode, quiet)).collect()
+    let pairs = ScenePairs::load(scene, pair_seed)?;
+    [Mode::Small, Mode::Full].into_iter().map(|mode| kept_row(&pairs, mode, quiet)).collect()
 }
 
 /// One of the paper's keypoint rows (SURF, the authors' settings, `mode`) on a scene's test
 /// pairs. It depends on no network, so it is kept in the scene's folder (`cached_row`) and
 /// a later job or experiment on the same frames reads it back.
-pub fn kept_row(scene: &Path, pair_seed: u64, mode: Mode, quiet: bool) -> Result<Evaluation> {
+pub fn kept_row(pairs: &ScenePairs, mode: Mode, quiet: bool) -> Result<Evaluation> {
     let cfg = BaselineConfig { mode, ..BaselineConfig::default() };
-    let cache = cached_row(scene, pair_seed, FeatureKind::Surf, &cfg)?;
+    let cache = cached_row(pairs, FeatureKind::Surf, &cfg)?;
     if let Ok(eval) = Evaluation::load(&cache) {
         if !quiet {
             eprintln!("{}: the results of an earlier run on the same frames, pairs and settings ({})", eval.method, cache.display());
         }
         return Ok(eval);
     }
-    let eval = evaluate_split(scene, "test", pair_seed, FeatureKind::Surf, &cfg, crate::workers::default_count(), quiet)?;
+    let eval = evaluate_split(pairs, "test", FeatureKind::Surf, &cfg, crate::workers::default_count(), quiet)?;
     forget_other_rows(&cache);
     crate::fsutil::write_atomic(&cache, serde_json::to_string(&eval).expect("results serialise").as_bytes())?;
     Ok(eval)
@@ -86,9 +88,9 @@ pub fn kept_row(scene: &Path, pair_seed: u64, mode: Mode, quiet: bool) -> Result
 /// the key a fingerprint of all it was computed from: this build, the pose files and the
 /// focal lengths, the test pairs, each frame's size and modification time, the settings.
 /// A change to any of them names another file.
-pub fn cached_row(scene: &Path, pair_seed: u64, kind: FeatureKind, cfg: &BaselineConfig) -> Result<std::path::PathBuf> {
+pub fn cached_row(pairs: &ScenePairs, kind: FeatureKind, cfg: &BaselineConfig) -> Result<std::path::PathBuf> {
     use crate::data::fingerprint::Fnv64;
-    let pairs = ScenePairs::load(scene, pair_seed)?;
+    let scene = pairs.scene.root.as_path();
     let mut h = Fnv64::default();
     h.bytes(crate::VERSION.as_bytes()).bytes(crate::data::fingerprint::scene(scene)?.as_bytes());
     h.bytes(&std::fs::read(scene.join("reconstruction.nvm")).unwrap_or_default());

@@ -84,7 +84,7 @@ pub fn run(gpu: &Gpu, opts: &SuiteOptions, mut log: impl FnMut(Event)) -> Result
             continue;
         }
         log(Event::Keypoints(&label));
-        let eval = keypoints::kept_row(&opts.scene, 1, mode, opts.quiet)?;
+        let eval = keypoints::kept_row(&pairs, mode, opts.quiet)?;
         let prefix = file.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix("results.json")).unwrap_or("baseline_").to_string();
         report::write_evaluation(&opts.out, &prefix, &eval)?;
         evals.push(eval);
