@@ -47,7 +47,7 @@ mod tests {
     fn results_keep_index_order() {
         let squares = parallel_map(100, 3, |i| Ok(i * i)).unwrap();
         assert_eq!(squares, (0..100).map(|i| i * i).collect::<Vec<_>>());
-        assert!(parallel_map(0, 4, |i| Ok(i)).unwrap().is_empty());
+        assert!(parallel_map(0, 4, Ok).unwrap().is_empty());
     }
 
     #[test]

@@ -143,7 +143,7 @@ pub(super) fn nearest_blocks_generic(a: &[f32], a_norms: &[f32], bt: &[f32], b_n
 /// either the dot products or the selects of the generic form, not both): the same
 /// multiplies, adds and comparisons in the same order, so the same bits.
 pub fn nearest_blocks(a: &[f32], a_norms: &[f32], bt: &[f32], b_norms: &[f32], stride: usize, for_a: &mut [LaneBest], for_b: &mut [LaneBest]) {
-    assert!(stride % LANES == 0 && a.len() == a_norms.len() * stride && bt.len() == b_norms.len() * stride && b_norms.len() == for_b.len() * LANES && for_a.len() == a_norms.len());
+    assert!(stride.is_multiple_of(LANES) && a.len() == a_norms.len() * stride && bt.len() == b_norms.len() * stride && b_norms.len() == for_b.len() * LANES && for_a.len() == a_norms.len());
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above); the slices' lengths agree (asserted).

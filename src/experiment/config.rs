@@ -107,7 +107,7 @@ pub struct WeightAveraging {
 impl WeightAveraging {
     /// Whether the weights after `done` steps are one of the snapshots.
     pub fn takes(&self, done: u64) -> bool {
-        done >= self.from && (done - self.from) % self.every.max(1) == 0
+        done >= self.from && (done - self.from).is_multiple_of(self.every.max(1))
     }
 }
 

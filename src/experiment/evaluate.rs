@@ -149,7 +149,7 @@ pub fn average_pose(poses: &[(DVec3, DQuat)]) -> (DVec3, DQuat) {
             continue;
         }
         let reference = *first.get_or_insert(q);
-        sum = sum + if q.dot(reference) < 0.0 { -q } else { q };
+        sum += if q.dot(reference) < 0.0 { -q } else { q };
     }
     let l = sum.length();
     (t, if l > 0.0 && l.is_finite() { sum / l } else { DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0) })

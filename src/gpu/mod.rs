@@ -160,12 +160,12 @@ impl Gpu {
 
     /// The largest storage binding, the cap on any one tensor.
     pub fn max_binding_bytes(&self) -> u64 {
-        (self.inner.limits.max_storage_buffer_binding_size as u64).min(self.inner.limits.max_buffer_size)
+        self.inner.limits.max_storage_buffer_binding_size.min(self.inner.limits.max_buffer_size)
     }
 
     /// Fails with the limit's name when `bytes` cannot be bound as one storage buffer.
     pub fn check_fits(&self, what: impl FnOnce() -> String, bytes: u64) -> Result<()> {
-        let binding = self.inner.limits.max_storage_buffer_binding_size as u64;
+        let binding = self.inner.limits.max_storage_buffer_binding_size;
         if bytes > binding {
             return Err(Error::TooLarge { what: what(), bytes, limit_name: "max_storage_buffer_binding_size", limit: binding });
         }

@@ -93,7 +93,7 @@ mod tests {
         for bytes in [1u64, 255, 256, 257, 65536, 65537, 1 << 20, (1 << 20) + 1, 123_456_789] {
             let c = size_class(bytes);
             assert!(c >= bytes, "{bytes} -> {c}");
-            assert!(c % 16 == 0);
+            assert!(c.is_multiple_of(16));
             assert!((c as f64) <= (bytes.max(256) as f64) * 1.125 + 256.0, "{bytes} -> {c}");
         }
     }

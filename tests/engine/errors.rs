@@ -49,7 +49,7 @@ fn a_view_past_the_end_is_refused_before_any_kernel_runs() {
 #[test]
 fn a_tensor_too_large_names_the_limit() {
     let g = gpu();
-    let limit = g.limits().max_storage_buffer_binding_size as u64;
+    let limit = g.limits().max_storage_buffer_binding_size;
     let elements = (limit / 4 + 1) as usize;
     let err = Tensor::uninit(&g, &[elements]).unwrap_err();
     match &err {

@@ -192,6 +192,11 @@ impl SynthConfig {
 /// The largest frame side `generate` accepts (a frame is rendered in memory at f64).
 pub const MAX_SIDE: u32 = 8192;
 
+/// The range random phases are drawn from. Not TAU: every scene rendered so far (and every
+/// result measured on one) drew its walks' and exposures' phases with this value.
+#[allow(clippy::approx_constant)]
+const PHASE_RANGE: f64 = 6.28;
+
 /// What kind of walk a sequence is.
 #[derive(Debug, Clone, Copy)]
 struct WalkPlan {
@@ -236,7 +241,7 @@ fn walk(seq_seed: u64, plan: WalkPlan, cfg: &SynthConfig) -> Vec<Pose> {
     let glance = plan.glance;
     let start = x0 + (x1 - x0) * rng.unit();
     let speed = step * (0.77 + 0.46 * rng.unit());
-    let (p1, p2, p3) = (rng.unit() * 6.28, rng.unit() * 6.28, rng.unit() * 6.28);
+    let (p1, p2, p3) = (rng.unit() * PHASE_RANGE, rng.unit() * PHASE_RANGE, rng.unit() * PHASE_RANGE);
     // A glance: a bump of the heading centred on one frame, about 12 frames wide.
     let glance = (rng.unit() < cfg.glances || glance).then(|| {
         let at = frames as f64 * (0.25 + 0.5 * rng.unit());
@@ -339,7 +344,7 @@ fn sensor_for(cfg: &SynthConfig, sequence: usize, frame: usize, width: u32) -> S
     let mut rng = Rng::new(cfg.seed ^ 0x5e05 ^ (sequence as u64).wrapping_mul(0x9E37));
     let exposure = (0.15 * (rng.unit() - 0.5) * 2.0).exp();
     let white = [1.0 + 0.08 * (rng.unit() - 0.5), 1.0, 1.0 + 0.08 * (rng.unit() - 0.5)];
-    let phase = rng.unit() * 6.28;
+    let phase = rng.unit() * PHASE_RANGE;
     let drift = 1.0 + 0.04 * (0.15 * frame as f64 + phase).sin();
     let scale = width as f64 / 1920.0;
     if !cfg.sensor {

@@ -62,7 +62,7 @@ impl Planes {
     /// copy, which may still fit).
     fn for_forward(gpu: &Gpu, g: &Geometry) -> Planes {
         let fits = (Planes::Quads.per_image(g) * 4) as u64 <= gpu.max_binding_bytes();
-        if g.stride == 1 && g.rows() % 4 == 0 && fits {
+        if g.stride == 1 && g.rows().is_multiple_of(4) && fits {
             Planes::Quads
         } else {
             Planes::Scalar
@@ -135,7 +135,7 @@ fn record(g: &Geometry, layout: Planes, planes: &Tensor, per: usize, p: Product)
     let pixels = if p.pixels == 0 { 0 } else { g.oh * columns_row };
     // One vec4 store per quad where C's quads are 4-aligned and inside one image (one
     // output row for conv_sg4, whose quad stores need whole rows).
-    let quads = [c_off, c_rs, c_img, pixels, p.n].iter().all(|v| v % 4 == 0) && (layout == Planes::Scalar || g.ow % 4 == 0);
+    let quads = [c_off, c_rs, c_img, pixels, p.n].iter().all(|v| v % 4 == 0) && (layout == Planes::Scalar || g.ow.is_multiple_of(4));
     let params = [
         u(p.m)?, u(p.n)?, u(p.k)?, u(p.images)?,
         u(a_off)?, u(a_rs)?, u(a_img)?,

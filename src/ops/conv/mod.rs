@@ -109,7 +109,7 @@ fn conv_params(g: &Geometry, x_off: usize) -> Result<[u32; 12]> {
 fn im2col(g: &Geometry, x: &Tensor, b0: usize, nb: usize, col: &Tensor) -> Result<()> {
     let gpu = x.gpu();
     let params = conv_params(g, b0 * g.in_image())?;
-    if g.out_plane() % 4 == 0 {
+    if g.out_plane().is_multiple_of(4) {
         let (kernel, grid) = plane_launch(gpu, "im2col", &CONV2D, "im2col4", g.out_plane() / 4, g.rows(), nb)?;
         gpu.dispatch(&kernel, &params, &[(1, x.buffer()), (3, col.buffer())], grid);
     } else {

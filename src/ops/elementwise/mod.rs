@@ -22,7 +22,7 @@ fn same_shape(op: &'static str, a: &Tensor, b: &Tensor) -> Result<()> {
 /// every activation) take the vec4 kernels, several vec4s per lane on a CPU adapter, where
 /// each storage access and each workgroup has a fixed cost; ragged sizes take the scalar ones.
 fn launch(entry: &'static str, n: usize, params: [u32; 5], inputs: &[&Tensor], out: &Tensor) {
-    if n % 4 != 0 {
+    if !n.is_multiple_of(4) {
         return launch_scalar(entry, n, params, inputs, out);
     }
     let gpu = out.gpu();

@@ -119,10 +119,10 @@ fn quad_aligned(v: &View, contiguous_rows: bool) -> bool {
 
 /// The vec4 kernel that fits the operands' layouts, if any (see gemm_vec4.wgsl).
 fn vec4_kernel(g: &Gemm, a: &View, b: &View) -> Option<GemmKernel> {
-    let a_k4 = a.cols == 1 && g.k % 4 == 0 && quad_aligned(a, false);
-    let a_m4 = a.rows == 1 && g.m % 4 == 0 && quad_aligned(a, true);
-    let b_n4 = b.cols == 1 && g.n % 4 == 0 && quad_aligned(b, false);
-    let b_k4 = b.rows == 1 && g.k % 4 == 0 && quad_aligned(b, true);
+    let a_k4 = a.cols == 1 && g.k.is_multiple_of(4) && quad_aligned(a, false);
+    let a_m4 = a.rows == 1 && g.m.is_multiple_of(4) && quad_aligned(a, true);
+    let b_n4 = b.cols == 1 && g.n.is_multiple_of(4) && quad_aligned(b, false);
+    let b_k4 = b.rows == 1 && g.k.is_multiple_of(4) && quad_aligned(b, true);
     match (a_k4, a_m4, b_n4, b_k4) {
         (true, _, true, _) => Some(GemmKernel::K4N4),
         (true, _, _, true) => Some(GemmKernel::K4K4),
@@ -367,7 +367,7 @@ pub fn gemm(
     let fold = g.batch > 1
         && av.batch == 0
         && kernel.folds_batch()
-        && (kernel == GemmKernel::AnySg || cv.cols == 1 && bv.batch % 4 == 0);
+        && (kernel == GemmKernel::AnySg || cv.cols == 1 && bv.batch.is_multiple_of(4));
     let (n_cols, grid_batch) = if fold { (g.n * g.batch, 1) } else { (g.n, g.batch) };
     params[1] = u(n_cols)?;
     params.push(if fold { u(g.n)? } else { 0 });

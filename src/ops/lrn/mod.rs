@@ -26,7 +26,7 @@ impl Default for Lrn {
 }
 
 fn params(p: &Lrn, x: &[usize]) -> Result<[u32; 7]> {
-    if x.len() < 2 || p.size == 0 || p.size % 2 == 0 {
+    if x.len() < 2 || p.size == 0 || p.size.is_multiple_of(2) {
         return shape_err("lrn", format!("input {x:?} with size {}: need [B, C, ...] and an odd size", p.size));
     }
     let plane: usize = x[2..].iter().product();
@@ -40,7 +40,7 @@ fn params(p: &Lrn, x: &[usize]) -> Result<[u32; 7]> {
 fn launch(x: &Tensor, entry: &'static str, entry4: &'static str) -> (Kernel, [u32; 3], u32) {
     let plane: usize = x.shape()[2..].iter().product();
     let gpu = x.gpu();
-    if plane % 4 == 0 {
+    if plane.is_multiple_of(4) {
         (Kernel::new(&LRN, entry4).with("WG", WG as f64), gpu.grid_1d(x.numel() / 4, WG), 7)
     } else {
         (Kernel::new(&LRN, entry).with("WG", WG as f64), gpu.grid_1d(x.numel(), WG), 0)
