@@ -104,6 +104,61 @@ fn max_pool_cases(b: &Bench, prefix: &str, x: &Tensor) {
     b.case(&name, &shape, "bwd_input", (x.numel() * 9) as f64, 3.0 * xb, || drop(pool::max_backward(x.shape(), &arg, &dy, p).unwrap()));
 }
 
+/// What computing an inception's three 1x1 convolutions of one input (1x1, 3x3_reduce,
+/// 5x5_reduce) as one product would save, every pass: the three products as the network
+/// runs them now (the input gradient's three shares summed as the tape sums them) against
+/// one product over the summed output channels, with and without the copies that dense
+/// tensors would need around it (the output split into its three ranges forward, the three
+/// output gradients concatenated backward). `outs` are the three output channel counts.
+fn fused_pointwise_cases(b: &Bench, batch: usize, c: usize, side: usize, outs: [usize; 3]) {
+    use rpnet_gpu::ops::elementwise;
+    let g = &b.gpu;
+    let p = conv::Conv2d { stride: 1, pad: 0 };
+    let x = random(g, &[batch, c, side, side], 21);
+    let total: usize = outs.iter().sum();
+    let ws: Vec<Tensor> = outs.iter().map(|&o| random(g, &[o, c, 1, 1], 22)).collect();
+    let bs: Vec<Tensor> = outs.iter().map(|&o| random(g, &[o], 23)).collect();
+    let dys: Vec<Tensor> = outs.iter().map(|&o| random(g, &[batch, o, side, side], 24)).collect();
+    let (wf, bf) = (random(g, &[total, c, 1, 1], 25), random(g, &[total], 26));
+    let dyf = random(g, &[batch, total, side, side], 27);
+    let flops = 2.0 * (batch * total * side * side * c) as f64;
+    let bytes = ((x.numel() + wf.numel() + dyf.numel()) * 4) as f64;
+    let names: Vec<String> = outs.iter().map(usize::to_string).collect();
+    let shape = format!("{c}x{side}x{side}->{}_b{batch}", names.join("+"));
+    b.case("inception_1x1s_apart", &shape, "fwd", flops, bytes, || {
+        for (w, bias) in ws.iter().zip(&bs) {
+            drop(conv::forward_relu(&x, w, Some(bias), p).unwrap());
+        }
+    });
+    b.case("inception_1x1s_fused", &shape, "fwd", flops, bytes, || drop(conv::forward_relu(&x, &wf, Some(&bf), p).unwrap()));
+    b.case("inception_1x1s_fused_split", &shape, "fwd", flops, bytes, || {
+        let y = conv::forward_relu(&x, &wf, Some(&bf), p).unwrap();
+        drop(concat::split_channels(&y, &outs).unwrap());
+    });
+    b.case("inception_1x1s_apart", &shape, "bwd_input", flops, bytes, || {
+        let mut sum: Option<Tensor> = None;
+        for (w, dy) in ws.iter().zip(&dys) {
+            let dx = conv::backward_input(x.shape(), w, dy, p).unwrap();
+            sum = Some(match sum {
+                Some(s) => elementwise::add(&s, &dx).unwrap(),
+                None => dx,
+            });
+        }
+    });
+    b.case("inception_1x1s_fused", &shape, "bwd_input", flops, bytes, || drop(conv::backward_input(x.shape(), &wf, &dyf, p).unwrap()));
+    let dy_refs: Vec<&Tensor> = dys.iter().collect();
+    b.case("inception_1x1s_fused_concat", &shape, "bwd_input", flops, bytes, || {
+        let dy = concat::concat_channels(&dy_refs).unwrap();
+        drop(conv::backward_input(x.shape(), &wf, &dy, p).unwrap());
+    });
+    b.case("inception_1x1s_apart", &shape, "bwd_weight", flops, bytes, || {
+        for (w, dy) in ws.iter().zip(&dys) {
+            drop(conv::backward_params(&x, w, dy, p).unwrap());
+        }
+    });
+    b.case("inception_1x1s_fused", &shape, "bwd_weight", flops, bytes, || drop(conv::backward_params(&x, &wf, &dyf, p).unwrap()));
+}
+
 static PEAK: Shader = Shader { name: "peak", source: include_str!("peak.wgsl") };
 
 /// The adapter's arithmetic ceiling: register-only fused multiply-adds (peak.wgsl), as many
@@ -152,6 +207,10 @@ fn main() {
     for (name, shape) in conv::cases::googlenet(batch) {
         conv_case(&b, name, &shape);
     }
+
+    // inception_3a and inception_4e's three 1x1 convolutions of one input.
+    fused_pointwise_cases(&b, batch, 192, 28, [64, 96, 16]);
+    fused_pointwise_cases(&b, batch, 528, 14, [256, 160, 32]);
 
     // The built-in job's network (input 64, width 1/8, 8 pairs = 16 images).
     for (name, shape) in conv::cases::builtin_job() {
