@@ -58,9 +58,9 @@ pub fn evaluate_split(pairs: &ScenePairs, split: &str, kind: FeatureKind, cfg: &
     Ok(eval)
 }
 
-/// The paper's two keypoint rows on a scene's test pairs: SURFSmall and SURFFull, with the
-/// authors' settings, on every core (`kept_row`).
-/// The pairs are generated with `pair_seed` unless the scene has pair lists.
+/// The paper's two keypoint rows on a scene's test pairs (generated with `pair_seed` unless
+/// the scene has pair lists): SURFSmall and SURFFull, with the authors' settings, on every
+/// core (`kept_row`).
 pub fn paper_rows(scene: &Path, pair_seed: u64, quiet: bool) -> Result<Vec<Evaluation>> {
     let pairs = ScenePairs::load(scene, pair_seed)?;
     [Mode::Small, Mode::Full].into_iter().map(|mode| kept_row(&pairs, mode, quiet)).collect()
