@@ -2,7 +2,7 @@
 //! where neighbouring pixels see different objects), and the sensor that turns radiance
 //! into an 8-bit frame (exposure, lens blur, vignetting, a tone curve, noise).
 
-use super::noise::{hash_u64, Rgb};
+use super::noise::{hash_u64, round, Rgb};
 use super::world::{Object, World};
 use crate::geometry::Pose;
 use glam::{DMat3, DQuat, DVec3};
@@ -192,7 +192,7 @@ pub fn develop(mut radiance: Vec<Rgb>, w: usize, h: usize, sensor: &Sensor) -> V
             for c in 0..3 {
                 let linear = radiance[y * w + x][c] * gain * sensor.white[c];
                 let noise = if sensor.noise > 0.0 { sensor.noise * gaussian(hash_u64((y * w + x) as i64, c as i64, sensor.seed)) } else { 0.0 };
-                out[(y * w + x) * 3 + c] = (tone.apply(linear) * 255.0 + noise).round().clamp(0.0, 255.0) as u8;
+                out[(y * w + x) * 3 + c] = round(tone.apply(linear) * 255.0 + noise).clamp(0.0, 255.0) as u8;
             }
         }
     }

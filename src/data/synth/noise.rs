@@ -33,6 +33,35 @@ pub fn floor(x: f64) -> f64 {
     }
 }
 
+/// `f64::round` (halves away from zero) without the library call: every channel of every
+/// developed pixel is rounded, and the call was as much as the tone curve.
+#[inline]
+pub fn round(x: f64) -> f64 {
+    // From 2^52 up every double is an integer (NaN and the infinities stay as they are).
+    if !(x.abs() < 4_503_599_627_370_496.0) {
+        return x;
+    }
+    let t = x as i64 as f64;
+    // The fraction of a double is exact.
+    let d = x - t;
+    let r = if d >= 0.5 { t + 1.0 } else if d <= -0.5 { t - 1.0 } else { t };
+    r.copysign(x)
+}
+
+/// `floor(x)` and the same value as an integer (`floor(x) as i64`, saturating as that cast
+/// does) from one conversion: the noise takes both for every coordinate of every octave.
+#[inline(always)]
+pub fn floor_int(x: f64) -> (f64, i64) {
+    let i = x as i64;
+    let fi = i as f64;
+    if fi > x {
+        // Below -2^63 `fi - 1.0` rounds back to -2^63, which the cast saturates to i64::MIN.
+        (fi - 1.0, i.saturating_sub(1))
+    } else {
+        (fi, i)
+    }
+}
+
 /// A lattice value in [0, 1): one multiply-xorshift round, enough for texture noise (the
 /// noise is most of a render's time, and it takes four per lookup).
 #[inline(always)]
@@ -45,11 +74,11 @@ fn lattice(i: i64, j: i64, seed: u64) -> f64 {
 }
 
 /// Smooth value noise in [0, 1) at (u, v) with unit cells.
+#[inline(always)]
 pub fn value_noise(u: f64, v: f64, seed: u64) -> f64 {
-    let (iu, iv) = (floor(u), floor(v));
+    let ((iu, i), (iv, j)) = (floor_int(u), floor_int(v));
     let (fu, fv) = (u - iu, v - iv);
     let (su, sv) = (fu * fu * (3.0 - 2.0 * fu), fv * fv * (3.0 - 2.0 * fv));
-    let (i, j) = (iu as i64, iv as i64);
     let seed = seed.wrapping_mul(0x165667B19E3779F9);
     let a = lattice(i, j, seed) * (1.0 - su) + lattice(i + 1, j, seed) * su;
     let b = lattice(i, j + 1, seed) * (1.0 - su) + lattice(i + 1, j + 1, seed) * su;
@@ -124,7 +153,7 @@ pub fn lines(x: f64, period: f64, width: f64, footprint: f64) -> f64 {
 /// Jittered-grid cells (Worley): the cell whose point is nearest to (u, v) (its lattice
 /// coordinates) and the distances to the nearest and second-nearest points, in cell units.
 pub fn cells(u: f64, v: f64, seed: u64) -> ((i64, i64), f64, f64) {
-    let (iu, iv) = (floor(u) as i64, floor(v) as i64);
+    let (iu, iv) = (floor_int(u).1, floor_int(v).1);
     let (mut best, mut d1, mut d2) = ((iu, iv), f64::INFINITY, f64::INFINITY);
     for dj in -1..=1 {
         for di in -1..=1 {
@@ -178,6 +207,24 @@ mod tests {
             assert!((lines(x, 0.25, 0.03, fp) - brute_lines).abs() < 1e-3, "lines at {x}");
             let brute_cov = (0..n).filter(|i| (0.1..0.5).contains(&(x - fp / 2.0 + fp * (*i as f64 + 0.5) / n as f64))).count() as f64 / n as f64;
             assert!((coverage(x, 0.1, 0.5, fp) - brute_cov).abs() < 1e-3, "coverage at {x}");
+        }
+    }
+
+    /// The hand-written floor, floor-as-integer and round agree bit for bit with the
+    /// library's (or the forms they replaced), specials and halves included.
+    #[test]
+    fn rounding_helpers_match_the_library() {
+        let mut rng = crate::rng::Rng::new(11);
+        let mut xs: Vec<f64> = vec![0.0, -0.0, 0.5, -0.5, 1.5, -1.5, 2.5, -2.5, 0.49999999999999994, -0.49999999999999994, 4503599627370495.5, -4503599627370495.5, 4503599627370496.0, 9.3e18, -9.3e18, 1e300, -1e300, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, f64::MIN_POSITIVE, -f64::MIN_POSITIVE];
+        for i in 0..200_000 {
+            let scale = [1.0, 10.0, 255.0, 1e6, 1e17][i % 5];
+            xs.push((rng.unit() - 0.5) * 2.0 * scale);
+            xs.push(((rng.unit() * 2000.0).trunc() - 1000.0) / 2.0);
+        }
+        for x in xs {
+            assert_eq!(round(x).to_bits(), x.round().to_bits(), "round({x})");
+            let (f, i) = floor_int(x);
+            assert_eq!((f.to_bits(), i), (floor(x).to_bits(), floor(x) as i64), "floor_int({x})");
         }
     }
 

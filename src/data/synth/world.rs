@@ -2,7 +2,7 @@
 //! a ground of asphalt, kerbs and paving, and a sky with clouds; rays traced against it.
 
 use super::facade::{Facade, SurfaceClass};
-use super::noise::{floor, cells, coverage, detail, fbm, hash3, lines, mix, rect_coverage, scale, Rgb};
+use super::noise::{floor, round, cells, coverage, detail, fbm, hash3, lines, mix, rect_coverage, scale, Rgb};
 use crate::geometry::Pose;
 use crate::rng::Rng;
 use glam::DVec3;
@@ -364,7 +364,7 @@ impl World {
         let cos = normal.dot(dir).abs().max(1e-3);
         let major = minor / cos;
         // A stretch under 1.5 is filtered by the long axis alone (walls seen at an angle).
-        let taps = if pixel_angle > 0.0 { ((major / minor).round() as usize).clamp(1, MAX_TAPS) } else { 1 };
+        let taps = if pixel_angle > 0.0 { (round(major / minor) as usize).clamp(1, MAX_TAPS) } else { 1 };
         let albedo = if taps == 1 {
             self.albedo(object, p, major)
         } else {
@@ -462,7 +462,7 @@ impl World {
         // has the mean of the samples it stands for.
         let h = dir.z.max(0.02);
         let (minor, major) = (pixel_angle / h, pixel_angle / (h * h));
-        let taps = if pixel_angle > 0.0 { ((major / minor).round() as usize).clamp(1, 8) } else { 1 };
+        let taps = if pixel_angle > 0.0 { (round(major / minor) as usize).clamp(1, 8) } else { 1 };
         let away = DVec3::new(dir.x, dir.y, 0.0).normalize_or_zero();
         let (cx, cy) = (dir.x / h, dir.y / h);
         let fp = if taps == 1 { major } else { (major / taps as f64).max(minor) };
