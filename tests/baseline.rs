@@ -88,7 +88,7 @@ fn pose_recovery_returns_the_true_motion() {
     for _ in 0..100 {
         let (r, t, x1, x2) = scene(&mut rng, 30);
         let e = essential_from_pose(r, t);
-        let (rh, th, good) = recover_pose(&e, &x1, &x2, &vec![true; 30], 50.0);
+        let (rh, th, good) = recover_pose(&e, &x1, &x2, &[true; 30], 50.0);
         assert_eq!(good, 30);
         // Frobenius distance: an angle from acos cannot resolve below ~1e-6 deg.
         let d = (rh - r).to_cols_array().iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -288,7 +288,7 @@ mod against_opencv {
             // Most of OpenCV's detections have one of ours within 1.5 px.
             let near = theirs.iter().filter(|k| a.keypoints.iter().any(|o| (o.x - k[0]).hypot(o.y - k[1]) < 1.5)).count() as f64 / theirs.len() as f64;
             let ours = match_descriptors(&a.descriptors, &b.descriptors, 0, None);
-            let right = super::matches_right(&a, &b, &ours, &warp, 3.0);
+            let right = super::matches_right(&a, &b, &ours, warp, 3.0);
             let kw: Vec<[f64; 4]> = serde_json::from_value(f["keypoints_warped"].clone()).unwrap();
             let cv_matches: Vec<[f64; 3]> = serde_json::from_value(f["matches"].clone()).unwrap();
             let cv_right = cv_matches

@@ -259,7 +259,7 @@ fn polish(eqs: &[P3], mut x: f64, mut y: f64, mut z: f64) -> (f64, f64, f64) {
         }
         let (nx, ny, nz) = (x + aug[3], y + aug[7], z + aug[11]);
         let n = norm(nx, ny, nz);
-        if !(n < current) {
+        if n.is_nan() || n >= current {
             break;
         }
         (x, y, z, current) = (nx, ny, nz, n);

@@ -70,7 +70,7 @@ pub fn baseline(a: BaselineArgs) -> Outcome {
     if !a.scene.is_dir() {
         return Err(usage(format!("--scene {}: no such folder", a.scene.display())));
     }
-    if !(a.threshold > 0.0) {
+    if a.threshold.is_nan() || a.threshold <= 0.0 {
         return Err(usage(format!("--threshold {} must be positive", a.threshold)));
     }
     let kind = match a.features {

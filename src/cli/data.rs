@@ -71,7 +71,7 @@ fn write_pairs(scene_dir: &Path, out: &Path, seed: u64) -> rpnet_gpu::Result<Pai
 
 fn pairs_table(r: &PairsReport) -> String {
     let mut s = format!("scene {} (seed {})\n\n", r.scene, r.seed);
-    let _ = writeln!(s, "{:<11} {:>7} {:>7}   {}", "split", "images", "pairs", "file");
+    let _ = writeln!(s, "{:<11} {:>7} {:>7}   file", "split", "images", "pairs");
     for sp in &r.splits {
         let _ = writeln!(s, "{:<11} {:>7} {:>7}   {}", sp.split, sp.images, sp.stats.as_ref().map_or(0, |st| st.pairs), sp.file);
     }

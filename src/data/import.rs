@@ -127,7 +127,7 @@ pub fn import(cfg: &ImportConfig) -> Result<ImportSummary> {
                 model.images.iter().find(|i| i.name == name).ok_or_else(|| Error::Training(format!("--scale-from: image {name} is not in the model (give its name as COLMAP stores it, e.g. {})", model.images[0].name)))
             };
             let units = (find(a)?.pose().centre - find(b)?.pose().centre).length();
-            if !(units > 1e-12) {
+            if units.is_nan() || units <= 1e-12 {
                 return Err(Error::Training(format!("--scale-from: images {a} and {b} have the same camera centre; pick two images apart")));
             }
             Some(metres / units)

@@ -21,7 +21,7 @@ pub struct Comparison {
 /// strongest keypoint setting), else the last classical row.
 fn keypoint_reference(evals: &[Evaluation]) -> Option<&Evaluation> {
     let classical = |e: &&Evaluation| e.method.contains("(classical)");
-    evals.iter().filter(classical).filter(|e| e.method.contains("Full")).next_back().or_else(|| evals.iter().filter(classical).next_back())
+    evals.iter().filter(classical).rfind(|e| e.method.contains("Full")).or_else(|| evals.iter().rfind(classical))
 }
 
 /// Writes the comparison of `evals` (same pairs, same order) into `dir`: report.txt (the

@@ -38,7 +38,7 @@ pub fn floor(x: f64) -> f64 {
 #[inline]
 pub fn round(x: f64) -> f64 {
     // From 2^52 up every double is an integer (NaN and the infinities stay as they are).
-    if !(x.abs() < 4_503_599_627_370_496.0) {
+    if x.is_nan() || x.abs() >= 4_503_599_627_370_496.0 {
         return x;
     }
     let t = x as i64 as f64;
