@@ -306,8 +306,17 @@ impl World {
     pub fn intersect(&self, origin: DVec3, dir: DVec3) -> Option<(f64, DVec3, Object)> {
         let mut best = self.ground_hit(origin, dir);
         let buildings = self.buildings.len() as u32;
+        // A box spanning several cells is listed in each: the last few tested are skipped
+        // (a second test gives the same distance, which cannot beat the best so far).
+        let mut tested = [u32::MAX; 8];
+        let mut next = 0;
         self.grid.walk(origin, dir, |boxes| {
             for &k in boxes {
+                if tested.contains(&k) {
+                    continue;
+                }
+                tested[next % tested.len()] = k;
+                next += 1;
                 let (min, max) = if k < buildings { (self.buildings[k as usize].min, self.buildings[k as usize].max) } else { (self.posts[(k - buildings) as usize].min, self.posts[(k - buildings) as usize].max) };
                 if let Some((t, n, axis)) = slab(origin, dir, min, max) {
                     if best.is_none_or(|(bt, _, _)| t < bt) {
