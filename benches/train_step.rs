@@ -153,7 +153,7 @@ fn compare_with_pytorch(train: f64, infer: f64, pairs: usize, pytorch: &(usize, 
 
 fn print_profile(model: &Model, x: &Tensor, t: &Targets<Tensor>) {
     let start = Instant::now();
-    let (_, _, _, profile) = model.gradients_profiled(x, t, 0, true).unwrap();
+    let (_, profile) = model.gradients_profiled(x, t, 0, true).unwrap();
     let total = start.elapsed().as_secs_f64();
     let profile = profile.expect("profiling was on");
     let mut rows: Vec<_> = profile.entries.iter().collect();

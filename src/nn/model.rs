@@ -18,6 +18,14 @@ pub enum Init {
     He,
 }
 
+/// What one batch's forward and backward pass give: the loss and its named terms (values
+/// on the device) and every parameter's gradient, in spec order.
+pub struct BatchGradients {
+    pub total: Tensor,
+    pub terms: Vec<(String, Tensor)>,
+    pub grads: Vec<Tensor>,
+}
+
 pub struct Model {
     pub config: ModelConfig,
     pub specs: Vec<ParamSpec>,
@@ -87,21 +95,19 @@ impl Model {
         self.specs.iter().position(|s| s.name == name)
     }
 
-    /// Forward and backward of the loss on one batch, recorded on a fresh tape; returns the
-    /// loss variables' values (on the device) and the gradients in spec order.
-    pub fn gradients(&self, images: &Tensor, targets: &Targets<Tensor>, seed: u32) -> Result<(Tensor, Vec<(String, Tensor)>, Vec<Tensor>)> {
-        self.gradients_profiled(images, targets, seed, false).map(|(a, b, c, _)| (a, b, c))
+    /// Forward and backward of the loss on one batch, recorded on a fresh tape.
+    pub fn gradients(&self, images: &Tensor, targets: &Targets<Tensor>, seed: u32) -> Result<BatchGradients> {
+        self.gradients_profiled(images, targets, seed, false).map(|(g, _)| g)
     }
 
     /// As `gradients`; with `profile`, also where the time went (see `autograd::Profile`).
-    #[allow(clippy::type_complexity)]
     pub fn gradients_profiled(
         &self,
         images: &Tensor,
         targets: &Targets<Tensor>,
         seed: u32,
         profile: bool,
-    ) -> Result<(Tensor, Vec<(String, Tensor)>, Vec<Tensor>, Option<crate::autograd::Profile>)> {
+    ) -> Result<(BatchGradients, Option<crate::autograd::Profile>)> {
         let mut tape = Tape::new();
         if profile {
             tape.enable_profile();
@@ -129,13 +135,13 @@ impl Model {
                 None => Tensor::zeros(images.gpu(), &s.shape)?,
             });
         }
-        Ok((total_t, terms_t, out, profile))
+        Ok((BatchGradients { total: total_t, terms: terms_t, grads: out }, profile))
     }
 
     /// One training step: gradients, then the optimiser's update of every parameter.
     /// Reads back only the loss values.
     pub fn train_step(&mut self, opt: &mut Optimizer, images: &Tensor, targets: &Targets<Tensor>, seed: u32) -> Result<StepLosses> {
-        let (total, terms, grads) = self.gradients(images, targets, seed)?;
+        let BatchGradients { total, terms, grads } = self.gradients(images, targets, seed)?;
         self.apply_gradients(opt, &grads)?;
         Ok(read_step(&total, &terms, &[])?.0)
     }
@@ -158,9 +164,9 @@ impl Model {
         Ok(Model { config: self.config, specs: self.specs.clone(), params })
     }
 
-    /// Inference on an inference tape (nothing recorded): every head's (xyz, wpqr) read back,
+    /// Inference on an inference tape (nothing recorded): every head's xyz and wpqr read back,
     /// [N,3] and [N,4] each.
-    pub fn predict(&self, images: &Tensor) -> Result<Vec<(String, Vec<f32>, Vec<f32>)>> {
+    pub fn predict(&self, images: &Tensor) -> Result<Vec<googlenet::Head<Vec<f32>>>> {
         let mut tape = Tape::inference();
         let vars = backend::tape_params(&mut tape, &self.specs, &self.params);
         let images_v = tape.constant(images.clone());
@@ -170,7 +176,7 @@ impl Model {
             let mut b = backend::Gpu { tape: &mut tape, params: &vars };
             googlenet::heads(&mut b, &cfg, &images_v, 0)?
         };
-        heads.into_iter().map(|h| Ok((h.name.to_string(), h.xyz.value().to_vec()?, h.wpqr.value().to_vec()?))).collect()
+        heads.into_iter().map(|h| Ok(googlenet::Head { name: h.name, xyz: h.xyz.value().to_vec()?, wpqr: h.wpqr.value().to_vec()?, weight: h.weight })).collect()
     }
 
     /// Replaces the parameters with host values (checked by name order and shape).

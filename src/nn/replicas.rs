@@ -154,7 +154,7 @@ impl Replicas {
 impl Replica {
     /// The loss and gradients of one share of the batch, read back in one wait.
     fn share(&self, images: &Tensor, targets: &Targets<Tensor>, seed: u32) -> Result<Share> {
-        let (total, terms, grads) = self.model.gradients(images, targets, seed)?;
+        let super::model::BatchGradients { total, terms, grads } = self.model.gradients(images, targets, seed)?;
         let (losses, grads) = read_step(&total, &terms, &grads)?;
         Ok(Share { losses, grads })
     }

@@ -61,7 +61,7 @@ fn check_variant(variant: Variant, seed: u64) {
         rel_q: upload(&[PAIRS, 4], &c.rel_q),
     };
     let x = upload(&[images, 3, INPUT, INPUT], &c.images[..images * 3 * INPUT * INPUT]);
-    let (loss, terms, grads) = model.gradients(&x, &targets, 5).unwrap();
+    let rpnet_gpu::nn::model::BatchGradients { total: loss, terms, grads } = model.gradients(&x, &targets, 5).unwrap();
     assert!(!terms.is_empty());
 
     let mut params: HashMap<String, Array> = model
