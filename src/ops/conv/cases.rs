@@ -12,7 +12,7 @@ const fn shape(batch: usize, in_channels: usize, height: usize, width: usize, ou
 /// Shapes that reach every path of the launcher: im2col and not, each schedule's kernels,
 /// the stride-1 input gradient on padded planes, quad loads, the 32-row and the
 /// one-row-per-lane (M <= 8) forms of each conv_sg kernel.
-pub const CHECKS: [ConvShape; 16] = [
+pub const CHECKS: [ConvShape; 17] = [
     shape(2, 3, 9, 9, 4, 3, 1, 1),   // inception 3x3
     shape(2, 5, 11, 10, 6, 5, 2, 2), // 5x5, stride 2, non-square input
     shape(3, 3, 15, 15, 8, 7, 2, 3), // conv1's 7x7/2 pad 3
@@ -32,6 +32,9 @@ pub const CHECKS: [ConvShape; 16] = [
     // with 8 or 4 input channels do too, rows of 6 and 7 pixels padded to quads:
     shape(2, 4, 8, 8, 8, 3, 1, 1),   // rows of 8: whole quads, vec4 stores, both passes
     shape(1, 4, 12, 8, 6, 5, 1, 2),  // 5x5 on rows of 8 (its input gradient: 150 rows, scalar)
+    // Output rows of whole quads: the weight gradient reads quads too (conv_wgrad_sg4); the
+    // two above on its one-row-per-lane form, this one (no padding, 27 taps) on the 32-row one:
+    shape(2, 3, 8, 10, 12, 3, 1, 0),
 ];
 
 /// The launcher's parameters of a case.

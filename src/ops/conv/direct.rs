@@ -31,6 +31,7 @@ fn block_rows(entry: &'static str, m: usize) -> (&'static str, usize) {
         "conv_sg" => "conv_sg_m8",
         "conv_wgrad_sg" => "conv_wgrad_sg_m8",
         "conv_sg4" => "conv_sg4_m8",
+        "conv_wgrad_sg4" => "conv_wgrad_sg4_m8",
         _ => return (entry, ROWS),
     };
     (small, SMALL_ROWS)
@@ -52,8 +53,9 @@ pub(super) fn applies_to_input_gradient(g: &Geometry, gpu: &Gpu) -> bool {
 enum Planes {
     /// Scalar loads (conv_sg, conv_wgrad_sg; pad_planes).
     Scalar,
-    /// Quads from four shifted copies (conv_sg4; pad_planes4): stride 1 with K = C x KH x
-    /// KW a multiple of 4, as every one of GoogLeNet's but conv1.
+    /// Quads from four shifted copies (conv_sg4, conv_wgrad_sg4; pad_planes4): stride 1
+    /// with K a multiple of 4 (the forward's C x KH x KW, as every one of GoogLeNet's but
+    /// conv1; the weight gradient's output rows, GoogLeNet's at 56 and 28).
     Quads,
 }
 
@@ -63,6 +65,17 @@ impl Planes {
     fn for_forward(gpu: &Gpu, g: &Geometry) -> Planes {
         let fits = (Planes::Quads.per_image(g) * 4) as u64 <= gpu.max_binding_bytes();
         if g.stride == 1 && g.rows().is_multiple_of(4) && fits {
+            Planes::Quads
+        } else {
+            Planes::Scalar
+        }
+    }
+
+    /// Quads for the weight gradient where they apply (stride 1 and output rows of whole
+    /// quads, so the k quads of dy never span two rows) and fit.
+    fn for_weight_gradient(gpu: &Gpu, g: &Geometry) -> Planes {
+        let fits = (Planes::Quads.per_image(g) * 4) as u64 <= gpu.max_binding_bytes();
+        if g.stride == 1 && g.ow.is_multiple_of(4) && fits {
             Planes::Quads
         } else {
             Planes::Scalar
@@ -196,11 +209,13 @@ pub(super) fn forward(g: &Geometry, x: &Tensor, weight: &Tensor, bias: Option<&T
 /// dw (already allocated, the weight's shape) = the sum over images of dy times the
 /// columns transposed.
 pub(super) fn backward_weight(g: &Geometry, x: &Tensor, dy: &Tensor, dw: &Tensor) -> Result<()> {
-    let (per, planes) = Planes::Scalar.allocate(x.gpu(), g)?;
+    let layout = Planes::for_weight_gradient(x.gpu(), g);
+    let (per, planes) = layout.allocate(x.gpu(), g)?;
+    let entry = if layout == Planes::Quads { "conv_wgrad_sg4" } else { "conv_wgrad_sg" };
     for (i, (b0, nb)) in chunks(g.batch, per).enumerate() {
-        pad(g, Planes::Scalar, x, b0, nb, per, &planes)?;
-        record(g, Planes::Scalar, &planes, per, Product {
-            entry: "conv_wgrad_sg",
+        pad(g, layout, x, b0, nb, per, &planes)?;
+        record(g, layout, &planes, per, Product {
+            entry,
             m: g.o,
             n: g.rows(),
             k: g.out_plane(),

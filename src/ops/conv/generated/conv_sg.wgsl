@@ -14,6 +14,8 @@
 //                  and a stride-1 input gradient (dy by the turned kernels). Columns are pixels.
 //   conv_wgrad_sg: C (O x C*KH*KW) = sum over images of dy (O x pixels) times the columns
 //                  transposed: the weight gradient. Columns are taps.
+//   conv_sg4, conv_wgrad_sg4: the same with quad loads from four shifted copies of the
+//                  planes (stride 1; see the kernels).
 // Each im2col entry costs a store and a load on lavapipe, which made the column matrix a
 // third of a 3x3 convolution's time. 32 rows of C per workgroup, 16 columns per lane, A
 // rows shared by subgroupBroadcast as in gemm_vec4_sg.wgsl; 8-lane subgroups only.
@@ -38,7 +40,7 @@ struct Params {
     bias_mode: u32,             // unused: BIAS_MODE and EPILOGUE (1: bias per row, the output channel)
     epilogue: u32,
     OWQ: u32,                   // conv_sg4: output rows rounded up to quads (columns per row)
-    copy4: u32,                 // conv_sg4: quads per shifted copy of the planes
+    copy4: u32,                 // conv_sg4, conv_wgrad_sg4: quads per shifted copy of the planes
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -46,7 +48,7 @@ struct Params {
 @group(0) @binding(2) var<storage, read> B: array<f32>;
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
 @group(0) @binding(4) var<storage, read_write> C: array<vec4<f32>>;
-// conv_sg4's operands as quads: A (rows of K a multiple of 4) and the four shifted copies
+// The quad forms' operands: A (rows of K a multiple of 4) and the four shifted copies
 // of the padded planes (copy s holds plane element j + s at j; see pad_planes4).
 @group(0) @binding(5) var<storage, read> B4: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read> A4: array<vec4<f32>>;
@@ -87,6 +89,22 @@ fn next_pixel(t: vec3<u32>) -> vec3<u32> {
     let row_end = t.y + 1u == P.OW;
     let off = t.x + P.S + select(0u, P.S * (P.b_row - P.OW), row_end);
     return vec3<u32>(off, select(t.y + 1u, 0u, row_end), 0u);
+}
+
+// conv_wgrad_sg4's column part in quads: tap n read from the shifted copy its offset's
+// remainder mod 4 picks (every pixel part is a multiple of 4).
+fn tap_quad_column(n: u32) -> u32 {
+    let t = tap_column(n);
+    let s = t % 4u;
+    return s * P.copy4 + (t - s) / 4u;
+}
+
+// conv_wgrad_sg4's k part, stepped: (quad offset in the planes, ow) of the next four output
+// pixels (stride 1, OW a multiple of 4).
+fn next_pixel_quad(t: vec2<u32>) -> vec2<u32> {
+    let row_end = t.y + 4u == P.OW;
+    let off = t.x + 1u + select(0u, (P.b_row - P.OW) / 4u, row_end);
+    return vec2<u32>(off, select(t.y + 4u, 0u, row_end));
 }
 
 // C's offset of column n in row 0.
@@ -1551,6 +1569,386 @@ fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id)
     store_quad4(m0 + 31u, n0 + 12u, cq3, c31_3);
 }
 
+// Quad loads: columns are taps, k runs over one image's output pixels four at a time, R over images.
+@compute @workgroup_size(WGX, 1, 1)
+fn conv_wgrad_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(subgroup_invocation_id) lane: u32) {
+    let m0 = wid.y * 32u;
+    let n0 = (wid.x * WGX + lid.x) * 16u;
+    let mlast = P.M - 1u;
+    let nlast = P.N - 1u;
+    let al0 = P.a_off + min(m0 + lane + 0u, mlast) * P.a_rs;
+    let al1 = P.a_off + min(m0 + lane + 8u, mlast) * P.a_rs;
+    let al2 = P.a_off + min(m0 + lane + 16u, mlast) * P.a_rs;
+    let al3 = P.a_off + min(m0 + lane + 24u, mlast) * P.a_rs;
+    let bc0 = tap_quad_column(min(n0 + 0u, nlast));
+    let bc1 = tap_quad_column(min(n0 + 1u, nlast));
+    let bc2 = tap_quad_column(min(n0 + 2u, nlast));
+    let bc3 = tap_quad_column(min(n0 + 3u, nlast));
+    let bc4 = tap_quad_column(min(n0 + 4u, nlast));
+    let bc5 = tap_quad_column(min(n0 + 5u, nlast));
+    let bc6 = tap_quad_column(min(n0 + 6u, nlast));
+    let bc7 = tap_quad_column(min(n0 + 7u, nlast));
+    let bc8 = tap_quad_column(min(n0 + 8u, nlast));
+    let bc9 = tap_quad_column(min(n0 + 9u, nlast));
+    let bc10 = tap_quad_column(min(n0 + 10u, nlast));
+    let bc11 = tap_quad_column(min(n0 + 11u, nlast));
+    let bc12 = tap_quad_column(min(n0 + 12u, nlast));
+    let bc13 = tap_quad_column(min(n0 + 13u, nlast));
+    let bc14 = tap_quad_column(min(n0 + 14u, nlast));
+    let bc15 = tap_quad_column(min(n0 + 15u, nlast));
+    var c0_0 = vec4<f32>(0.0); var c0_1 = vec4<f32>(0.0); var c0_2 = vec4<f32>(0.0); var c0_3 = vec4<f32>(0.0);
+    var c1_0 = vec4<f32>(0.0); var c1_1 = vec4<f32>(0.0); var c1_2 = vec4<f32>(0.0); var c1_3 = vec4<f32>(0.0);
+    var c2_0 = vec4<f32>(0.0); var c2_1 = vec4<f32>(0.0); var c2_2 = vec4<f32>(0.0); var c2_3 = vec4<f32>(0.0);
+    var c3_0 = vec4<f32>(0.0); var c3_1 = vec4<f32>(0.0); var c3_2 = vec4<f32>(0.0); var c3_3 = vec4<f32>(0.0);
+    var c4_0 = vec4<f32>(0.0); var c4_1 = vec4<f32>(0.0); var c4_2 = vec4<f32>(0.0); var c4_3 = vec4<f32>(0.0);
+    var c5_0 = vec4<f32>(0.0); var c5_1 = vec4<f32>(0.0); var c5_2 = vec4<f32>(0.0); var c5_3 = vec4<f32>(0.0);
+    var c6_0 = vec4<f32>(0.0); var c6_1 = vec4<f32>(0.0); var c6_2 = vec4<f32>(0.0); var c6_3 = vec4<f32>(0.0);
+    var c7_0 = vec4<f32>(0.0); var c7_1 = vec4<f32>(0.0); var c7_2 = vec4<f32>(0.0); var c7_3 = vec4<f32>(0.0);
+    var c8_0 = vec4<f32>(0.0); var c8_1 = vec4<f32>(0.0); var c8_2 = vec4<f32>(0.0); var c8_3 = vec4<f32>(0.0);
+    var c9_0 = vec4<f32>(0.0); var c9_1 = vec4<f32>(0.0); var c9_2 = vec4<f32>(0.0); var c9_3 = vec4<f32>(0.0);
+    var c10_0 = vec4<f32>(0.0); var c10_1 = vec4<f32>(0.0); var c10_2 = vec4<f32>(0.0); var c10_3 = vec4<f32>(0.0);
+    var c11_0 = vec4<f32>(0.0); var c11_1 = vec4<f32>(0.0); var c11_2 = vec4<f32>(0.0); var c11_3 = vec4<f32>(0.0);
+    var c12_0 = vec4<f32>(0.0); var c12_1 = vec4<f32>(0.0); var c12_2 = vec4<f32>(0.0); var c12_3 = vec4<f32>(0.0);
+    var c13_0 = vec4<f32>(0.0); var c13_1 = vec4<f32>(0.0); var c13_2 = vec4<f32>(0.0); var c13_3 = vec4<f32>(0.0);
+    var c14_0 = vec4<f32>(0.0); var c14_1 = vec4<f32>(0.0); var c14_2 = vec4<f32>(0.0); var c14_3 = vec4<f32>(0.0);
+    var c15_0 = vec4<f32>(0.0); var c15_1 = vec4<f32>(0.0); var c15_2 = vec4<f32>(0.0); var c15_3 = vec4<f32>(0.0);
+    var c16_0 = vec4<f32>(0.0); var c16_1 = vec4<f32>(0.0); var c16_2 = vec4<f32>(0.0); var c16_3 = vec4<f32>(0.0);
+    var c17_0 = vec4<f32>(0.0); var c17_1 = vec4<f32>(0.0); var c17_2 = vec4<f32>(0.0); var c17_3 = vec4<f32>(0.0);
+    var c18_0 = vec4<f32>(0.0); var c18_1 = vec4<f32>(0.0); var c18_2 = vec4<f32>(0.0); var c18_3 = vec4<f32>(0.0);
+    var c19_0 = vec4<f32>(0.0); var c19_1 = vec4<f32>(0.0); var c19_2 = vec4<f32>(0.0); var c19_3 = vec4<f32>(0.0);
+    var c20_0 = vec4<f32>(0.0); var c20_1 = vec4<f32>(0.0); var c20_2 = vec4<f32>(0.0); var c20_3 = vec4<f32>(0.0);
+    var c21_0 = vec4<f32>(0.0); var c21_1 = vec4<f32>(0.0); var c21_2 = vec4<f32>(0.0); var c21_3 = vec4<f32>(0.0);
+    var c22_0 = vec4<f32>(0.0); var c22_1 = vec4<f32>(0.0); var c22_2 = vec4<f32>(0.0); var c22_3 = vec4<f32>(0.0);
+    var c23_0 = vec4<f32>(0.0); var c23_1 = vec4<f32>(0.0); var c23_2 = vec4<f32>(0.0); var c23_3 = vec4<f32>(0.0);
+    var c24_0 = vec4<f32>(0.0); var c24_1 = vec4<f32>(0.0); var c24_2 = vec4<f32>(0.0); var c24_3 = vec4<f32>(0.0);
+    var c25_0 = vec4<f32>(0.0); var c25_1 = vec4<f32>(0.0); var c25_2 = vec4<f32>(0.0); var c25_3 = vec4<f32>(0.0);
+    var c26_0 = vec4<f32>(0.0); var c26_1 = vec4<f32>(0.0); var c26_2 = vec4<f32>(0.0); var c26_3 = vec4<f32>(0.0);
+    var c27_0 = vec4<f32>(0.0); var c27_1 = vec4<f32>(0.0); var c27_2 = vec4<f32>(0.0); var c27_3 = vec4<f32>(0.0);
+    var c28_0 = vec4<f32>(0.0); var c28_1 = vec4<f32>(0.0); var c28_2 = vec4<f32>(0.0); var c28_3 = vec4<f32>(0.0);
+    var c29_0 = vec4<f32>(0.0); var c29_1 = vec4<f32>(0.0); var c29_2 = vec4<f32>(0.0); var c29_3 = vec4<f32>(0.0);
+    var c30_0 = vec4<f32>(0.0); var c30_1 = vec4<f32>(0.0); var c30_2 = vec4<f32>(0.0); var c30_3 = vec4<f32>(0.0);
+    var c31_0 = vec4<f32>(0.0); var c31_1 = vec4<f32>(0.0); var c31_2 = vec4<f32>(0.0); var c31_3 = vec4<f32>(0.0);
+    for (var r = 0u; r < P.R; r++) {
+        let abase = r * P.a_img;
+        var at = vec2<u32>(r * P.b_img / 4u, 0u);
+        for (var k = 0u; k < P.K; k += 4u) {
+            let al0k = A4[(abase + al0 + k) / 4u];
+            let al1k = A4[(abase + al1 + k) / 4u];
+            let al2k = A4[(abase + al2 + k) / 4u];
+            let al3k = A4[(abase + al3 + k) / 4u];
+            let a0 = subgroupBroadcast(al0k, 0u);
+            let a1 = subgroupBroadcast(al0k, 1u);
+            let a2 = subgroupBroadcast(al0k, 2u);
+            let a3 = subgroupBroadcast(al0k, 3u);
+            let a4 = subgroupBroadcast(al0k, 4u);
+            let a5 = subgroupBroadcast(al0k, 5u);
+            let a6 = subgroupBroadcast(al0k, 6u);
+            let a7 = subgroupBroadcast(al0k, 7u);
+            let a8 = subgroupBroadcast(al1k, 0u);
+            let a9 = subgroupBroadcast(al1k, 1u);
+            let a10 = subgroupBroadcast(al1k, 2u);
+            let a11 = subgroupBroadcast(al1k, 3u);
+            let a12 = subgroupBroadcast(al1k, 4u);
+            let a13 = subgroupBroadcast(al1k, 5u);
+            let a14 = subgroupBroadcast(al1k, 6u);
+            let a15 = subgroupBroadcast(al1k, 7u);
+            let a16 = subgroupBroadcast(al2k, 0u);
+            let a17 = subgroupBroadcast(al2k, 1u);
+            let a18 = subgroupBroadcast(al2k, 2u);
+            let a19 = subgroupBroadcast(al2k, 3u);
+            let a20 = subgroupBroadcast(al2k, 4u);
+            let a21 = subgroupBroadcast(al2k, 5u);
+            let a22 = subgroupBroadcast(al2k, 6u);
+            let a23 = subgroupBroadcast(al2k, 7u);
+            let a24 = subgroupBroadcast(al3k, 0u);
+            let a25 = subgroupBroadcast(al3k, 1u);
+            let a26 = subgroupBroadcast(al3k, 2u);
+            let a27 = subgroupBroadcast(al3k, 3u);
+            let a28 = subgroupBroadcast(al3k, 4u);
+            let a29 = subgroupBroadcast(al3k, 5u);
+            let a30 = subgroupBroadcast(al3k, 6u);
+            let a31 = subgroupBroadcast(al3k, 7u);
+            let b0 = B4[bc0 + at.x];
+            let b1 = B4[bc1 + at.x];
+            let b2 = B4[bc2 + at.x];
+            let b3 = B4[bc3 + at.x];
+            let b4 = B4[bc4 + at.x];
+            let b5 = B4[bc5 + at.x];
+            let b6 = B4[bc6 + at.x];
+            let b7 = B4[bc7 + at.x];
+            let b8 = B4[bc8 + at.x];
+            let b9 = B4[bc9 + at.x];
+            let b10 = B4[bc10 + at.x];
+            let b11 = B4[bc11 + at.x];
+            let b12 = B4[bc12 + at.x];
+            let b13 = B4[bc13 + at.x];
+            let b14 = B4[bc14 + at.x];
+            let b15 = B4[bc15 + at.x];
+            at = next_pixel_quad(at);
+            c0_0 += vec4<f32>(dot(a0, b0), dot(a0, b1), dot(a0, b2), dot(a0, b3));
+            c0_1 += vec4<f32>(dot(a0, b4), dot(a0, b5), dot(a0, b6), dot(a0, b7));
+            c0_2 += vec4<f32>(dot(a0, b8), dot(a0, b9), dot(a0, b10), dot(a0, b11));
+            c0_3 += vec4<f32>(dot(a0, b12), dot(a0, b13), dot(a0, b14), dot(a0, b15));
+            c1_0 += vec4<f32>(dot(a1, b0), dot(a1, b1), dot(a1, b2), dot(a1, b3));
+            c1_1 += vec4<f32>(dot(a1, b4), dot(a1, b5), dot(a1, b6), dot(a1, b7));
+            c1_2 += vec4<f32>(dot(a1, b8), dot(a1, b9), dot(a1, b10), dot(a1, b11));
+            c1_3 += vec4<f32>(dot(a1, b12), dot(a1, b13), dot(a1, b14), dot(a1, b15));
+            c2_0 += vec4<f32>(dot(a2, b0), dot(a2, b1), dot(a2, b2), dot(a2, b3));
+            c2_1 += vec4<f32>(dot(a2, b4), dot(a2, b5), dot(a2, b6), dot(a2, b7));
+            c2_2 += vec4<f32>(dot(a2, b8), dot(a2, b9), dot(a2, b10), dot(a2, b11));
+            c2_3 += vec4<f32>(dot(a2, b12), dot(a2, b13), dot(a2, b14), dot(a2, b15));
+            c3_0 += vec4<f32>(dot(a3, b0), dot(a3, b1), dot(a3, b2), dot(a3, b3));
+            c3_1 += vec4<f32>(dot(a3, b4), dot(a3, b5), dot(a3, b6), dot(a3, b7));
+            c3_2 += vec4<f32>(dot(a3, b8), dot(a3, b9), dot(a3, b10), dot(a3, b11));
+            c3_3 += vec4<f32>(dot(a3, b12), dot(a3, b13), dot(a3, b14), dot(a3, b15));
+            c4_0 += vec4<f32>(dot(a4, b0), dot(a4, b1), dot(a4, b2), dot(a4, b3));
+            c4_1 += vec4<f32>(dot(a4, b4), dot(a4, b5), dot(a4, b6), dot(a4, b7));
+            c4_2 += vec4<f32>(dot(a4, b8), dot(a4, b9), dot(a4, b10), dot(a4, b11));
+            c4_3 += vec4<f32>(dot(a4, b12), dot(a4, b13), dot(a4, b14), dot(a4, b15));
+            c5_0 += vec4<f32>(dot(a5, b0), dot(a5, b1), dot(a5, b2), dot(a5, b3));
+            c5_1 += vec4<f32>(dot(a5, b4), dot(a5, b5), dot(a5, b6), dot(a5, b7));
+            c5_2 += vec4<f32>(dot(a5, b8), dot(a5, b9), dot(a5, b10), dot(a5, b11));
+            c5_3 += vec4<f32>(dot(a5, b12), dot(a5, b13), dot(a5, b14), dot(a5, b15));
+            c6_0 += vec4<f32>(dot(a6, b0), dot(a6, b1), dot(a6, b2), dot(a6, b3));
+            c6_1 += vec4<f32>(dot(a6, b4), dot(a6, b5), dot(a6, b6), dot(a6, b7));
+            c6_2 += vec4<f32>(dot(a6, b8), dot(a6, b9), dot(a6, b10), dot(a6, b11));
+            c6_3 += vec4<f32>(dot(a6, b12), dot(a6, b13), dot(a6, b14), dot(a6, b15));
+            c7_0 += vec4<f32>(dot(a7, b0), dot(a7, b1), dot(a7, b2), dot(a7, b3));
+            c7_1 += vec4<f32>(dot(a7, b4), dot(a7, b5), dot(a7, b6), dot(a7, b7));
+            c7_2 += vec4<f32>(dot(a7, b8), dot(a7, b9), dot(a7, b10), dot(a7, b11));
+            c7_3 += vec4<f32>(dot(a7, b12), dot(a7, b13), dot(a7, b14), dot(a7, b15));
+            c8_0 += vec4<f32>(dot(a8, b0), dot(a8, b1), dot(a8, b2), dot(a8, b3));
+            c8_1 += vec4<f32>(dot(a8, b4), dot(a8, b5), dot(a8, b6), dot(a8, b7));
+            c8_2 += vec4<f32>(dot(a8, b8), dot(a8, b9), dot(a8, b10), dot(a8, b11));
+            c8_3 += vec4<f32>(dot(a8, b12), dot(a8, b13), dot(a8, b14), dot(a8, b15));
+            c9_0 += vec4<f32>(dot(a9, b0), dot(a9, b1), dot(a9, b2), dot(a9, b3));
+            c9_1 += vec4<f32>(dot(a9, b4), dot(a9, b5), dot(a9, b6), dot(a9, b7));
+            c9_2 += vec4<f32>(dot(a9, b8), dot(a9, b9), dot(a9, b10), dot(a9, b11));
+            c9_3 += vec4<f32>(dot(a9, b12), dot(a9, b13), dot(a9, b14), dot(a9, b15));
+            c10_0 += vec4<f32>(dot(a10, b0), dot(a10, b1), dot(a10, b2), dot(a10, b3));
+            c10_1 += vec4<f32>(dot(a10, b4), dot(a10, b5), dot(a10, b6), dot(a10, b7));
+            c10_2 += vec4<f32>(dot(a10, b8), dot(a10, b9), dot(a10, b10), dot(a10, b11));
+            c10_3 += vec4<f32>(dot(a10, b12), dot(a10, b13), dot(a10, b14), dot(a10, b15));
+            c11_0 += vec4<f32>(dot(a11, b0), dot(a11, b1), dot(a11, b2), dot(a11, b3));
+            c11_1 += vec4<f32>(dot(a11, b4), dot(a11, b5), dot(a11, b6), dot(a11, b7));
+            c11_2 += vec4<f32>(dot(a11, b8), dot(a11, b9), dot(a11, b10), dot(a11, b11));
+            c11_3 += vec4<f32>(dot(a11, b12), dot(a11, b13), dot(a11, b14), dot(a11, b15));
+            c12_0 += vec4<f32>(dot(a12, b0), dot(a12, b1), dot(a12, b2), dot(a12, b3));
+            c12_1 += vec4<f32>(dot(a12, b4), dot(a12, b5), dot(a12, b6), dot(a12, b7));
+            c12_2 += vec4<f32>(dot(a12, b8), dot(a12, b9), dot(a12, b10), dot(a12, b11));
+            c12_3 += vec4<f32>(dot(a12, b12), dot(a12, b13), dot(a12, b14), dot(a12, b15));
+            c13_0 += vec4<f32>(dot(a13, b0), dot(a13, b1), dot(a13, b2), dot(a13, b3));
+            c13_1 += vec4<f32>(dot(a13, b4), dot(a13, b5), dot(a13, b6), dot(a13, b7));
+            c13_2 += vec4<f32>(dot(a13, b8), dot(a13, b9), dot(a13, b10), dot(a13, b11));
+            c13_3 += vec4<f32>(dot(a13, b12), dot(a13, b13), dot(a13, b14), dot(a13, b15));
+            c14_0 += vec4<f32>(dot(a14, b0), dot(a14, b1), dot(a14, b2), dot(a14, b3));
+            c14_1 += vec4<f32>(dot(a14, b4), dot(a14, b5), dot(a14, b6), dot(a14, b7));
+            c14_2 += vec4<f32>(dot(a14, b8), dot(a14, b9), dot(a14, b10), dot(a14, b11));
+            c14_3 += vec4<f32>(dot(a14, b12), dot(a14, b13), dot(a14, b14), dot(a14, b15));
+            c15_0 += vec4<f32>(dot(a15, b0), dot(a15, b1), dot(a15, b2), dot(a15, b3));
+            c15_1 += vec4<f32>(dot(a15, b4), dot(a15, b5), dot(a15, b6), dot(a15, b7));
+            c15_2 += vec4<f32>(dot(a15, b8), dot(a15, b9), dot(a15, b10), dot(a15, b11));
+            c15_3 += vec4<f32>(dot(a15, b12), dot(a15, b13), dot(a15, b14), dot(a15, b15));
+            c16_0 += vec4<f32>(dot(a16, b0), dot(a16, b1), dot(a16, b2), dot(a16, b3));
+            c16_1 += vec4<f32>(dot(a16, b4), dot(a16, b5), dot(a16, b6), dot(a16, b7));
+            c16_2 += vec4<f32>(dot(a16, b8), dot(a16, b9), dot(a16, b10), dot(a16, b11));
+            c16_3 += vec4<f32>(dot(a16, b12), dot(a16, b13), dot(a16, b14), dot(a16, b15));
+            c17_0 += vec4<f32>(dot(a17, b0), dot(a17, b1), dot(a17, b2), dot(a17, b3));
+            c17_1 += vec4<f32>(dot(a17, b4), dot(a17, b5), dot(a17, b6), dot(a17, b7));
+            c17_2 += vec4<f32>(dot(a17, b8), dot(a17, b9), dot(a17, b10), dot(a17, b11));
+            c17_3 += vec4<f32>(dot(a17, b12), dot(a17, b13), dot(a17, b14), dot(a17, b15));
+            c18_0 += vec4<f32>(dot(a18, b0), dot(a18, b1), dot(a18, b2), dot(a18, b3));
+            c18_1 += vec4<f32>(dot(a18, b4), dot(a18, b5), dot(a18, b6), dot(a18, b7));
+            c18_2 += vec4<f32>(dot(a18, b8), dot(a18, b9), dot(a18, b10), dot(a18, b11));
+            c18_3 += vec4<f32>(dot(a18, b12), dot(a18, b13), dot(a18, b14), dot(a18, b15));
+            c19_0 += vec4<f32>(dot(a19, b0), dot(a19, b1), dot(a19, b2), dot(a19, b3));
+            c19_1 += vec4<f32>(dot(a19, b4), dot(a19, b5), dot(a19, b6), dot(a19, b7));
+            c19_2 += vec4<f32>(dot(a19, b8), dot(a19, b9), dot(a19, b10), dot(a19, b11));
+            c19_3 += vec4<f32>(dot(a19, b12), dot(a19, b13), dot(a19, b14), dot(a19, b15));
+            c20_0 += vec4<f32>(dot(a20, b0), dot(a20, b1), dot(a20, b2), dot(a20, b3));
+            c20_1 += vec4<f32>(dot(a20, b4), dot(a20, b5), dot(a20, b6), dot(a20, b7));
+            c20_2 += vec4<f32>(dot(a20, b8), dot(a20, b9), dot(a20, b10), dot(a20, b11));
+            c20_3 += vec4<f32>(dot(a20, b12), dot(a20, b13), dot(a20, b14), dot(a20, b15));
+            c21_0 += vec4<f32>(dot(a21, b0), dot(a21, b1), dot(a21, b2), dot(a21, b3));
+            c21_1 += vec4<f32>(dot(a21, b4), dot(a21, b5), dot(a21, b6), dot(a21, b7));
+            c21_2 += vec4<f32>(dot(a21, b8), dot(a21, b9), dot(a21, b10), dot(a21, b11));
+            c21_3 += vec4<f32>(dot(a21, b12), dot(a21, b13), dot(a21, b14), dot(a21, b15));
+            c22_0 += vec4<f32>(dot(a22, b0), dot(a22, b1), dot(a22, b2), dot(a22, b3));
+            c22_1 += vec4<f32>(dot(a22, b4), dot(a22, b5), dot(a22, b6), dot(a22, b7));
+            c22_2 += vec4<f32>(dot(a22, b8), dot(a22, b9), dot(a22, b10), dot(a22, b11));
+            c22_3 += vec4<f32>(dot(a22, b12), dot(a22, b13), dot(a22, b14), dot(a22, b15));
+            c23_0 += vec4<f32>(dot(a23, b0), dot(a23, b1), dot(a23, b2), dot(a23, b3));
+            c23_1 += vec4<f32>(dot(a23, b4), dot(a23, b5), dot(a23, b6), dot(a23, b7));
+            c23_2 += vec4<f32>(dot(a23, b8), dot(a23, b9), dot(a23, b10), dot(a23, b11));
+            c23_3 += vec4<f32>(dot(a23, b12), dot(a23, b13), dot(a23, b14), dot(a23, b15));
+            c24_0 += vec4<f32>(dot(a24, b0), dot(a24, b1), dot(a24, b2), dot(a24, b3));
+            c24_1 += vec4<f32>(dot(a24, b4), dot(a24, b5), dot(a24, b6), dot(a24, b7));
+            c24_2 += vec4<f32>(dot(a24, b8), dot(a24, b9), dot(a24, b10), dot(a24, b11));
+            c24_3 += vec4<f32>(dot(a24, b12), dot(a24, b13), dot(a24, b14), dot(a24, b15));
+            c25_0 += vec4<f32>(dot(a25, b0), dot(a25, b1), dot(a25, b2), dot(a25, b3));
+            c25_1 += vec4<f32>(dot(a25, b4), dot(a25, b5), dot(a25, b6), dot(a25, b7));
+            c25_2 += vec4<f32>(dot(a25, b8), dot(a25, b9), dot(a25, b10), dot(a25, b11));
+            c25_3 += vec4<f32>(dot(a25, b12), dot(a25, b13), dot(a25, b14), dot(a25, b15));
+            c26_0 += vec4<f32>(dot(a26, b0), dot(a26, b1), dot(a26, b2), dot(a26, b3));
+            c26_1 += vec4<f32>(dot(a26, b4), dot(a26, b5), dot(a26, b6), dot(a26, b7));
+            c26_2 += vec4<f32>(dot(a26, b8), dot(a26, b9), dot(a26, b10), dot(a26, b11));
+            c26_3 += vec4<f32>(dot(a26, b12), dot(a26, b13), dot(a26, b14), dot(a26, b15));
+            c27_0 += vec4<f32>(dot(a27, b0), dot(a27, b1), dot(a27, b2), dot(a27, b3));
+            c27_1 += vec4<f32>(dot(a27, b4), dot(a27, b5), dot(a27, b6), dot(a27, b7));
+            c27_2 += vec4<f32>(dot(a27, b8), dot(a27, b9), dot(a27, b10), dot(a27, b11));
+            c27_3 += vec4<f32>(dot(a27, b12), dot(a27, b13), dot(a27, b14), dot(a27, b15));
+            c28_0 += vec4<f32>(dot(a28, b0), dot(a28, b1), dot(a28, b2), dot(a28, b3));
+            c28_1 += vec4<f32>(dot(a28, b4), dot(a28, b5), dot(a28, b6), dot(a28, b7));
+            c28_2 += vec4<f32>(dot(a28, b8), dot(a28, b9), dot(a28, b10), dot(a28, b11));
+            c28_3 += vec4<f32>(dot(a28, b12), dot(a28, b13), dot(a28, b14), dot(a28, b15));
+            c29_0 += vec4<f32>(dot(a29, b0), dot(a29, b1), dot(a29, b2), dot(a29, b3));
+            c29_1 += vec4<f32>(dot(a29, b4), dot(a29, b5), dot(a29, b6), dot(a29, b7));
+            c29_2 += vec4<f32>(dot(a29, b8), dot(a29, b9), dot(a29, b10), dot(a29, b11));
+            c29_3 += vec4<f32>(dot(a29, b12), dot(a29, b13), dot(a29, b14), dot(a29, b15));
+            c30_0 += vec4<f32>(dot(a30, b0), dot(a30, b1), dot(a30, b2), dot(a30, b3));
+            c30_1 += vec4<f32>(dot(a30, b4), dot(a30, b5), dot(a30, b6), dot(a30, b7));
+            c30_2 += vec4<f32>(dot(a30, b8), dot(a30, b9), dot(a30, b10), dot(a30, b11));
+            c30_3 += vec4<f32>(dot(a30, b12), dot(a30, b13), dot(a30, b14), dot(a30, b15));
+            c31_0 += vec4<f32>(dot(a31, b0), dot(a31, b1), dot(a31, b2), dot(a31, b3));
+            c31_1 += vec4<f32>(dot(a31, b4), dot(a31, b5), dot(a31, b6), dot(a31, b7));
+            c31_2 += vec4<f32>(dot(a31, b8), dot(a31, b9), dot(a31, b10), dot(a31, b11));
+            c31_3 += vec4<f32>(dot(a31, b12), dot(a31, b13), dot(a31, b14), dot(a31, b15));
+        }
+    }
+    let cq0 = c_column(n0 + 0u);
+    let cq1 = c_column(n0 + 4u);
+    let cq2 = c_column(n0 + 8u);
+    let cq3 = c_column(n0 + 12u);
+    store_quad(m0 + 0u, n0 + 0u, cq0, c0_0);
+    store_quad(m0 + 0u, n0 + 4u, cq1, c0_1);
+    store_quad(m0 + 0u, n0 + 8u, cq2, c0_2);
+    store_quad(m0 + 0u, n0 + 12u, cq3, c0_3);
+    store_quad(m0 + 1u, n0 + 0u, cq0, c1_0);
+    store_quad(m0 + 1u, n0 + 4u, cq1, c1_1);
+    store_quad(m0 + 1u, n0 + 8u, cq2, c1_2);
+    store_quad(m0 + 1u, n0 + 12u, cq3, c1_3);
+    store_quad(m0 + 2u, n0 + 0u, cq0, c2_0);
+    store_quad(m0 + 2u, n0 + 4u, cq1, c2_1);
+    store_quad(m0 + 2u, n0 + 8u, cq2, c2_2);
+    store_quad(m0 + 2u, n0 + 12u, cq3, c2_3);
+    store_quad(m0 + 3u, n0 + 0u, cq0, c3_0);
+    store_quad(m0 + 3u, n0 + 4u, cq1, c3_1);
+    store_quad(m0 + 3u, n0 + 8u, cq2, c3_2);
+    store_quad(m0 + 3u, n0 + 12u, cq3, c3_3);
+    store_quad(m0 + 4u, n0 + 0u, cq0, c4_0);
+    store_quad(m0 + 4u, n0 + 4u, cq1, c4_1);
+    store_quad(m0 + 4u, n0 + 8u, cq2, c4_2);
+    store_quad(m0 + 4u, n0 + 12u, cq3, c4_3);
+    store_quad(m0 + 5u, n0 + 0u, cq0, c5_0);
+    store_quad(m0 + 5u, n0 + 4u, cq1, c5_1);
+    store_quad(m0 + 5u, n0 + 8u, cq2, c5_2);
+    store_quad(m0 + 5u, n0 + 12u, cq3, c5_3);
+    store_quad(m0 + 6u, n0 + 0u, cq0, c6_0);
+    store_quad(m0 + 6u, n0 + 4u, cq1, c6_1);
+    store_quad(m0 + 6u, n0 + 8u, cq2, c6_2);
+    store_quad(m0 + 6u, n0 + 12u, cq3, c6_3);
+    store_quad(m0 + 7u, n0 + 0u, cq0, c7_0);
+    store_quad(m0 + 7u, n0 + 4u, cq1, c7_1);
+    store_quad(m0 + 7u, n0 + 8u, cq2, c7_2);
+    store_quad(m0 + 7u, n0 + 12u, cq3, c7_3);
+    store_quad(m0 + 8u, n0 + 0u, cq0, c8_0);
+    store_quad(m0 + 8u, n0 + 4u, cq1, c8_1);
+    store_quad(m0 + 8u, n0 + 8u, cq2, c8_2);
+    store_quad(m0 + 8u, n0 + 12u, cq3, c8_3);
+    store_quad(m0 + 9u, n0 + 0u, cq0, c9_0);
+    store_quad(m0 + 9u, n0 + 4u, cq1, c9_1);
+    store_quad(m0 + 9u, n0 + 8u, cq2, c9_2);
+    store_quad(m0 + 9u, n0 + 12u, cq3, c9_3);
+    store_quad(m0 + 10u, n0 + 0u, cq0, c10_0);
+    store_quad(m0 + 10u, n0 + 4u, cq1, c10_1);
+    store_quad(m0 + 10u, n0 + 8u, cq2, c10_2);
+    store_quad(m0 + 10u, n0 + 12u, cq3, c10_3);
+    store_quad(m0 + 11u, n0 + 0u, cq0, c11_0);
+    store_quad(m0 + 11u, n0 + 4u, cq1, c11_1);
+    store_quad(m0 + 11u, n0 + 8u, cq2, c11_2);
+    store_quad(m0 + 11u, n0 + 12u, cq3, c11_3);
+    store_quad(m0 + 12u, n0 + 0u, cq0, c12_0);
+    store_quad(m0 + 12u, n0 + 4u, cq1, c12_1);
+    store_quad(m0 + 12u, n0 + 8u, cq2, c12_2);
+    store_quad(m0 + 12u, n0 + 12u, cq3, c12_3);
+    store_quad(m0 + 13u, n0 + 0u, cq0, c13_0);
+    store_quad(m0 + 13u, n0 + 4u, cq1, c13_1);
+    store_quad(m0 + 13u, n0 + 8u, cq2, c13_2);
+    store_quad(m0 + 13u, n0 + 12u, cq3, c13_3);
+    store_quad(m0 + 14u, n0 + 0u, cq0, c14_0);
+    store_quad(m0 + 14u, n0 + 4u, cq1, c14_1);
+    store_quad(m0 + 14u, n0 + 8u, cq2, c14_2);
+    store_quad(m0 + 14u, n0 + 12u, cq3, c14_3);
+    store_quad(m0 + 15u, n0 + 0u, cq0, c15_0);
+    store_quad(m0 + 15u, n0 + 4u, cq1, c15_1);
+    store_quad(m0 + 15u, n0 + 8u, cq2, c15_2);
+    store_quad(m0 + 15u, n0 + 12u, cq3, c15_3);
+    store_quad(m0 + 16u, n0 + 0u, cq0, c16_0);
+    store_quad(m0 + 16u, n0 + 4u, cq1, c16_1);
+    store_quad(m0 + 16u, n0 + 8u, cq2, c16_2);
+    store_quad(m0 + 16u, n0 + 12u, cq3, c16_3);
+    store_quad(m0 + 17u, n0 + 0u, cq0, c17_0);
+    store_quad(m0 + 17u, n0 + 4u, cq1, c17_1);
+    store_quad(m0 + 17u, n0 + 8u, cq2, c17_2);
+    store_quad(m0 + 17u, n0 + 12u, cq3, c17_3);
+    store_quad(m0 + 18u, n0 + 0u, cq0, c18_0);
+    store_quad(m0 + 18u, n0 + 4u, cq1, c18_1);
+    store_quad(m0 + 18u, n0 + 8u, cq2, c18_2);
+    store_quad(m0 + 18u, n0 + 12u, cq3, c18_3);
+    store_quad(m0 + 19u, n0 + 0u, cq0, c19_0);
+    store_quad(m0 + 19u, n0 + 4u, cq1, c19_1);
+    store_quad(m0 + 19u, n0 + 8u, cq2, c19_2);
+    store_quad(m0 + 19u, n0 + 12u, cq3, c19_3);
+    store_quad(m0 + 20u, n0 + 0u, cq0, c20_0);
+    store_quad(m0 + 20u, n0 + 4u, cq1, c20_1);
+    store_quad(m0 + 20u, n0 + 8u, cq2, c20_2);
+    store_quad(m0 + 20u, n0 + 12u, cq3, c20_3);
+    store_quad(m0 + 21u, n0 + 0u, cq0, c21_0);
+    store_quad(m0 + 21u, n0 + 4u, cq1, c21_1);
+    store_quad(m0 + 21u, n0 + 8u, cq2, c21_2);
+    store_quad(m0 + 21u, n0 + 12u, cq3, c21_3);
+    store_quad(m0 + 22u, n0 + 0u, cq0, c22_0);
+    store_quad(m0 + 22u, n0 + 4u, cq1, c22_1);
+    store_quad(m0 + 22u, n0 + 8u, cq2, c22_2);
+    store_quad(m0 + 22u, n0 + 12u, cq3, c22_3);
+    store_quad(m0 + 23u, n0 + 0u, cq0, c23_0);
+    store_quad(m0 + 23u, n0 + 4u, cq1, c23_1);
+    store_quad(m0 + 23u, n0 + 8u, cq2, c23_2);
+    store_quad(m0 + 23u, n0 + 12u, cq3, c23_3);
+    store_quad(m0 + 24u, n0 + 0u, cq0, c24_0);
+    store_quad(m0 + 24u, n0 + 4u, cq1, c24_1);
+    store_quad(m0 + 24u, n0 + 8u, cq2, c24_2);
+    store_quad(m0 + 24u, n0 + 12u, cq3, c24_3);
+    store_quad(m0 + 25u, n0 + 0u, cq0, c25_0);
+    store_quad(m0 + 25u, n0 + 4u, cq1, c25_1);
+    store_quad(m0 + 25u, n0 + 8u, cq2, c25_2);
+    store_quad(m0 + 25u, n0 + 12u, cq3, c25_3);
+    store_quad(m0 + 26u, n0 + 0u, cq0, c26_0);
+    store_quad(m0 + 26u, n0 + 4u, cq1, c26_1);
+    store_quad(m0 + 26u, n0 + 8u, cq2, c26_2);
+    store_quad(m0 + 26u, n0 + 12u, cq3, c26_3);
+    store_quad(m0 + 27u, n0 + 0u, cq0, c27_0);
+    store_quad(m0 + 27u, n0 + 4u, cq1, c27_1);
+    store_quad(m0 + 27u, n0 + 8u, cq2, c27_2);
+    store_quad(m0 + 27u, n0 + 12u, cq3, c27_3);
+    store_quad(m0 + 28u, n0 + 0u, cq0, c28_0);
+    store_quad(m0 + 28u, n0 + 4u, cq1, c28_1);
+    store_quad(m0 + 28u, n0 + 8u, cq2, c28_2);
+    store_quad(m0 + 28u, n0 + 12u, cq3, c28_3);
+    store_quad(m0 + 29u, n0 + 0u, cq0, c29_0);
+    store_quad(m0 + 29u, n0 + 4u, cq1, c29_1);
+    store_quad(m0 + 29u, n0 + 8u, cq2, c29_2);
+    store_quad(m0 + 29u, n0 + 12u, cq3, c29_3);
+    store_quad(m0 + 30u, n0 + 0u, cq0, c30_0);
+    store_quad(m0 + 30u, n0 + 4u, cq1, c30_1);
+    store_quad(m0 + 30u, n0 + 8u, cq2, c30_2);
+    store_quad(m0 + 30u, n0 + 12u, cq3, c30_3);
+    store_quad(m0 + 31u, n0 + 0u, cq0, c31_0);
+    store_quad(m0 + 31u, n0 + 4u, cq1, c31_1);
+    store_quad(m0 + 31u, n0 + 8u, cq2, c31_2);
+    store_quad(m0 + 31u, n0 + 12u, cq3, c31_3);
+}
+
 // Columns are output pixels, k runs over taps (R = 1).
 @compute @workgroup_size(WGX, 1, 1)
 fn conv_sg_m8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(subgroup_invocation_id) lane: u32) {
@@ -2035,4 +2433,138 @@ fn conv_sg4_m8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     store_quad4(m0 + 7u, n0 + 4u, cq1, c7_1);
     store_quad4(m0 + 7u, n0 + 8u, cq2, c7_2);
     store_quad4(m0 + 7u, n0 + 12u, cq3, c7_3);
+}
+
+// Quad loads: columns are taps, k runs over one image's output pixels four at a time, R over images.
+@compute @workgroup_size(WGX, 1, 1)
+fn conv_wgrad_sg4_m8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(subgroup_invocation_id) lane: u32) {
+    let m0 = wid.y * 8u;
+    let n0 = (wid.x * WGX + lid.x) * 16u;
+    let mlast = P.M - 1u;
+    let nlast = P.N - 1u;
+    let al0 = P.a_off + min(m0 + lane + 0u, mlast) * P.a_rs;
+    let bc0 = tap_quad_column(min(n0 + 0u, nlast));
+    let bc1 = tap_quad_column(min(n0 + 1u, nlast));
+    let bc2 = tap_quad_column(min(n0 + 2u, nlast));
+    let bc3 = tap_quad_column(min(n0 + 3u, nlast));
+    let bc4 = tap_quad_column(min(n0 + 4u, nlast));
+    let bc5 = tap_quad_column(min(n0 + 5u, nlast));
+    let bc6 = tap_quad_column(min(n0 + 6u, nlast));
+    let bc7 = tap_quad_column(min(n0 + 7u, nlast));
+    let bc8 = tap_quad_column(min(n0 + 8u, nlast));
+    let bc9 = tap_quad_column(min(n0 + 9u, nlast));
+    let bc10 = tap_quad_column(min(n0 + 10u, nlast));
+    let bc11 = tap_quad_column(min(n0 + 11u, nlast));
+    let bc12 = tap_quad_column(min(n0 + 12u, nlast));
+    let bc13 = tap_quad_column(min(n0 + 13u, nlast));
+    let bc14 = tap_quad_column(min(n0 + 14u, nlast));
+    let bc15 = tap_quad_column(min(n0 + 15u, nlast));
+    var c0_0 = vec4<f32>(0.0); var c0_1 = vec4<f32>(0.0); var c0_2 = vec4<f32>(0.0); var c0_3 = vec4<f32>(0.0);
+    var c1_0 = vec4<f32>(0.0); var c1_1 = vec4<f32>(0.0); var c1_2 = vec4<f32>(0.0); var c1_3 = vec4<f32>(0.0);
+    var c2_0 = vec4<f32>(0.0); var c2_1 = vec4<f32>(0.0); var c2_2 = vec4<f32>(0.0); var c2_3 = vec4<f32>(0.0);
+    var c3_0 = vec4<f32>(0.0); var c3_1 = vec4<f32>(0.0); var c3_2 = vec4<f32>(0.0); var c3_3 = vec4<f32>(0.0);
+    var c4_0 = vec4<f32>(0.0); var c4_1 = vec4<f32>(0.0); var c4_2 = vec4<f32>(0.0); var c4_3 = vec4<f32>(0.0);
+    var c5_0 = vec4<f32>(0.0); var c5_1 = vec4<f32>(0.0); var c5_2 = vec4<f32>(0.0); var c5_3 = vec4<f32>(0.0);
+    var c6_0 = vec4<f32>(0.0); var c6_1 = vec4<f32>(0.0); var c6_2 = vec4<f32>(0.0); var c6_3 = vec4<f32>(0.0);
+    var c7_0 = vec4<f32>(0.0); var c7_1 = vec4<f32>(0.0); var c7_2 = vec4<f32>(0.0); var c7_3 = vec4<f32>(0.0);
+    for (var r = 0u; r < P.R; r++) {
+        let abase = r * P.a_img;
+        var at = vec2<u32>(r * P.b_img / 4u, 0u);
+        for (var k = 0u; k < P.K; k += 4u) {
+            let al0k = A4[(abase + al0 + k) / 4u];
+            let a0 = subgroupBroadcast(al0k, 0u);
+            let a1 = subgroupBroadcast(al0k, 1u);
+            let a2 = subgroupBroadcast(al0k, 2u);
+            let a3 = subgroupBroadcast(al0k, 3u);
+            let a4 = subgroupBroadcast(al0k, 4u);
+            let a5 = subgroupBroadcast(al0k, 5u);
+            let a6 = subgroupBroadcast(al0k, 6u);
+            let a7 = subgroupBroadcast(al0k, 7u);
+            let b0 = B4[bc0 + at.x];
+            let b1 = B4[bc1 + at.x];
+            let b2 = B4[bc2 + at.x];
+            let b3 = B4[bc3 + at.x];
+            let b4 = B4[bc4 + at.x];
+            let b5 = B4[bc5 + at.x];
+            let b6 = B4[bc6 + at.x];
+            let b7 = B4[bc7 + at.x];
+            let b8 = B4[bc8 + at.x];
+            let b9 = B4[bc9 + at.x];
+            let b10 = B4[bc10 + at.x];
+            let b11 = B4[bc11 + at.x];
+            let b12 = B4[bc12 + at.x];
+            let b13 = B4[bc13 + at.x];
+            let b14 = B4[bc14 + at.x];
+            let b15 = B4[bc15 + at.x];
+            at = next_pixel_quad(at);
+            c0_0 += vec4<f32>(dot(a0, b0), dot(a0, b1), dot(a0, b2), dot(a0, b3));
+            c0_1 += vec4<f32>(dot(a0, b4), dot(a0, b5), dot(a0, b6), dot(a0, b7));
+            c0_2 += vec4<f32>(dot(a0, b8), dot(a0, b9), dot(a0, b10), dot(a0, b11));
+            c0_3 += vec4<f32>(dot(a0, b12), dot(a0, b13), dot(a0, b14), dot(a0, b15));
+            c1_0 += vec4<f32>(dot(a1, b0), dot(a1, b1), dot(a1, b2), dot(a1, b3));
+            c1_1 += vec4<f32>(dot(a1, b4), dot(a1, b5), dot(a1, b6), dot(a1, b7));
+            c1_2 += vec4<f32>(dot(a1, b8), dot(a1, b9), dot(a1, b10), dot(a1, b11));
+            c1_3 += vec4<f32>(dot(a1, b12), dot(a1, b13), dot(a1, b14), dot(a1, b15));
+            c2_0 += vec4<f32>(dot(a2, b0), dot(a2, b1), dot(a2, b2), dot(a2, b3));
+            c2_1 += vec4<f32>(dot(a2, b4), dot(a2, b5), dot(a2, b6), dot(a2, b7));
+            c2_2 += vec4<f32>(dot(a2, b8), dot(a2, b9), dot(a2, b10), dot(a2, b11));
+            c2_3 += vec4<f32>(dot(a2, b12), dot(a2, b13), dot(a2, b14), dot(a2, b15));
+            c3_0 += vec4<f32>(dot(a3, b0), dot(a3, b1), dot(a3, b2), dot(a3, b3));
+            c3_1 += vec4<f32>(dot(a3, b4), dot(a3, b5), dot(a3, b6), dot(a3, b7));
+            c3_2 += vec4<f32>(dot(a3, b8), dot(a3, b9), dot(a3, b10), dot(a3, b11));
+            c3_3 += vec4<f32>(dot(a3, b12), dot(a3, b13), dot(a3, b14), dot(a3, b15));
+            c4_0 += vec4<f32>(dot(a4, b0), dot(a4, b1), dot(a4, b2), dot(a4, b3));
+            c4_1 += vec4<f32>(dot(a4, b4), dot(a4, b5), dot(a4, b6), dot(a4, b7));
+            c4_2 += vec4<f32>(dot(a4, b8), dot(a4, b9), dot(a4, b10), dot(a4, b11));
+            c4_3 += vec4<f32>(dot(a4, b12), dot(a4, b13), dot(a4, b14), dot(a4, b15));
+            c5_0 += vec4<f32>(dot(a5, b0), dot(a5, b1), dot(a5, b2), dot(a5, b3));
+            c5_1 += vec4<f32>(dot(a5, b4), dot(a5, b5), dot(a5, b6), dot(a5, b7));
+            c5_2 += vec4<f32>(dot(a5, b8), dot(a5, b9), dot(a5, b10), dot(a5, b11));
+            c5_3 += vec4<f32>(dot(a5, b12), dot(a5, b13), dot(a5, b14), dot(a5, b15));
+            c6_0 += vec4<f32>(dot(a6, b0), dot(a6, b1), dot(a6, b2), dot(a6, b3));
+            c6_1 += vec4<f32>(dot(a6, b4), dot(a6, b5), dot(a6, b6), dot(a6, b7));
+            c6_2 += vec4<f32>(dot(a6, b8), dot(a6, b9), dot(a6, b10), dot(a6, b11));
+            c6_3 += vec4<f32>(dot(a6, b12), dot(a6, b13), dot(a6, b14), dot(a6, b15));
+            c7_0 += vec4<f32>(dot(a7, b0), dot(a7, b1), dot(a7, b2), dot(a7, b3));
+            c7_1 += vec4<f32>(dot(a7, b4), dot(a7, b5), dot(a7, b6), dot(a7, b7));
+            c7_2 += vec4<f32>(dot(a7, b8), dot(a7, b9), dot(a7, b10), dot(a7, b11));
+            c7_3 += vec4<f32>(dot(a7, b12), dot(a7, b13), dot(a7, b14), dot(a7, b15));
+        }
+    }
+    let cq0 = c_column(n0 + 0u);
+    let cq1 = c_column(n0 + 4u);
+    let cq2 = c_column(n0 + 8u);
+    let cq3 = c_column(n0 + 12u);
+    store_quad(m0 + 0u, n0 + 0u, cq0, c0_0);
+    store_quad(m0 + 0u, n0 + 4u, cq1, c0_1);
+    store_quad(m0 + 0u, n0 + 8u, cq2, c0_2);
+    store_quad(m0 + 0u, n0 + 12u, cq3, c0_3);
+    store_quad(m0 + 1u, n0 + 0u, cq0, c1_0);
+    store_quad(m0 + 1u, n0 + 4u, cq1, c1_1);
+    store_quad(m0 + 1u, n0 + 8u, cq2, c1_2);
+    store_quad(m0 + 1u, n0 + 12u, cq3, c1_3);
+    store_quad(m0 + 2u, n0 + 0u, cq0, c2_0);
+    store_quad(m0 + 2u, n0 + 4u, cq1, c2_1);
+    store_quad(m0 + 2u, n0 + 8u, cq2, c2_2);
+    store_quad(m0 + 2u, n0 + 12u, cq3, c2_3);
+    store_quad(m0 + 3u, n0 + 0u, cq0, c3_0);
+    store_quad(m0 + 3u, n0 + 4u, cq1, c3_1);
+    store_quad(m0 + 3u, n0 + 8u, cq2, c3_2);
+    store_quad(m0 + 3u, n0 + 12u, cq3, c3_3);
+    store_quad(m0 + 4u, n0 + 0u, cq0, c4_0);
+    store_quad(m0 + 4u, n0 + 4u, cq1, c4_1);
+    store_quad(m0 + 4u, n0 + 8u, cq2, c4_2);
+    store_quad(m0 + 4u, n0 + 12u, cq3, c4_3);
+    store_quad(m0 + 5u, n0 + 0u, cq0, c5_0);
+    store_quad(m0 + 5u, n0 + 4u, cq1, c5_1);
+    store_quad(m0 + 5u, n0 + 8u, cq2, c5_2);
+    store_quad(m0 + 5u, n0 + 12u, cq3, c5_3);
+    store_quad(m0 + 6u, n0 + 0u, cq0, c6_0);
+    store_quad(m0 + 6u, n0 + 4u, cq1, c6_1);
+    store_quad(m0 + 6u, n0 + 8u, cq2, c6_2);
+    store_quad(m0 + 6u, n0 + 12u, cq3, c6_3);
+    store_quad(m0 + 7u, n0 + 0u, cq0, c7_0);
+    store_quad(m0 + 7u, n0 + 4u, cq1, c7_1);
+    store_quad(m0 + 7u, n0 + 8u, cq2, c7_2);
+    store_quad(m0 + 7u, n0 + 12u, cq3, c7_3);
 }
