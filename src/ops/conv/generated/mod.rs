@@ -2,7 +2,7 @@
 //! `ops::gemm::generated`'s any-layout kernel, reading the columns im2col would write straight
 //! from zero-padded input planes. Checked against the committed file by the same test.
 
-use crate::ops::gemm::generated::{EPILOGUE_DECLS, accumulators, block_origin, broadcast_fmas, n4_fmas, quad_stores, sg_entry, w, Lines, SG, TM_SG, TQ};
+use crate::ops::gemm::generated::{EPILOGUE_DECLS, accumulators, block_origin, broadcast_fmas, dot_fmas, n4_fmas, quad_stores, sg_entry, w, Lines, SG, TM_SG, TQ};
 
 /// conv_sg with quad loads (stride 1, K a multiple of 4): a quad of output pixels of one row
 /// reads four consecutive plane elements per tap, at an offset whose remainder mod 4 is the
@@ -75,12 +75,7 @@ fn kernel_wgrad4(name: &str, tm: usize) -> String {
         w!(l, "            let b{j} = B4[bc{j} + at.x];");
     }
     l.w("            at = next_pixel_quad(at);");
-    for i in 0..tm {
-        for q in 0..TQ {
-            let comps: Vec<String> = (0..4).map(|c| format!("dot(a{i}, b{})", 4 * q + c)).collect();
-            w!(l, "            c{i}_{q} += vec4<f32>({});", comps.join(", "));
-        }
-    }
+    dot_fmas(&mut l, tm);
     l.w("        }");
     l.w("    }");
     quad_stores(&mut l, tm, "cq", |n| format!("c_column({n})"), "store_quad");

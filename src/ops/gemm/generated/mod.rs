@@ -65,12 +65,7 @@ fn k4_body(l: &mut Lines, tm: usize, sg: bool, b_n4: bool) {
         for j in 0..4 * TQ {
             w!(l, "            let b{j} = B[bbase + bc{j} + k / 4u];");
         }
-        for i in 0..tm {
-            for q in 0..TQ {
-                let comps: Vec<String> = (0..4).map(|c| format!("dot(a{i}, b{})", 4 * q + c)).collect();
-                w!(l, "            c{i}_{q} += vec4<f32>({});", comps.join(", "));
-            }
-        }
+        dot_fmas(l, tm);
     }
     l.w("        }");
     l.w("    }");
@@ -227,6 +222,17 @@ pub(crate) fn n4_fmas(l: &mut Lines, tm: usize, indent: &str) {
         for q in 0..TQ {
             let terms: Vec<String> = (0..4).map(|kk| format!("a{i}.{} * b{kk}_{q}", XYZW[kk])).collect();
             w!(l, "{indent}c{i}_{q} += {};", terms.join(" + "));
+        }
+    }
+}
+
+/// Four k of FMAs with A values a{i} and B values b{j} both quads along k (column j's):
+/// dot products.
+pub(crate) fn dot_fmas(l: &mut Lines, tm: usize) {
+    for i in 0..tm {
+        for q in 0..TQ {
+            let comps: Vec<String> = (0..4).map(|c| format!("dot(a{i}, b{})", 4 * q + c)).collect();
+            w!(l, "            c{i}_{q} += vec4<f32>({});", comps.join(", "));
         }
     }
 }
