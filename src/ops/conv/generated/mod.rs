@@ -52,15 +52,7 @@ fn kernel_conv4(name: &str, tm: usize) -> String {
 fn kernel_wgrad4(name: &str, tm: usize) -> String {
     let mut l = Lines::default();
     l.w("// Quad loads: columns are taps, k runs over one image's output pixels four at a time, R over images.");
-    sg_entry(&mut l, name);
-    block_origin(&mut l, tm);
-    for i in 0..tm / SG {
-        w!(l, "    let al{i} = P.a_off + min(m0 + lane + {}u, mlast) * P.a_rs;", i * SG);
-    }
-    for j in 0..4 * TQ {
-        w!(l, "    let bc{j} = tap_quad_column(min(n0 + {j}u, nlast));");
-    }
-    accumulators(&mut l, tm);
+    column_prologue(&mut l, name, tm, "tap_quad_column");
     l.w("    for (var r = 0u; r < P.R; r++) {");
     l.w("        let abase = r * P.a_img;");
     l.w("        var at = vec2<u32>(r * P.b_img / 4u, 0u);");
@@ -83,20 +75,27 @@ fn kernel_wgrad4(name: &str, tm: usize) -> String {
     l.join()
 }
 
-/// A product over padded planes (see CONV_HEADER): gemm_any_sg's loop with B's offset the sum
-/// of a per-column part (`columns`) and a per-k part walked by `step`.
-fn kernel_conv(name: &str, tm: usize, columns: &str, step: &str, doc: &str) -> String {
-    let mut l = Lines::default();
-    w!(l, "// {doc}");
-    sg_entry(&mut l, name);
-    block_origin(&mut l, tm);
+/// The start shared by the kernels that take B's part per column from `columns`: the
+/// entry, the block, lane l's A row offsets al{i} (rows l, l + 8, ...), each column's
+/// bc{j}, the accumulators.
+fn column_prologue(l: &mut Lines, name: &str, tm: usize, columns: &str) {
+    sg_entry(l, name);
+    block_origin(l, tm);
     for i in 0..tm / SG {
         w!(l, "    let al{i} = P.a_off + min(m0 + lane + {}u, mlast) * P.a_rs;", i * SG);
     }
     for j in 0..4 * TQ {
         w!(l, "    let bc{j} = {columns}(min(n0 + {j}u, nlast));");
     }
-    accumulators(&mut l, tm);
+    accumulators(l, tm);
+}
+
+/// A product over padded planes (see CONV_HEADER): gemm_any_sg's loop with B's offset the sum
+/// of a per-column part (`columns`) and a per-k part walked by `step`.
+fn kernel_conv(name: &str, tm: usize, columns: &str, step: &str, doc: &str) -> String {
+    let mut l = Lines::default();
+    w!(l, "// {doc}");
+    column_prologue(&mut l, name, tm, columns);
     l.w("    for (var r = 0u; r < P.R; r++) {");
     l.w("        let abase = r * P.a_img;");
     l.w("        var at = vec3<u32>(P.b_off + r * P.b_img, 0u, 0u);");
