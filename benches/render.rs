@@ -10,12 +10,8 @@
 //!         render stage=fbm octaves=<n> ns_per_call=<fastest> median=<median>
 
 use rpnet_gpu::data::synth::{self, noise, SynthConfig};
+use rpnet_gpu::metrics::median;
 use std::time::Instant;
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
 
 /// FNV-1a over the frames' bytes in name order.
 fn checksum(dir: &std::path::Path) -> u64 {
