@@ -7,7 +7,7 @@ mod pipelines;
 pub(crate) mod pool;
 
 pub use adapter::{list_adapters, AdapterSummary};
-pub use pipelines::{Kernel, Shader};
+pub use pipelines::{CompileClaims, Kernel, Shader};
 
 use crate::error::{Error, Result};
 use pool::{BufferPool, PooledBuffer};
@@ -40,6 +40,8 @@ pub(crate) struct GpuInner {
     /// Lanes per subgroup when the adapter has subgroup operations of one fixed size.
     subgroup_lanes: Option<u32>,
     pipelines: Mutex<pipelines::PipelineCache>,
+    /// Set while this device warms up beside others (`share_compiles`).
+    compile_share: Mutex<Option<pipelines::CompileShare>>,
     pool: Arc<Mutex<BufferPool>>,
     pending: Mutex<Pending>,
     /// MAX_PENDING_DISPATCHES_CPU or _GPU, by the adapter's type.
@@ -113,6 +115,7 @@ impl Gpu {
                 profile,
                 subgroup_lanes,
                 pipelines: Mutex::new(pipelines::PipelineCache::default()),
+                compile_share: Mutex::new(None),
                 pool: Arc::new(Mutex::new(BufferPool::default())),
                 pending: Mutex::new(Pending { encoder: None, dispatches: 0 }),
                 max_pending: if info.device_type == wgpu::DeviceType::Cpu { MAX_PENDING_DISPATCHES_CPU } else { MAX_PENDING_DISPATCHES_GPU },
@@ -125,6 +128,25 @@ impl Gpu {
     /// queue, so work submitted to two of them runs side by side (data-parallel replicas).
     pub fn sibling(&self) -> Result<Gpu> {
         Gpu::with_profile(Some(&self.inner.summary.index.to_string()), Some(self.inner.profile))
+    }
+
+    /// From now until `None`: of this thread's dispatches, only the first of each new kernel
+    /// this device claims first among the devices sharing `claims` runs, waited for (so that
+    /// a device busy compiling leaves the next kernels to the others); every other dispatch
+    /// is skipped, so what the thread computes is meaningless. For a warm-up whose results
+    /// are thrown away; other threads' work on the device is untouched; `None` dispatches
+    /// everything again.
+    pub fn share_compiles(&self, claims: Option<&CompileClaims>) {
+        *self.inner.compile_share.lock().unwrap() = claims.map(pipelines::CompileShare::new);
+    }
+
+    /// The warm-up's turn (if one is under way) for a dispatch of `kernel`.
+    fn warm_up_turn(&self, kernel: &Kernel) -> pipelines::WarmUpTurn {
+        let mut share = self.inner.compile_share.lock().unwrap();
+        match share.as_mut() {
+            Some(share) => share.turn(kernel, self.inner.pipelines.lock().unwrap().contains(kernel)),
+            None => pipelines::WarmUpTurn::Run,
+        }
     }
 
     /// Whether two handles name the same device.
@@ -218,6 +240,10 @@ impl Gpu {
         if workgroups.contains(&0) {
             return;
         }
+        let turn = self.warm_up_turn(kernel);
+        if turn == pipelines::WarmUpTurn::Skip {
+            return;
+        }
         self.inner.dispatched.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let pipeline = self.inner.pipelines.lock().unwrap().get(&self.inner.device, kernel);
         let device = &self.inner.device;
@@ -254,7 +280,10 @@ impl Gpu {
             pass.set_bind_group(0, &bind_group, &[]);
             pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
         });
-        if pending_dispatches >= self.inner.max_pending {
+        if turn == pipelines::WarmUpTurn::Compile {
+            // A failed wait shows again at the warm-up's own sync.
+            let _ = self.sync();
+        } else if pending_dispatches >= self.inner.max_pending {
             self.flush();
         }
     }

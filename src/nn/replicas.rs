@@ -25,6 +25,8 @@ pub struct Replica {
 
 pub struct Replicas {
     replicas: Vec<Replica>,
+    /// Whether the replicas have compiled their kernels together (`warm_up`).
+    warmed: bool,
 }
 
 /// What one replica computed, read back: its losses and its gradients.
@@ -81,7 +83,7 @@ impl Replicas {
             replicas.push(Replica { gpu, model, opt });
         }
         replicas.insert(0, primary);
-        Ok(Replicas { replicas })
+        Ok(Replicas { replicas, warmed: false })
     }
 
     pub fn len(&self) -> usize {
@@ -112,6 +114,10 @@ impl Replicas {
             return only.model.train_step(&mut only.opt, &images, &targets, seed);
         }
         let ranges = split_pairs(pairs, self.replicas.len());
+        if !self.warmed {
+            self.warm_up(&ranges, seed, &inputs)?;
+            self.warmed = true;
+        }
         let shares: Vec<Result<Option<Share>>> = std::thread::scope(|scope| {
             let workers: Vec<_> = self
                 .replicas
@@ -148,6 +154,45 @@ impl Replicas {
             workers.into_iter().try_for_each(joined)
         })?;
         Ok(sum.losses)
+    }
+
+    /// Before the first step: every replica goes through its share's gradients at once,
+    /// running only the first dispatch of each new kernel it is the first replica to meet
+    /// (`Gpu::share_compiles`); what that computes is dropped. On lavapipe a kernel is compiled when it first runs, on its
+    /// device's one queue thread, seconds each for the large GEMM and convolution kernels
+    /// (the built-in job's network needs 64: about two minutes of LLVM on one core with an
+    /// empty shader cache); each replica compiling all of them itself kept every core on the
+    /// same work. Mesa's shader cache serves each replica the others' kernels in the first
+    /// step, which computes exactly what it did before (the warm-up changes no parameter or
+    /// optimiser state).
+    fn warm_up<F>(&self, ranges: &[Range<usize>], seed: u32, inputs: &F) -> Result<()>
+    where
+        F: Fn(&Gpu, Range<usize>) -> Result<(Tensor, Targets<Tensor>)> + Sync,
+    {
+        let claims = crate::gpu::CompileClaims::default();
+        let results: Vec<Result<()>> = std::thread::scope(|scope| {
+            let workers: Vec<_> = self
+                .replicas
+                .iter()
+                .zip(ranges)
+                .filter(|(_, range)| !range.is_empty())
+                .map(|(replica, range)| {
+                    let claims = &claims;
+                    scope.spawn(move || {
+                        replica.gpu.share_compiles(Some(claims));
+                        let warmed = (|| {
+                            let (images, targets) = inputs(&replica.gpu, range.clone())?;
+                            replica.model.gradients(&images, &targets, seed)?;
+                            replica.gpu.sync()
+                        })();
+                        replica.gpu.share_compiles(None);
+                        warmed
+                    })
+                })
+                .collect();
+            workers.into_iter().map(joined).collect()
+        });
+        results.into_iter().collect()
     }
 }
 

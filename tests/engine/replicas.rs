@@ -115,3 +115,35 @@ fn read_all_reads_each_tensor_in_one_wait() {
     let err = Tensor::read_all(&[&tensors[0], &elsewhere]).unwrap_err().to_string();
     assert!(err.contains("read_all") && err.contains("two devices"), "{err}");
 }
+
+#[test]
+fn devices_warming_up_together_compile_each_new_kernel_once() {
+    // Devices of their own: no other test dispatches on them, so their dispatch counts are ours.
+    let (a, b) = (gpu().sibling().unwrap(), gpu().sibling().unwrap());
+    let values = [-1.0, 2.0, -3.0, 4.0, 5.0, -6.0, 7.0, -8.0];
+    let (xa, xb) = (Tensor::from_slice(&a, &[8], &values).unwrap(), Tensor::from_slice(&b, &[8], &values).unwrap());
+    let doubled = rpnet_gpu::ops::elementwise::scale(&xb, 2.0).unwrap(); // b has this kernel already
+    let claims = rpnet_gpu::gpu::CompileClaims::default();
+    a.share_compiles(Some(&claims));
+    b.share_compiles(Some(&claims));
+    let (a0, b0) = (a.dispatch_count(), b.dispatch_count());
+    rpnet_gpu::ops::elementwise::relu(&xa).unwrap(); // a meets relu first: a compiles it
+    assert_eq!(a.dispatch_count(), a0 + 1);
+    let skipped = rpnet_gpu::ops::elementwise::relu(&xb).unwrap(); // claimed by a: b skips it
+    assert_eq!(b.dispatch_count(), b0, "b ran a kernel a had claimed");
+    let mul = rpnet_gpu::ops::elementwise::mul(&xb, &doubled).unwrap(); // b meets mul first
+    assert_eq!(b.dispatch_count(), b0 + 1);
+    rpnet_gpu::ops::elementwise::scale(&xb, 3.0).unwrap(); // compiled on b already: nothing to gain
+    rpnet_gpu::ops::elementwise::mul(&xb, &xb).unwrap(); // compiled now
+    rpnet_gpu::ops::elementwise::mul(&xa, &xa).unwrap(); // claimed by b: a skips it ...
+    rpnet_gpu::ops::elementwise::relu(&xb).unwrap(); // ... and b skips relu every time
+    assert_eq!((a.dispatch_count(), b.dispatch_count()), (a0 + 1, b0 + 1));
+    drop(skipped);
+    a.share_compiles(None);
+    b.share_compiles(None);
+    let relu = rpnet_gpu::ops::elementwise::relu(&xb).unwrap();
+    rpnet_gpu::ops::elementwise::scale(&xb, 3.0).unwrap();
+    assert_eq!(b.dispatch_count(), b0 + 3);
+    assert_eq!(relu.to_vec().unwrap(), [0.0, 2.0, 0.0, 4.0, 5.0, 0.0, 7.0, 0.0]);
+    assert_eq!(mul.to_vec().unwrap(), [2.0, 8.0, 18.0, 32.0, 50.0, 72.0, 98.0, 128.0]);
+}
