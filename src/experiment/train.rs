@@ -385,6 +385,11 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     if start > 0 {
         progress.println(&format!("resuming {} at step {start}", run.0.display()));
     }
+    if start < cfg.steps && a.device_type == "Cpu" {
+        // Else the first step's silence looks like a hang: lavapipe compiles each kernel
+        // when it first runs (docs/BENCHMARKS.md, "Compiling the kernels").
+        progress.println("the first step compiles the kernels: a minute or two with an empty shader cache (a new machine), seconds after");
+    }
     // What every checkpoint stores beside the parameters, built once.
     let inputs = mean_tensor(&mean);
     let crop_focals = cfg.crop_rotation.then(|| CropFocals::read(&cfg.scene, &pairs.train)).transpose()?;
