@@ -158,13 +158,13 @@ impl Replicas {
 
     /// Before the first step: every replica goes through its share's gradients at once,
     /// running only the first dispatch of each new kernel it is the first replica to meet
-    /// (`Gpu::share_compiles`); what that computes is dropped. On lavapipe a kernel is compiled when it first runs, on its
-    /// device's one queue thread, seconds each for the large GEMM and convolution kernels
-    /// (the built-in job's network needs 64: about two minutes of LLVM on one core with an
-    /// empty shader cache); each replica compiling all of them itself kept every core on the
-    /// same work. Mesa's shader cache serves each replica the others' kernels in the first
-    /// step, which computes exactly what it did before (the warm-up changes no parameter or
-    /// optimiser state).
+    /// (`Gpu::share_compiles`); what that computes is dropped. On lavapipe a kernel is
+    /// compiled when it first runs, on its device's one queue thread, seconds each for the
+    /// large GEMM and convolution kernels (the built-in job's network needs 64: about two
+    /// minutes of LLVM on one core with an empty shader cache); each replica compiling all
+    /// of them itself kept every core on the same work. Mesa's shader cache serves each
+    /// replica the others' kernels in the first step, which computes exactly what it did
+    /// before (the warm-up changes no parameter or optimiser state).
     fn warm_up<F>(&self, ranges: &[Range<usize>], seed: u32, inputs: &F) -> Result<()>
     where
         F: Fn(&Gpu, Range<usize>) -> Result<(Tensor, Targets<Tensor>)> + Sync,
