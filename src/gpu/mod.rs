@@ -142,8 +142,7 @@ impl Gpu {
 
     /// The warm-up's turn (if one is under way) for a dispatch of `kernel`.
     fn warm_up_turn(&self, kernel: &Kernel) -> pipelines::WarmUpTurn {
-        let mut share = self.inner.compile_share.lock().unwrap();
-        match share.as_mut() {
+        match self.inner.compile_share.lock().unwrap().as_ref() {
             Some(share) => share.turn(kernel, self.inner.pipelines.lock().unwrap().contains(kernel)),
             None => pipelines::WarmUpTurn::Run,
         }

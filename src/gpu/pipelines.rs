@@ -114,28 +114,23 @@ pub(crate) struct CompileShare {
     /// are not its own and run as always.
     thread: std::thread::ThreadId,
     claims: CompileClaims,
-    /// Kernels left to other devices: every later dispatch of them is skipped too.
-    skipped: HashSet<String>,
 }
 
 impl CompileShare {
     pub(crate) fn new(claims: &CompileClaims) -> CompileShare {
-        CompileShare { thread: std::thread::current().id(), claims: claims.clone(), skipped: HashSet::new() }
+        CompileShare { thread: std::thread::current().id(), claims: claims.clone() }
     }
 
     /// The turn of a dispatch of `kernel`; `compiled` says whether this device has its pipeline.
-    pub(crate) fn turn(&mut self, kernel: &Kernel, compiled: bool) -> WarmUpTurn {
+    pub(crate) fn turn(&self, kernel: &Kernel, compiled: bool) -> WarmUpTurn {
         if std::thread::current().id() != self.thread {
             return WarmUpTurn::Run;
         }
-        let key = kernel.key();
-        if compiled || self.skipped.contains(&key) {
-            return WarmUpTurn::Skip;
-        }
-        if self.claims.0.lock().unwrap().insert(key.clone()) {
+        // A kernel claimed before, by another device or by this one (then compiled here),
+        // is skipped every time after.
+        if !compiled && self.claims.0.lock().unwrap().insert(kernel.key()) {
             WarmUpTurn::Compile
         } else {
-            self.skipped.insert(key);
             WarmUpTurn::Skip
         }
     }
@@ -151,7 +146,7 @@ mod tests {
     fn the_first_device_to_meet_a_kernel_compiles_it() {
         let kernels: Vec<Kernel> = (0..4).map(|i| Kernel::new(&SHADER, "entry").with("N", i as f64)).collect();
         let claims = CompileClaims::default();
-        let (mut first, mut second) = (CompileShare::new(&claims), CompileShare::new(&claims));
+        let (first, second) = (CompileShare::new(&claims), CompileShare::new(&claims));
         assert_eq!(first.turn(&kernels[0], false), WarmUpTurn::Compile);
         assert_eq!(second.turn(&kernels[0], false), WarmUpTurn::Skip);
         assert_eq!(second.turn(&kernels[1], false), WarmUpTurn::Compile);
