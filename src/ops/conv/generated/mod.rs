@@ -2,7 +2,7 @@
 //! `ops::gemm::generated`'s any-layout kernel, reading the columns im2col would write straight
 //! from zero-padded input planes. Checked against the committed file by the same test.
 
-use crate::ops::gemm::generated::{EPILOGUE_DECLS, accumulators, block_origin, broadcast_fmas, dot_fmas, n4_fmas, quad_stores, sg_entry, w, Lines, SG, TM_SG, TQ};
+use crate::ops::gemm::generated::{EPILOGUE_DECLS, accumulators, block_origin, broadcast_a_quads, broadcast_fmas, dot_fmas, n4_fmas, quad_stores, sg_entry, w, Lines, SG, TM_SG, TQ};
 
 /// conv_sg with quad loads (stride 1, K a multiple of 4): a quad of output pixels of one row
 /// reads four consecutive plane elements per tap, at an offset whose remainder mod 4 is the
@@ -23,12 +23,7 @@ fn kernel_conv4(name: &str, tm: usize) -> String {
     accumulators(&mut l, tm);
     l.w("    var at = vec3<u32>(P.b_off, 0u, 0u);");
     l.w("    for (var k = 0u; k < P.K; k += 4u) {");
-    for i in 0..tm / SG {
-        w!(l, "        let al{i}k = A4[al{i} + k / 4u];");
-    }
-    for i in 0..tm {
-        w!(l, "        let a{i} = subgroupBroadcast(al{}k, {}u);", i / SG, i % SG);
-    }
+    broadcast_a_quads(&mut l, tm, "        ", |i| format!("A4[al{i} + k / 4u]"));
     for kk in 0..4 {
         w!(l, "        let s{kk} = at.x % 4u;");
         w!(l, "        let t{kk} = s{kk} * P.copy4 + (at.x - s{kk}) / 4u;");
@@ -57,12 +52,7 @@ fn kernel_wgrad4(name: &str, tm: usize) -> String {
     l.w("        let abase = r * P.a_img;");
     l.w("        var at = vec2<u32>(r * P.b_img / 4u, 0u);");
     l.w("        for (var k = 0u; k < P.K; k += 4u) {");
-    for i in 0..tm / SG {
-        w!(l, "            let al{i}k = A4[(abase + al{i} + k) / 4u];");
-    }
-    for i in 0..tm {
-        w!(l, "            let a{i} = subgroupBroadcast(al{}k, {}u);", i / SG, i % SG);
-    }
+    broadcast_a_quads(&mut l, tm, "            ", |i| format!("A4[(abase + al{i} + k) / 4u]"));
     for j in 0..4 * TQ {
         w!(l, "            let b{j} = B4[bc{j} + at.x];");
     }

@@ -42,12 +42,7 @@ pub(crate) use w;
 fn k4_body(l: &mut Lines, tm: usize, sg: bool, b_n4: bool) {
     l.w("        for (var k = 0u; k < P.K; k += 4u) {");
     if sg {
-        for i in 0..tm / SG {
-            w!(l, "            let al{i}k = A[abase + al{i} + k / 4u];");
-        }
-        for i in 0..tm {
-            w!(l, "            let a{i} = subgroupBroadcast(al{}k, {}u);", i / SG, i % SG);
-        }
+        broadcast_a_quads(l, tm, "            ", |i| format!("A[abase + al{i} + k / 4u]"));
     } else {
         // 4 consecutive k of one row
         for i in 0..tm {
@@ -223,6 +218,17 @@ pub(crate) fn n4_fmas(l: &mut Lines, tm: usize, indent: &str) {
             let terms: Vec<String> = (0..4).map(|kk| format!("a{i}.{} * b{kk}_{q}", XYZW[kk])).collect();
             w!(l, "{indent}c{i}_{q} += {};", terms.join(" + "));
         }
+    }
+}
+
+/// Four k of A per row as quads a{i}: lane l loads rows l, l + 8, ... (`load(i)` for its
+/// i-th, into al{i}k) and subgroupBroadcast hands every lane all tm rows.
+pub(crate) fn broadcast_a_quads(l: &mut Lines, tm: usize, indent: &str, load: impl Fn(usize) -> String) {
+    for i in 0..tm / SG {
+        w!(l, "{indent}let al{i}k = {};", load(i));
+    }
+    for i in 0..tm {
+        w!(l, "{indent}let a{i} = subgroupBroadcast(al{}k, {}u);", i / SG, i % SG);
     }
 }
 
