@@ -35,8 +35,6 @@ struct Share {
     grads: Vec<Vec<f32>>,
 }
 
-/// Splits `pairs` into `parts` contiguous ranges whose lengths differ by at most one (the
-/// first ones longer); ranges may be empty when there are fewer pairs than parts.
 /// How many data-parallel replicas to train on by default: one per core on a CPU adapter
 /// (lavapipe runs one device per thread, so replicas are how a CPU's cores are used),
 /// one on a GPU.
@@ -48,6 +46,8 @@ pub fn default_count(cpu_adapter: bool) -> usize {
     }
 }
 
+/// Splits `pairs` into `parts` contiguous ranges whose lengths differ by at most one (the
+/// first ones longer); ranges may be empty when there are fewer pairs than parts.
 pub fn split_pairs(pairs: usize, parts: usize) -> Vec<Range<usize>> {
     let (base, extra) = (pairs / parts, pairs % parts);
     let mut start = 0;
