@@ -228,7 +228,7 @@ fn every_command_answers_help_and_the_program_its_version() {
     }
     // Each option with its meaning and default.
     let (_, out, _) = run(&["train", "--help"]);
-    for want in ["--lr-gamma <LR_GAMMA>", "Factor the learning rate is multiplied by", "--variant <VARIANT>", "[default: rpnet]", "[possible values: on, off]", "built-in job"] {
+    for want in ["--lr-gamma <LR_GAMMA>", "Factor the learning rate is multiplied by", "--variant <VARIANT>", "[default: rpnet]", "[possible values: on, off]", "built-in job", "[env: RPNET_REPLICAS"] {
         assert!(out.contains(want), "train --help lacks {want:?}:\n{out}");
     }
     let (code, out, _) = run(&["help", "train"]);

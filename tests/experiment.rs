@@ -21,7 +21,9 @@ fn train_resume_eval_predict_report() {
     let dir = scratch("e2e");
     let run_dir = dir.join("run");
     let r = run_dir.to_str().unwrap();
-    let (code, out, err) = run(&train_args(r, "6"));
+    // The default replicas (one per core on lavapipe, with their warm-up), as the job runs;
+    // the other tests train on one (support::command).
+    let (code, out, err) = run(&[train_args(r, "6"), vec!["--replicas", "auto"]].concat());
     assert_eq!(code, 0, "{out}{err}");
     for f in ["config.json", "metrics.jsonl", "validation.jsonl", "last.safetensors", "best.safetensors", "test_results.json", "test_results.txt", "train.log", "curve_loss.csv", "curve_validation.csv"] {
         assert!(run_dir.join(f).exists(), "{f} missing");
@@ -46,7 +48,7 @@ fn train_resume_eval_predict_report() {
     assert!(out.contains("last.safetensors, step 6)"), "{out}");
 
     // Resume for two more steps: the log reads as one run.
-    let (code, out, err) = run(&["train", "--resume", r, "--steps", "8", "--quiet", "--no-eval"]);
+    let (code, out, err) = run(&["train", "--resume", r, "--steps", "8", "--quiet", "--no-eval", "--replicas", "auto"]);
     assert_eq!(code, 0, "{out}{err}");
     assert_eq!(metrics_steps(&run_dir), (0..8).collect::<Vec<_>>());
     let config: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("config.json")).unwrap()).unwrap();

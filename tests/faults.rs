@@ -9,7 +9,7 @@ use std::process::{Command, Stdio};
 use support::{copy_scene, metrics_steps, run, scene, scratch, train_args, train_args_on};
 
 fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_rpnet-gpu"))
+    support::command()
 }
 
 /// The parameters of a checkpoint, by name.

@@ -32,7 +32,7 @@ pub struct ExperimentArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Data-parallel replicas on the adapter, or auto (one per core on a CPU adapter).
-    #[arg(long, default_value = "auto", value_parser = parse_replicas)]
+    #[arg(long, default_value = "auto", value_parser = parse_replicas, env = "RPNET_REPLICAS")]
     replicas: Replicas,
     /// The adapter: an index from `devices`, or part of its name.
     #[arg(long)]

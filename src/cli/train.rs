@@ -179,7 +179,7 @@ pub struct TrainArgs {
     #[arg(long = "average-every", value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "resume")]
     average_every: Option<u64>,
     /// Data-parallel replicas on the adapter, or auto (one per core on a CPU adapter).
-    #[arg(long, default_value = "auto", value_parser = parse_replicas)]
+    #[arg(long, default_value = "auto", value_parser = parse_replicas, env = "RPNET_REPLICAS")]
     replicas: Replicas,
     /// Train only: no evaluation on the test pairs at the end.
     #[arg(long = "no-eval")]

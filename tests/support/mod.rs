@@ -6,8 +6,18 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
+/// The program as the tests run it: on one replica unless a test asks for more with
+/// `--replicas`. Most of a tiny run's time is creating its pipelines (0.1-0.9 s each for
+/// the large GEMM and convolution kernels on lavapipe), and a second replica is a second
+/// device that creates them all again: twice the CPU, for nothing the test looks at.
+pub fn command() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_rpnet-gpu"));
+    c.env("RPNET_REPLICAS", "1");
+    c
+}
+
 pub fn run(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_rpnet-gpu")).args(args).output().expect("run rpnet-gpu");
+    let out = command().args(args).output().expect("run rpnet-gpu");
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
 }
 
