@@ -3,7 +3,8 @@
 
 use crate::common::{gpu, upload, Rng};
 use rpnet_gpu::checkpoint::{self, read_safetensors, Metadata};
-use rpnet_gpu::nn::googlenet::{ModelConfig, Targets, Variant};
+use rpnet_gpu::nn::googlenet::{ModelConfig, Variant};
+use rpnet_gpu::Tensor;
 use rpnet_gpu::nn::model::{Init, Model};
 use rpnet_gpu::nn::optim::{Optimizer, OptimizerConfig, OptimizerKind, StepSchedule};
 
@@ -14,6 +15,10 @@ fn scratch(name: &str) -> std::path::PathBuf {
     d
 }
 
+/// A model one Adam update in, so every parameter and both moments hold values of their
+/// own. The gradients are random: a checkpoint stores whatever the tensors hold, and a
+/// training step would compile and run the whole network's kernels (most of these tests'
+/// time with an empty shader cache) for nothing a round trip looks at.
 fn trained(variant: Variant) -> (Model, Optimizer) {
     let g = gpu();
     let mut cfg = ModelConfig::quick(variant, 64, 0.0625);
@@ -24,14 +29,8 @@ fn trained(variant: Variant) -> (Model, Optimizer) {
         model.specs.len(),
     );
     let mut rng = Rng::new(4);
-    let x = upload(&[2, 3, 64, 64], &rng.vec_f32(2 * 3 * 64 * 64, 50.0));
-    let t = Targets {
-        abs_c: upload(&[2, 3], &rng.vec(6, 1.0)),
-        abs_q: upload(&[2, 4], &rng.vec(8, 1.0)),
-        rel_t: upload(&[1, 3], &rng.vec(3, 1.0)),
-        rel_q: upload(&[1, 4], &rng.vec(4, 1.0)),
-    };
-    model.train_step(&mut opt, &x, &t, 0).unwrap();
+    let grads: Vec<Tensor> = model.params.iter().map(|p| upload(p.shape(), &rng.vec_f32(p.numel(), 1.0))).collect();
+    model.apply_gradients(&mut opt, &grads).unwrap();
     (model, opt)
 }
 
