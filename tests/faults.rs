@@ -6,11 +6,7 @@ mod support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use support::{copy_scene, metrics_steps, run, scene, scratch, train_args, train_args_on};
-
-fn bin() -> Command {
-    support::command()
-}
+use support::{command, copy_scene, metrics_steps, run, scene, scratch, train_args, train_args_on};
 
 /// The parameters of a checkpoint, by name.
 fn params(path: &Path) -> Vec<(String, Vec<f32>)> {
@@ -55,7 +51,7 @@ fn a_run_killed_at_ten_moments_resumes_to_the_uninterrupted_parameters() {
         state ^= state << 17;
         let ms = 300 + state % 3000;
         let args = if cut.join("config.json").exists() { vec!["train", "--resume", cut.to_str().unwrap(), "--quiet", "--no-eval"] } else { fresh(&cut) };
-        let mut child = bin().args(&args).stderr(Stdio::null()).spawn().unwrap();
+        let mut child = command().args(&args).stderr(Stdio::null()).spawn().unwrap();
         std::thread::sleep(std::time::Duration::from_millis(ms));
         let done = child.try_wait().unwrap().is_some();
         let _ = child.kill();
@@ -173,7 +169,7 @@ fn non_finite_and_out_of_range_options_are_refused_before_any_work() {
 fn a_second_trainer_on_a_run_folder_fails_naming_the_first() {
     let dir = scratch("lock");
     let r = dir.join("run");
-    let mut first = bin().args([train_args(r.to_str().unwrap(), "100000"), vec!["--no-eval"]].concat()).stderr(Stdio::null()).spawn().unwrap();
+    let mut first = command().args([train_args(r.to_str().unwrap(), "100000"), vec!["--no-eval"]].concat()).stderr(Stdio::null()).spawn().unwrap();
     let started = std::time::Instant::now();
     while metrics_lines(&r) < 1 {
         assert!(first.try_wait().unwrap().is_none(), "the first trainer ended");
@@ -204,7 +200,7 @@ fn a_run_finds_its_scene_from_anywhere_and_refuses_a_changed_one() {
     let work = dir.join("work");
     copy_scene(scene(), &work.join("street"));
     let args = train_args_on("street", "run", "2"); // both relative to the working folder
-    let out = bin().args(&args).arg("--no-eval").current_dir(&work).output().unwrap();
+    let out = command().args(&args).arg("--no-eval").current_dir(&work).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let run_dir = work.join("run");
     let config: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("config.json")).unwrap()).unwrap();
@@ -217,7 +213,7 @@ fn a_run_finds_its_scene_from_anywhere_and_refuses_a_changed_one() {
     let elsewhere = dir.join("elsewhere");
     std::fs::create_dir_all(elsewhere.join("street")).unwrap();
     let ck = run_dir.join("last.safetensors");
-    let out = bin().args(["eval", "--checkpoint", ck.to_str().unwrap(), "--quiet"]).current_dir(&elsewhere).output().unwrap();
+    let out = command().args(["eval", "--checkpoint", ck.to_str().unwrap(), "--quiet"]).current_dir(&elsewhere).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 
     // Moved: eval and resume say where to point; --scene finds it.
@@ -322,7 +318,7 @@ fn the_mean_image_cache_follows_the_frames_and_falls_back_when_unwritable() {
     let cache_home = dir.join("cache");
     let r = dir.join("run");
     let a = train_args_on(street.to_str().unwrap(), r.to_str().unwrap(), "1");
-    let out = bin().args(&a).arg("--no-eval").env("RPNET_CACHE", &cache_home).output().unwrap();
+    let out = command().args(&a).arg("--no-eval").env("RPNET_CACHE", &cache_home).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let cached: Vec<_> = std::fs::read_dir(&cache_home).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
     assert!(cached.iter().any(|n| n.starts_with(&format!("mean_image_{short}_"))), "{cached:?}");
@@ -332,7 +328,7 @@ fn the_mean_image_cache_follows_the_frames_and_falls_back_when_unwritable() {
 /// Output into a pipe its reader closed ends the program quietly, without a panic.
 #[test]
 fn a_closed_output_pipe_is_not_a_panic() {
-    let mut child = bin().args(["params", "--variant", "rpnet"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = command().args(["params", "--variant", "rpnet"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     drop(child.stdout.take()); // the reader goes away before anything is written
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
@@ -363,7 +359,7 @@ fn a_full_disk_stops_the_run_and_keeps_its_last_checkpoint() {
     }
     let _guard = Mounted(dir.clone());
     let r = dir.join("run");
-    let mut child = bin()
+    let mut child = command()
         .args([train_args(r.to_str().unwrap(), "100000"), vec!["--no-eval", "--checkpoint-every", "1", "--validate-every", "0"]].concat())
         .stderr(Stdio::piped())
         .spawn()

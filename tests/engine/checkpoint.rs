@@ -4,9 +4,9 @@
 use crate::common::{gpu, upload, Rng};
 use rpnet_gpu::checkpoint::{self, read_safetensors, Metadata};
 use rpnet_gpu::nn::googlenet::{ModelConfig, Variant};
-use rpnet_gpu::Tensor;
 use rpnet_gpu::nn::model::{Init, Model};
 use rpnet_gpu::nn::optim::{Optimizer, OptimizerConfig, OptimizerKind, StepSchedule};
+use rpnet_gpu::Tensor;
 
 fn scratch(name: &str) -> std::path::PathBuf {
     let d = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("rpnet-ckpt-{name}-{}", std::process::id()));
