@@ -8,6 +8,7 @@ use rpnet_gpu::experiment::config::{short_side_for, TestCheckpoint, TrainConfig,
 use rpnet_gpu::metrics::{table_header, table_row};
 use rpnet_gpu::experiment::progress::duration;
 use rpnet_gpu::experiment::report::{self, Evaluation};
+use rpnet_gpu::experiment::stages::Stages;
 use rpnet_gpu::data::scene_pairs::ScenePairs;
 use rpnet_gpu::experiment::train::{self, RunDir, TrainOptions};
 use rpnet_gpu::experiment::{assess, builtin};
@@ -408,7 +409,7 @@ pub fn train(a: TrainArgs) -> Outcome {
     let gpu = open_gpu(a.device.as_deref())?;
     let adapter = gpu.adapter();
     let cpu = adapter.device_type == "Cpu";
-    let started = std::time::Instant::now();
+    let mut stages = Stages::start();
     let builtin = a.scene.is_none() && a.resume.is_none();
 
     let (run, cfg, resume) = if let Some(dir) = &a.resume {
@@ -431,7 +432,9 @@ pub fn train(a: TrainArgs) -> Outcome {
                     builtin::DEFAULT_SCENE
                 );
             }
-            builtin::ensure_scene(&scene, quiet)?;
+            if builtin::ensure_scene(&scene, quiet)? {
+                stages.end("render");
+            }
         } else if !scene.is_dir() {
             return Err(usage(format!("--scene {}: no such folder", scene.display())));
         }
@@ -449,6 +452,7 @@ pub fn train(a: TrainArgs) -> Outcome {
         eprintln!("run folder: {}", run.0.display());
     }
     let moved_scene = a.scene.clone().filter(|_| resume);
+    stages.skip();
     let outcome = train::train(&gpu, &run, &cfg, &TrainOptions { resume, quiet, replicas, scene: moved_scene, command: std::env::args().collect() })?;
     if !quiet {
         eprintln!(
@@ -461,14 +465,19 @@ pub fn train(a: TrainArgs) -> Outcome {
             outcome.best.map(|(s, at)| format!(", best validation score {s:.3} at step {at}")).unwrap_or_default()
         );
     }
+    stages.end("training");
+    if let Some(s) = outcome.first_step_seconds {
+        stages.part("first step", s);
+    }
     if a.no_eval {
         return Ok(ExitCode::SUCCESS);
     }
     let checkpoint = run.final_checkpoint(cfg.test_checkpoint);
     let eval = assess::evaluate_checkpoint(&gpu, &checkpoint, Some(&cfg.scene), "test", 1, quiet)?;
     let (json, plots) = report::write_evaluation(&run.0, "test_", &eval)?;
+    stages.end("evaluation");
     if builtin {
-        return builtin_comparison(eval, &cfg, &run, &json, quiet, started);
+        return builtin_comparison(eval, &cfg, &run, &json, quiet, stages);
     }
     println!("{} test pairs of {} ({})", eval.summary.pairs, eval.scene, eval.source);
     println!("{}", table_header());
@@ -479,13 +488,15 @@ pub fn train(a: TrainArgs) -> Outcome {
 }
 
 /// The built-in job's end: the comparison (experiment::builtin::compare), its files, the
-/// verdict.
-fn builtin_comparison(eval: Evaluation, cfg: &TrainConfig, run: &RunDir, json: &Path, quiet: bool, started: std::time::Instant) -> Outcome {
+/// verdict, and where the job's time went (also in the run's times.json).
+fn builtin_comparison(eval: Evaluation, cfg: &TrainConfig, run: &RunDir, json: &Path, quiet: bool, mut stages: Stages) -> Outcome {
     let dir = run.0.join("comparison");
     let (comparison, verdict) = builtin::compare(eval, &cfg.scene, cfg.pair_seed, &dir, quiet)?;
+    stages.end("keypoint rows and comparison");
+    stages.save(&run.0.join("times.json"))?;
     print!("{}", comparison.text);
     println!("comparison: {} (Fig. 2: median_*.png, Fig. 3: cdf_*.png, report.txt, comparison.json); RPNet's results: {}", dir.display(), json.display());
     println!("{}", verdict.line(cfg.model.variant.paper_name(), cfg.seed));
-    println!("total time {}", duration(started.elapsed()));
+    println!("{}", stages.line());
     Ok(ExitCode::SUCCESS)
 }

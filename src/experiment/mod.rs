@@ -12,5 +12,6 @@ pub mod plot;
 pub mod progress;
 pub mod report;
 pub mod split;
+pub mod stages;
 pub mod suite;
 pub mod train;

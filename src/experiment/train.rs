@@ -164,6 +164,8 @@ pub struct TrainOutcome {
     /// The step this invocation started from (0 unless resumed).
     pub resumed_from: u64,
     pub seconds: f64,
+    /// This invocation's first step: on a new machine most of it is the kernels' compile.
+    pub first_step_seconds: Option<f64>,
     pub pairs_per_second: f64,
     pub final_loss: f32,
     /// The best validation score and the step it was reached at.
@@ -399,6 +401,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     let mut recent = std::collections::VecDeque::new();
     let mut last_loss = f32::NAN;
     let mut last_saved = start;
+    let mut first_step_seconds = None;
     for step in start..cfg.steps {
         let t0 = Instant::now();
         let batch = loader.next().ok_or_else(|| Error::Training("the loader stopped early".into()))??;
@@ -428,6 +431,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         }
         last_loss = losses.total;
         let dt = t0.elapsed().as_secs_f64();
+        first_step_seconds.get_or_insert(dt);
         recent.push_back(dt);
         if recent.len() > 20 {
             recent.pop_front();
@@ -486,6 +490,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         steps: cfg.steps.max(start),
         resumed_from: start,
         seconds,
+        first_step_seconds,
         pairs_per_second: if seconds > 0.0 { (trained as usize * cfg.batch) as f64 / seconds } else { 0.0 },
         final_loss: last_loss,
         best,
