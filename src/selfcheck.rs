@@ -64,7 +64,20 @@ impl Results {
     }
 }
 
+/// Every family's cases on `gpu`. On a CPU adapter the kernels are first compiled on two
+/// devices at once (`gpu::warm_up_together`, a sibling of `gpu` beside it): lavapipe
+/// compiles each on its device's one queue thread when it first runs, about two minutes on
+/// one core for all of them with an empty shader cache (a new machine).
 pub fn run(gpu: &Gpu) -> Result<Vec<CheckResult>> {
+    if gpu.adapter().device_type == "Cpu" {
+        if let Ok(sibling) = gpu.sibling() {
+            crate::gpu::warm_up_together(&[gpu, &sibling], |_, g| every_family(g).map(|_| ()))?;
+        }
+    }
+    every_family(gpu)
+}
+
+fn every_family(gpu: &Gpu) -> Result<Vec<CheckResult>> {
     let mut out = Results(Vec::new());
     let up = |shape: &[usize], v: &[f64]| Tensor::from_f64(gpu, shape, v);
     // Each draw of test data takes the next seed.

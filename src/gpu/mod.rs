@@ -409,6 +409,37 @@ impl Gpu {
     }
 }
 
+/// Runs `work(i, gpus[i])` on every device at once, each on a thread of its own, as a
+/// warm-up (`Gpu::share_compiles`): each kernel it meets is compiled by the first device to
+/// meet it, and every other dispatch is skipped, so what `work` computes is meaningless and
+/// is dropped. Afterwards Mesa's shader cache serves each device the kernels the others
+/// compiled. On lavapipe a kernel compiles on its device's one queue thread when it first
+/// runs (seconds each for the large ones), so this spreads a first run's compiles over one
+/// device per core: for data-parallel replicas before their first step, and for `check`.
+pub fn warm_up_together<F>(gpus: &[&Gpu], work: F) -> Result<()>
+where
+    F: Fn(usize, &Gpu) -> Result<()> + Sync,
+{
+    let claims = CompileClaims::default();
+    let results: Vec<Result<()>> = std::thread::scope(|scope| {
+        let workers: Vec<_> = gpus
+            .iter()
+            .enumerate()
+            .map(|(i, gpu)| {
+                let (claims, work) = (&claims, &work);
+                scope.spawn(move || {
+                    gpu.share_compiles(Some(claims));
+                    let warmed = work(i, gpu).and_then(|_| gpu.sync());
+                    gpu.share_compiles(None);
+                    warmed
+                })
+            })
+            .collect();
+        workers.into_iter().map(|w| w.join().unwrap_or_else(|_| Err(Error::Device("a warm-up thread panicked".into())))).collect()
+    });
+    results.into_iter().collect()
+}
+
 /// Runs every CPU Vulkan (lavapipe) device opened from now on without a worker pool, unless
 /// the user set `LP_NUM_THREADS`: lavapipe then runs each dispatch on the device's own queue
 /// thread instead of handing it to pool threads and waiting for them (a thread wake-up per

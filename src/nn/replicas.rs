@@ -169,30 +169,13 @@ impl Replicas {
     where
         F: Fn(&Gpu, Range<usize>) -> Result<(Tensor, Targets<Tensor>)> + Sync,
     {
-        let claims = crate::gpu::CompileClaims::default();
-        let results: Vec<Result<()>> = std::thread::scope(|scope| {
-            let workers: Vec<_> = self
-                .replicas
-                .iter()
-                .zip(ranges)
-                .filter(|(_, range)| !range.is_empty())
-                .map(|(replica, range)| {
-                    let claims = &claims;
-                    scope.spawn(move || {
-                        replica.gpu.share_compiles(Some(claims));
-                        let warmed = (|| {
-                            let (images, targets) = inputs(&replica.gpu, range.clone())?;
-                            replica.model.gradients(&images, &targets, seed)?;
-                            replica.gpu.sync()
-                        })();
-                        replica.gpu.share_compiles(None);
-                        warmed
-                    })
-                })
-                .collect();
-            workers.into_iter().map(joined).collect()
-        });
-        results.into_iter().collect()
+        let busy: Vec<(&Replica, &Range<usize>)> = self.replicas.iter().zip(ranges).filter(|(_, range)| !range.is_empty()).collect();
+        let gpus: Vec<&Gpu> = busy.iter().map(|(replica, _)| &replica.gpu).collect();
+        crate::gpu::warm_up_together(&gpus, |i, gpu| {
+            let (replica, range) = busy[i];
+            let (images, targets) = inputs(gpu, range.clone())?;
+            replica.model.gradients(&images, &targets, seed).map(|_| ())
+        })
     }
 }
 

@@ -147,3 +147,39 @@ fn devices_warming_up_together_compile_each_new_kernel_once() {
     assert_eq!(relu.to_vec().unwrap(), [0.0, 2.0, 0.0, 4.0, 5.0, 0.0, 7.0, 0.0]);
     assert_eq!(mul.to_vec().unwrap(), [2.0, 8.0, 18.0, 32.0, 50.0, 72.0, 98.0, 128.0]);
 }
+
+#[test]
+fn a_warm_up_together_runs_each_kernel_once_on_one_device_then_lets_all_run() {
+    use rpnet_gpu::ops::elementwise::{add, mul, relu, scale};
+    let values = [-1.0, 2.0, -3.0, 4.0, 5.0, -6.0, 7.0, -8.0];
+    let work = |g: &Gpu| -> rpnet_gpu::Result<Tensor> {
+        let x = Tensor::from_slice(g, &[8], &values)?;
+        let y = relu(&scale(&x, 2.0)?)?;
+        add(&mul(&y, &x)?, &relu(&x)?)
+    };
+    let want: Vec<f32> = values.iter().map(|&v: &f32| (2.0 * v).max(0.0) * v + v.max(0.0)).collect();
+    // How many kernels the work needs: counted on a device of its own.
+    let counter = gpu().sibling().unwrap();
+    work(&counter).unwrap();
+    let kernels = counter.pipelines_compiled();
+    assert!(kernels >= 3, "{kernels} kernels");
+
+    let (a, b) = (gpu().sibling().unwrap(), gpu().sibling().unwrap());
+    let (a0, b0) = (a.dispatch_count(), b.dispatch_count());
+    rpnet_gpu::gpu::warm_up_together(&[&a, &b], |i, g| {
+        assert!(g.same_device([&a, &b][i]));
+        work(g).map(|_| ())
+    })
+    .unwrap();
+    // Each kernel ran once, on the device that met it first; nothing else ran.
+    assert_eq!((a.dispatch_count() - a0) + (b.dispatch_count() - b0), kernels as u64);
+    assert_eq!(a.pipelines_compiled() + b.pipelines_compiled(), kernels);
+    // Afterwards both compute everything again.
+    assert_eq!(work(&a).unwrap().to_vec().unwrap(), want);
+    assert_eq!(work(&b).unwrap().to_vec().unwrap(), want);
+
+    // A failing share is the warm-up's error, and it leaves no device warming up.
+    let err = rpnet_gpu::gpu::warm_up_together(&[&a, &b], |i, g| if i == 1 { Err(rpnet_gpu::Error::Device("share 1 failed".into())) } else { work(g).map(|_| ()) }).unwrap_err();
+    assert!(err.to_string().contains("share 1 failed"), "{err}");
+    assert_eq!(work(&b).unwrap().to_vec().unwrap(), want);
+}
