@@ -9,12 +9,8 @@
 
 use rpnet_gpu::baseline::{estimate, match_descriptors, scenario_image, sift_features, surf_features, BaselineConfig, Features, Mode};
 use rpnet_gpu::data::synth::{self, SynthConfig};
+use rpnet_gpu::metrics::median;
 use std::time::Instant;
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
 
 fn main() {
     let filter = std::env::args().skip(1).find(|a| !a.starts_with("--")).unwrap_or_default();

@@ -21,7 +21,7 @@ use rpnet_gpu::VERSION;
     about = "RPNet relative camera pose on a hand-written WGSL engine",
     long_about = "RPNet relative camera pose on a hand-written WGSL engine.\n\n\
         `rpnet-gpu train` with no scene runs the built-in job: it renders a synthetic street, trains RPNet's quick \
-        config on it and compares it with the keypoint baseline (about 10 minutes on 2 CPU cores).",
+        config on it and compares it with the keypoint baseline (about 10 minutes on 2 fast CPU cores).",
     after_help = "The device is picked by --device (an index from `devices`, or part of the adapter name), else by the \
         RPNET_DEVICE environment variable, else the most capable adapter. RPNET_KERNELS=registers|tiled forces a GEMM schedule.\n\
         Exit codes: 0 done, 1 failed while running (a file, the device, training), 2 wrong arguments."

@@ -428,7 +428,8 @@ pub fn train(a: TrainArgs) -> Outcome {
             if !quiet {
                 eprintln!(
                     "no --scene: the built-in job (render a synthetic street into {} once, train RPNet's quick config on it, \
-                     compare it with SURF keypoints on the test pairs); about 10 minutes on 2 CPU cores",
+                     compare it with SURF keypoints on the test pairs); about 10 minutes on 2 fast CPU cores, 25 on a slower 2-core VM \
+                     (the progress lines say what is left; the last line where the time went)",
                     builtin::DEFAULT_SCENE
                 );
             }
