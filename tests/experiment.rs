@@ -230,6 +230,40 @@ fn the_weight_average_is_the_mean_of_its_snapshots_and_survives_a_resume() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `train` with no scene, the built-in job, on the tiny scene put where the job keeps its
+/// own and stamped as the built-in render (so it is not rendered again), on the tiny
+/// network: the paper's table, the split by pair kind and by keypoint success, the verdict
+/// naming the seed, and where the time went, on the last line and in times.json.
+#[test]
+fn the_built_in_job_prints_the_comparison_the_verdict_and_its_stages() {
+    use rpnet_gpu::data::synth::SynthConfig;
+    let dir = scratch("builtin-job");
+    let s = dir.join(rpnet_gpu::experiment::builtin::DEFAULT_SCENE);
+    copy_scene(scene(), &s);
+    std::fs::write(s.join("builtin_scene.txt"), format!("{:?}\n", SynthConfig::builtin())).unwrap();
+    let args = ["train", "--input", "48", "--width", "0.0625", "--batch", "2", "--steps", "2", "--validate-every", "2", "--validation-pairs", "4", "--run", "job"];
+    let out = support::command().args(args).current_dir(&dir).output().unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(0), "{stdout}{stderr}");
+    assert!(stderr.contains("no --scene: the built-in job"), "{stderr}");
+    assert!(!stderr.contains("rendering the built-in synthetic scene"), "the stamped scene was rendered again: {stderr}");
+    for row in ["RPNet ", "SURFSmall (classical)", "SURFFull (classical)", "floor (T = 0, identity R)", "medians by pair kind", "medians by whether the keypoint baseline worked", "RPNet (seed 1): translation"] {
+        assert!(stdout.contains(row), "{row:?} missing from {stdout}");
+    }
+    let last = stdout.lines().last().unwrap();
+    assert!(last.starts_with("time: training ") && last.contains(" (first step ") && last.contains(", evaluation ") && last.contains(", keypoint rows and comparison ") && last.contains("; total "), "{last}");
+    let run_dir = dir.join("job");
+    let times: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("times.json")).unwrap()).unwrap();
+    let stages: Vec<&str> = times["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap()).collect();
+    assert_eq!(stages, ["training", "evaluation", "keypoint rows and comparison"]);
+    let seconds: Vec<f64> = times["stages"].as_array().unwrap().iter().map(|s| s["seconds"].as_f64().unwrap()).collect();
+    let first_step = times["stages"][0]["parts"]["first step"].as_f64().unwrap();
+    assert!(first_step > 0.0 && first_step <= seconds[0], "{times}");
+    assert!(seconds.iter().all(|&s| s > 0.0) && seconds.iter().sum::<f64>() <= times["total_seconds"].as_f64().unwrap(), "{times}");
+    assert!(run_dir.join("comparison/comparison.json").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn the_jobs_keypoint_rows_are_kept_with_the_scene_and_redone_when_a_frame_changes() {
     use rpnet_gpu::baseline::evaluate::FeatureKind;
