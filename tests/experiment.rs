@@ -461,6 +461,15 @@ fn the_experiment_command_compares_every_variant_with_the_keypoints() {
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("comparison.json")).unwrap()).unwrap();
     assert_eq!(json["summaries"].as_array().unwrap().len(), 6);
     assert!(!json["by_kind"].as_array().unwrap().is_empty(), "the tiny scene's pairs have kinds");
+    // Where the time went: each variant, each keypoint row, the comparison.
+    let stage_names = |dir: &std::path::Path| -> Vec<String> {
+        let times: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("times.json")).unwrap()).unwrap();
+        times["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap().to_string()).collect()
+    };
+    let names = ["PoseNet (trained, evaluated)", "RPNet (trained, evaluated)", "RPNet+ (trained, evaluated)", "RPNetFC (trained, evaluated)", "SURFSmall (classical)", "SURFFull (classical)", "comparison"];
+    assert_eq!(stage_names(&out), names);
+    let last = stdout.trim_end().lines().last().unwrap();
+    assert!(last.starts_with("time: PoseNet (trained, evaluated) ") && last.contains(" (training ") && last.contains(", comparison ") && last.contains("; total "), "{last}");
 
     // The keypoint rows are kept with the scene, as the built-in job keeps them, so an
     // experiment elsewhere on the same scene reads them back instead of redoing them.
@@ -481,4 +490,6 @@ fn the_experiment_command_compares_every_variant_with_the_keypoints() {
     assert_eq!(code, 0, "{stdout}{err}");
     assert!(err.contains("RPNet: already evaluated") && err.contains("SURFFull (classical): already evaluated"), "{err}");
     assert_eq!((stamp("rpnet/test_results.json"), stamp("baseline_surf_full_test_results.json")), before);
+    // Work found done is no stage of this run's.
+    assert_eq!(stage_names(&out), ["comparison"]);
 }

@@ -5,6 +5,7 @@ use super::train::{parse_replicas, Replicas};
 use super::{open_gpu, usage, Outcome};
 use clap::Args;
 use rpnet_gpu::experiment::progress::duration;
+use rpnet_gpu::experiment::stages::Stages;
 use rpnet_gpu::experiment::suite::{self, Event, SuiteOptions};
 use rpnet_gpu::nn::googlenet::{Variant, ALL_VARIANTS};
 use std::path::{Path, PathBuf};
@@ -52,10 +53,10 @@ pub fn experiment(a: ExperimentArgs) -> Outcome {
     let cpu = gpu.adapter().device_type == "Cpu";
     let name = a.scene.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into());
     let out = a.out.clone().unwrap_or_else(|| Path::new("experiments").join(format!("{name}-{}", if a.quick { "quick" } else { "paper" })));
-    let started = std::time::Instant::now();
+    let mut stages = Stages::start();
     let quiet = a.quiet;
     let options = SuiteOptions { scene: a.scene, out: out.clone(), variants, quick: a.quick, steps: a.steps, seed: a.seed, replicas: a.replicas.resolve(cpu), quiet };
-    let comparison = suite::run(&gpu, &options, |event| {
+    let comparison = suite::run(&gpu, &options, &mut stages, |event| {
         if quiet {
             return;
         }
@@ -68,6 +69,6 @@ pub fn experiment(a: ExperimentArgs) -> Outcome {
     })?;
     print!("{}", comparison.text);
     println!("report: {} (Fig. 2: median_*.png, Fig. 3: cdf_*.png, report.txt, comparison.json; each run's folder beside them)", out.display());
-    println!("total time {}", duration(started.elapsed()));
+    println!("{}", stages.line());
     Ok(ExitCode::SUCCESS)
 }

@@ -9,6 +9,7 @@ use super::comparison::{self, Comparison};
 use super::config::TrainConfig;
 use super::keypoints;
 use super::report::{self, Evaluation};
+use super::stages::Stages;
 use super::train::{self, RunDir, TrainOptions};
 use crate::data::scene_pairs::ScenePairs;
 use crate::baseline::evaluate::FeatureKind;
@@ -43,8 +44,9 @@ fn results_of(run: &RunDir) -> PathBuf {
     run.0.join("test_results.json")
 }
 
-/// Runs the experiment; `log` hears of each step.
-pub fn run(gpu: &Gpu, opts: &SuiteOptions, mut log: impl FnMut(Event)) -> Result<Comparison> {
+/// Runs the experiment; `log` hears of each step, `stages` times each variant, keypoint row
+/// and the comparison (work found done is left out).
+pub fn run(gpu: &Gpu, opts: &SuiteOptions, stages: &mut Stages, mut log: impl FnMut(Event)) -> Result<Comparison> {
     std::fs::create_dir_all(&opts.out).map_err(|e| crate::error::input_err(&opts.out, None, format!("cannot create: {e}")))?;
     let cpu = gpu.adapter().device_type == "Cpu";
     let pairs = ScenePairs::load(&opts.scene, 1)?;
@@ -55,6 +57,7 @@ pub fn run(gpu: &Gpu, opts: &SuiteOptions, mut log: impl FnMut(Event)) -> Result
         if results.exists() {
             log(Event::Skipped(format!("{}: already evaluated ({})", variant.paper_name(), results.display())));
             evals.push(Evaluation::load(&results)?);
+            stages.skip();
             continue;
         }
         let resume = run.config().exists();
@@ -74,6 +77,8 @@ pub fn run(gpu: &Gpu, opts: &SuiteOptions, mut log: impl FnMut(Event)) -> Result
         eval.summary.method = eval.method.clone();
         report::write_evaluation(&run.0, "test_", &eval)?;
         evals.push(eval);
+        stages.end(&format!("{} (trained, evaluated)", variant.paper_name()));
+        stages.part("training", outcome.seconds);
     }
     for mode in [Mode::Small, Mode::Full] {
         let label = keypoints::method_label(FeatureKind::Surf, mode);
@@ -81,6 +86,7 @@ pub fn run(gpu: &Gpu, opts: &SuiteOptions, mut log: impl FnMut(Event)) -> Result
         if file.exists() {
             log(Event::Skipped(format!("{label}: already evaluated ({})", file.display())));
             evals.push(Evaluation::load(&file)?);
+            stages.skip();
             continue;
         }
         log(Event::Keypoints(&label));
@@ -88,6 +94,10 @@ pub fn run(gpu: &Gpu, opts: &SuiteOptions, mut log: impl FnMut(Event)) -> Result
         let prefix = file.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix("results.json")).unwrap_or("baseline_").to_string();
         report::write_evaluation(&opts.out, &prefix, &eval)?;
         evals.push(eval);
+        stages.end(&label);
     }
-    comparison::write(&evals, &opts.scene, &opts.out)
+    let comparison = comparison::write(&evals, &opts.scene, &opts.out)?;
+    stages.end("comparison");
+    stages.save(&opts.out.join("times.json"))?;
+    Ok(comparison)
 }
