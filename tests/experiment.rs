@@ -236,11 +236,11 @@ fn the_weight_average_is_the_mean_of_its_snapshots_and_survives_a_resume() {
 /// naming the seed, and where the time went, on the last line and in times.json.
 #[test]
 fn the_built_in_job_prints_the_comparison_the_verdict_and_its_stages() {
-    use rpnet_gpu::data::synth::SynthConfig;
+    use rpnet_gpu::experiment::builtin;
     let dir = scratch("builtin-job");
-    let s = dir.join(rpnet_gpu::experiment::builtin::DEFAULT_SCENE);
+    let s = dir.join(builtin::DEFAULT_SCENE);
     copy_scene(scene(), &s);
-    std::fs::write(s.join("builtin_scene.txt"), format!("{:?}\n", SynthConfig::builtin())).unwrap();
+    builtin::write_stamp(&s).unwrap();
     let args = ["train", "--input", "48", "--width", "0.0625", "--batch", "2", "--steps", "2", "--validate-every", "2", "--validation-pairs", "4", "--run", "job"];
     let out = support::command().args(args).current_dir(&dir).output().unwrap();
     let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));

@@ -23,20 +23,33 @@ pub const TARGET_RATIO: f64 = 0.35;
 /// version's config, is rendered again. Returns whether it rendered.
 pub fn ensure_scene(dir: &Path, quiet: bool) -> Result<bool> {
     let cfg = SynthConfig::builtin();
-    let stamp_path = dir.join("builtin_scene.txt");
-    let stamp = format!("{cfg:?}\n");
-    if std::fs::read_to_string(&stamp_path).is_ok_and(|s| s == stamp) {
+    if std::fs::read_to_string(stamp_path(dir)).is_ok_and(|s| s == stamp()) {
         return Ok(false);
     }
     let frames = cfg.train_sequences * cfg.frames_per_sequence + cfg.test_sequences * cfg.test_frames_per_sequence.unwrap_or(cfg.frames_per_sequence);
     let mut progress = Progress::new("rendering the built-in synthetic scene", 0, frames as u64, quiet);
     let summary = synth::generate(dir, &cfg, |done, _| progress.update(done as u64, "frames"))?;
     progress.finish();
-    crate::fsutil::write_atomic(&stamp_path, stamp.as_bytes())?;
+    write_stamp(dir)?;
     if !quiet {
         eprintln!("rendered {} ({} frames in {:.1} s)", dir.display(), summary.train_frames + summary.test_frames, summary.seconds);
     }
     Ok(true)
+}
+
+fn stamp_path(dir: &Path) -> std::path::PathBuf {
+    dir.join("builtin_scene.txt")
+}
+
+/// The config the built-in scene is rendered with, as its stamp holds it.
+fn stamp() -> String {
+    format!("{:?}\n", SynthConfig::builtin())
+}
+
+/// Marks `dir` as holding the built-in render (what `ensure_scene` does once it has
+/// rendered; a test marks a tiny scene so, to run the job without its render).
+pub fn write_stamp(dir: &Path) -> Result<()> {
+    crate::fsutil::write_atomic(&stamp_path(dir), stamp().as_bytes())
 }
 
 /// A network's test medians over the no-image floors'.
