@@ -13,7 +13,6 @@ use crate::error::{input_err, Error, Result};
 use crate::gpu::Gpu;
 use crate::nn::googlenet::{self, ModelConfig};
 use crate::nn::average::WeightAverage;
-use crate::nn::backend::ParamSpec;
 use crate::nn::model::Model;
 use crate::nn::optim::{Optimizer, OptimizerConfig, Slot};
 use crate::tensor::Tensor;
@@ -66,8 +65,9 @@ pub fn save_run_state(path: &Path, model: &Model, opt: &Optimizer, extra: &Metad
 
 /// A checkpoint of weights held on the host (a run's weight average), with no optimiser
 /// state: loadable for evaluation and prediction like any other, without a trip through
-/// the device.
-pub fn save_host_weights(path: &Path, config: &ModelConfig, specs: &[ParamSpec], weights: &[Vec<f32>], opt: &OptimizerConfig, step: u64, extra: &Metadata, inputs: &[HostTensor]) -> Result<()> {
+/// the device. `model` names the parameters and their shapes; its device tensors are not read.
+pub fn save_host_weights(path: &Path, model: &Model, weights: &[Vec<f32>], opt: &OptimizerConfig, step: u64, extra: &Metadata, inputs: &[HostTensor]) -> Result<()> {
+    let (config, specs) = (&model.config, &model.specs);
     if weights.len() != specs.len() {
         return Err(Error::Shape { op: "checkpoint", detail: format!("{} weight tensors for {} parameters", weights.len(), specs.len()) });
     }

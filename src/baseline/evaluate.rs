@@ -87,10 +87,10 @@ pub fn evaluate_pairs(
     parallel_map(pairs.len(), workers, |i| {
         let p = &pairs[i];
         let (t, q) = p.relative();
-        let (fa, ka) = &features[index[p.image_a.as_str()]];
-        let (fb, kb) = &features[index[p.image_b.as_str()]];
+        let (a, b) = (&features[index[p.image_a.as_str()]], &features[index[p.image_b.as_str()]]);
+        let ((fa, ka), (fb, kb)) = (a, b);
         let all = matches(fa, fb, cfg);
-        let correct_share = correct_share(&all, fa, ka, fb, kb, (t, q), cfg.threshold, cfg.keep_matches);
+        let correct_share = correct_share(&all, a, b, (t, q), cfg.threshold, cfg.keep_matches);
         let out = match estimate_from(&all, fa, ka, fb, kb, cfg) {
             Ok(e) => PairOutcome { errors: PairErrors::of(e.direction * t.length(), e.rotation, t, q), failure: None, inliers: e.inliers, correct_share },
             Err(why) => PairOutcome { errors: PairErrors::failure(t), failure: Some(why.to_string()), inliers: 0, correct_share },

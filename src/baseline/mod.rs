@@ -314,8 +314,8 @@ pub fn estimate_from(all: &[Match], fa: &Features, ka: &Intrinsics, fb: &Feature
 /// squared Sampson error under the true essential matrix within the RANSAC threshold's
 /// square, over all matches and over the `keep` best. None without matches or without a
 /// translation (no epipolar geometry).
-pub fn correct_share(all: &[Match], fa: &Features, ka: &Intrinsics, fb: &Features, kb: &Intrinsics, truth: (DVec3, DQuat), threshold: f64, keep: usize) -> Option<(f64, f64)> {
-    let (t, q) = truth;
+pub fn correct_share(all: &[Match], a: &(Features, Intrinsics), b: &(Features, Intrinsics), truth: (DVec3, DQuat), threshold: f64, keep: usize) -> Option<(f64, f64)> {
+    let ((fa, ka), (fb, kb), (t, q)) = (a, b, truth);
     if all.is_empty() || t.length() < 1e-12 {
         return None;
     }
@@ -348,6 +348,8 @@ mod tests {
     /// The matcher before its blocked kernel: each distance from a dot product summed in
     /// LANES-wide chunks, offered one candidate at a time in index order. The oracle the
     /// blocked kernel must match bit for bit (so results do not move with the kernel).
+    // The plain double loop over both sides' indices is the point of an oracle.
+    #[allow(clippy::needless_range_loop)]
     fn nearest_both_sequential(a: &DescriptorMatrix, b: &DescriptorMatrix) -> (Vec<Nearest>, Vec<Nearest>) {
         let (mut for_a, mut for_b) = (vec![Nearest::NONE; a.len()], vec![Nearest::NONE; b.len()]);
         for i in 0..a.len() {

@@ -58,8 +58,8 @@ fn blur(img: &Img, sigma: f64, tmp: &mut Vec<f32>) -> Img {
         }
         let out = &mut tmp[y * w..(y + 1) * w];
         super::simd::scaled_into(out, k[r], &padded[r..r + w]);
-        for j in 0..r {
-            super::simd::add_scaled_pair(out, k[j], &padded[j..j + w], &padded[2 * r - j..2 * r - j + w]);
+        for (j, &kj) in k[..r].iter().enumerate() {
+            super::simd::add_scaled_pair(out, kj, &padded[j..j + w], &padded[2 * r - j..2 * r - j + w]);
         }
     }
     let mut out = vec![0.0f32; w * h];
@@ -67,9 +67,9 @@ fn blur(img: &Img, sigma: f64, tmp: &mut Vec<f32>) -> Img {
         let dst = &mut out[y * w..(y + 1) * w];
         let centre = &tmp[y * w..(y + 1) * w];
         super::simd::scaled_into(dst, k[r], centre);
-        for j in 0..r {
+        for (j, &kj) in k[..r].iter().enumerate() {
             let (up, down) = (reflect(y as isize + j as isize - r as isize, h), reflect(y as isize + r as isize - j as isize, h));
-            super::simd::add_scaled_pair(dst, k[j], &tmp[up * w..(up + 1) * w], &tmp[down * w..(down + 1) * w]);
+            super::simd::add_scaled_pair(dst, kj, &tmp[up * w..(up + 1) * w], &tmp[down * w..(down + 1) * w]);
         }
     }
     Img { w, h, v: out }
@@ -146,6 +146,8 @@ pub struct Sift {
 
 impl Sift {
     /// Detects keypoints in a grey image (0-255, row-major).
+    // The extremum search indexes layers and rows by pixel coordinates it also compares.
+    #[allow(clippy::needless_range_loop)]
     pub fn detect(grey: &[f32], w: usize, h: usize) -> Sift {
         let base = Img { w, h, v: grey.to_vec() };
         let mut scratch = Vec::new();

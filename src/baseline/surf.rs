@@ -162,6 +162,8 @@ impl<'a> HessianRows<'a> {
 }
 
 /// Keypoints of a grey image (0-255, row-major).
+// The extremum search indexes layers and rows by coordinates it also compares.
+#[allow(clippy::needless_range_loop)]
 pub fn detect(img: &[f32], w: usize, h: usize, cfg: &SurfConfig) -> Vec<Keypoint> {
     let int = Integral::new(img, w, h);
     let mut out = Vec::new();

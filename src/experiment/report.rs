@@ -197,7 +197,9 @@ pub fn compare(evals: &[Evaluation], out: &Path) -> Result<(String, Vec<PathBuf>
     table.push('\n');
     table += &thresholds_table(&evals.iter().map(|e| &e.summary).collect::<Vec<_>>());
     let mut files = Vec::new();
-    let medians: [(&str, &str, fn(&Summary) -> f64); 3] = [
+    // A bar chart per median: its file stem, its axis label and the value it reads.
+    type Median = (&'static str, &'static str, fn(&Summary) -> f64);
+    let medians: [Median; 3] = [
         ("rotation", "median rotation error (deg)", |s| s.median_rotation_deg),
         ("translation", "median translation error (m)", |s| s.median_translation_m),
         ("direction", "median direction error (deg)", |s| s.median_direction_deg),

@@ -351,8 +351,8 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         let best = loaded.metadata.get("best_score").zip(loaded.metadata.get("best_step")).and_then(|(s, t)| Some((s.parse().ok()?, t.parse().ok()?)));
         (loaded.model, loaded.optimizer, best, loaded.average.unwrap_or_default())
     } else {
-        let (model, opt, best) = fresh_model(gpu, &cfg)?;
-        (model, opt, best, WeightAverage::default())
+        let (model, opt) = fresh_model(gpu, &cfg)?;
+        (model, opt, None, WeightAverage::default())
     };
     let start = opt.step;
     // A fresh start's history begins again (a stub's is dropped); a resume adds its line.
@@ -574,7 +574,7 @@ fn save_average(run: &RunDir, cfg: &TrainConfig, model: &Model, average: &Weight
         meta.insert("averaged_from".into(), a.from.to_string());
         meta.insert("averaged_every".into(), a.every.to_string());
     }
-    checkpoint::save_host_weights(&run.average(), &model.config, &model.specs, &average.mean, &cfg.optimizer, step, &meta, inputs)
+    checkpoint::save_host_weights(&run.average(), model, &average.mean, &cfg.optimizer, step, &meta, inputs)
 }
 
 /// Removes the temporary files of atomic writes that a kill interrupted (`.NAME.tmpPID`).
@@ -592,11 +592,11 @@ fn canonical(scene: &Path) -> Result<PathBuf> {
     std::fs::canonicalize(scene).map_err(|e| input_err(scene, None, format!("not a scene folder: {e}")))
 }
 
-fn fresh_model(gpu: &Gpu, cfg: &TrainConfig) -> Result<(Model, Optimizer, Option<(f64, u64)>)> {
+fn fresh_model(gpu: &Gpu, cfg: &TrainConfig) -> Result<(Model, Optimizer)> {
     let mut model = Model::new(gpu, cfg.model, cfg.init, cfg.seed)?;
     if let Some(onnx) = &cfg.init_onnx {
         crate::nn::onnx::import(&mut model, gpu, onnx)?;
     }
     let opt = Optimizer::new(cfg.optimizer, model.specs.len());
-    Ok((model, opt, None))
+    Ok((model, opt))
 }

@@ -126,6 +126,12 @@ pub struct Targets<T> {
 }
 
 /// A pose head's output for all images: positions [N,3], quaternions [N,4], and its weight.
+/// A trunk's pooled features and the auxiliary heads it passed on the way.
+type Trunk<T> = (T, Vec<Head<T>>);
+
+/// The training loss and its named terms.
+pub type LossTerms<T> = (T, Vec<(String, T)>);
+
 pub struct Head<T> {
     pub name: &'static str,
     pub xyz: T,
@@ -207,7 +213,7 @@ impl<B: Backend> Net<'_, B> {
     }
 
     /// The GoogLeNet trunk up to the global average pool, with the auxiliary heads.
-    fn branch(&mut self, images: &B::T) -> Result<(B::T, Vec<Head<B::T>>)> {
+    fn branch(&mut self, images: &B::T) -> Result<Trunk<B::T>> {
         let cfg = *self.cfg;
         let mut heads = Vec::new();
         let x = self.conv_relu("conv1/7x7_s2", images, cfg.ch(64), 7, 2, 3)?;
@@ -292,7 +298,7 @@ pub fn heads<B: Backend>(b: &mut B, cfg: &ModelConfig, images: &B::T, seed: u32)
 }
 
 /// The training loss and its named terms (one per head and kind).
-pub fn loss<B: Backend>(b: &mut B, cfg: &ModelConfig, images: &B::T, t: &Targets<B::T>, seed: u32) -> Result<(B::T, Vec<(String, B::T)>)> {
+pub fn loss<B: Backend>(b: &mut B, cfg: &ModelConfig, images: &B::T, t: &Targets<B::T>, seed: u32) -> Result<LossTerms<B::T>> {
     let hs = heads(b, cfg, images, seed)?;
     b.scope("relative pose + loss");
     let w = cfg.weights;

@@ -11,8 +11,20 @@ use crate::tensor::Tensor;
 
 pub(crate) static CONCAT: Shader = Shader { name: "concat", source: include_str!("concat.wgsl") };
 
-/// Copies `blocks` runs of `len` elements from src (offset, stride) to dst (offset, stride).
-fn copy_blocks(src: &Tensor, src_off: usize, src_stride: usize, dst: &Tensor, dst_off: usize, dst_stride: usize, blocks: usize, len: usize) -> Result<()> {
+/// Where a tensor's runs of elements start: the first at `offset`, each next `stride` on.
+struct Runs<'a> {
+    tensor: &'a Tensor,
+    offset: usize,
+    stride: usize,
+}
+
+fn runs(tensor: &Tensor, offset: usize, stride: usize) -> Runs<'_> {
+    Runs { tensor, offset, stride }
+}
+
+/// Copies `blocks` runs of `len` elements from src's runs to dst's.
+fn copy_blocks(src: Runs<'_>, dst: Runs<'_>, blocks: usize, len: usize) -> Result<()> {
+    let (Runs { tensor: src, offset: src_off, stride: src_stride }, Runs { tensor: dst, offset: dst_off, stride: dst_stride }) = (src, dst);
     let n = blocks * len;
     if n == 0 {
         return Ok(());
@@ -53,7 +65,7 @@ pub fn concat_channels(parts: &[&Tensor]) -> Result<Tensor> {
     let mut c0 = 0;
     for p in parts {
         let c = p.shape()[1];
-        copy_blocks(p, 0, c * plane, &out, c0 * plane, total * plane, s0[0], c * plane)?;
+        copy_blocks(runs(p, 0, c * plane), runs(&out, c0 * plane, total * plane), s0[0], c * plane)?;
         c0 += c;
     }
     Ok(out)
@@ -74,7 +86,7 @@ pub fn split_channels(dy: &Tensor, channels: &[usize]) -> Result<Vec<Tensor>> {
             let mut shape = s.to_vec();
             shape[1] = c;
             let part = Tensor::uninit(dy.gpu(), &shape)?;
-            copy_blocks(dy, c0 * plane, total * plane, &part, 0, c * plane, s[0], c * plane)?;
+            copy_blocks(runs(dy, c0 * plane, total * plane), runs(&part, 0, c * plane), s[0], c * plane)?;
             c0 += c;
             Ok(part)
         })
@@ -91,7 +103,7 @@ pub fn slice_batch(x: &Tensor, start: usize, len: usize) -> Result<Tensor> {
     let mut shape = s.to_vec();
     shape[0] = len;
     let out = Tensor::uninit(x.gpu(), &shape)?;
-    copy_blocks(x, start * item, 0, &out, 0, 0, 1, len * item)?;
+    copy_blocks(runs(x, start * item, 0), runs(&out, 0, 0), 1, len * item)?;
     Ok(out)
 }
 
@@ -102,7 +114,7 @@ pub fn write_batch(dst: &Tensor, start: usize, part: &Tensor) -> Result<()> {
         return shape_err("write_batch", format!("{ps:?} into items {start}.. of {ds:?}"));
     }
     let item: usize = ds[1..].iter().product();
-    copy_blocks(part, 0, 0, dst, start * item, 0, 1, ps[0] * item)
+    copy_blocks(runs(part, 0, 0), runs(dst, start * item, 0), 1, ps[0] * item)
 }
 
 /// Stacks tensors along the batch axis.
