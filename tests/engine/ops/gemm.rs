@@ -67,17 +67,21 @@ fn gemm_views_batches_reduction_accumulate_and_bias() {
 }
 
 /// Each register-kernel variant on a layout made for it, with ragged edges (M, N not
-/// multiples of the 16 x 16 or 32 x 16 blocks; one row block and several), a batch, a
-/// reduction and 4-aligned offsets.
+/// multiples of the 16 x 16 or 32 x 16 blocks; one row block and several; N no multiple of
+/// 4 where the layout allows it), a batch, a reduction and 4-aligned offsets; its store
+/// with a bias per column, and with a bias per row and the ReLU (one pipeline each, as a
+/// cold compile takes seconds).
 #[test]
 fn every_gemm_kernel_variant_matches_reference() {
     let mut rng = Rng::new(12);
-    let (n, k, batch, reduce) = (36, 12, 2, 3);
+    let (k, batch, reduce) = (12, 2, 3);
     // (name, A contiguous along k?, B contiguous along n?)
     let cases = [("gemm_k4_n4", true, true), ("gemm_k4_k4", true, false), ("gemm_m4_n4", false, true), ("gemm_registers", false, false)];
     for (m, (entry, a_along_k, b_along_n)) in [21, 45].into_iter().flat_map(|m| cases.map(|c| (m, c))) {
         // (gemm_m4_n4 takes K four at a time, then the rest one by one: K = 13 runs both loops.)
         let (m, k) = if entry == "gemm_registers" { (m, k + 1) } else if entry == "gemm_m4_n4" { (m + 3, k + 1) } else { (m, k) };
+        // B along n reads column quads; the others take any N, and 37 stores element by element.
+        let n = if b_along_n { 36 } else { 37 };
         let pad = 4; // operands start at a 4-aligned offset
         let a = rng.vec_f32(pad + batch * reduce * m * k, 1.0);
         let b = rng.vec_f32(pad + batch * reduce * k * n, 1.0);
@@ -103,12 +107,20 @@ fn every_gemm_kernel_variant_matches_reference() {
         let subgroup_form = if entry == "gemm_registers" { "gemm_any_sg".to_string() } else { format!("{entry}_sg") };
         assert_eq!(gemm::kernel_for(&g, &av, &bv, Schedule::Subgroups).entry(), subgroup_form, "{entry} in its subgroup form");
         assert_eq!(gemm::kernel_for(&g, &av, &bv, Schedule::Tiled), GemmKernel::Tiled);
-        // The fused activation: ReLU applied by the same stores.
-        let want_relu = relu_forward(&want);
-        for (g, want, label) in [(g, &want, ""), (Gemm { relu: true, ..g }, &want_relu, " + relu")] {
+        // The stores' bias, and the fused activation: ReLU applied by the same stores.
+        let bias = rng.vec_f32(m.max(n), 1.0);
+        let tbias = upload(&[bias.len()], &bias);
+        let with_bias = |mode: Bias| -> Vec<f64> {
+            let at = |i: usize| if mode == Bias::PerRow { i / n % m } else { i % n };
+            want.iter().enumerate().map(|(i, v)| v + bias[at(i)]).collect()
+        };
+        let (want_col, want_row_relu) = (with_bias(Bias::PerCol), relu_forward(&with_bias(Bias::PerRow)));
+        let epilogues = [(g, Bias::PerCol, &want_col, " + column bias"), (Gemm { relu: true, ..g }, Bias::PerRow, &want_row_relu, " + row bias + relu")];
+        for (g, bias_mode, want, label) in epilogues {
+            let bias = Some((&tbias, bias_mode));
             for schedule in Schedule::available(&gpu()) {
                 let c = Tensor::zeros(&gpu(), &[batch * m * n]).unwrap();
-                gemm::gemm(&g, &upload(&[a.len()], &a), av, &upload(&[b.len()], &b), bv, &c, View::row_major(n).batch(m * n), None, Some(schedule)).unwrap();
+                gemm::gemm(&g, &upload(&[a.len()], &a), av, &upload(&[b.len()], &b), bv, &c, View::row_major(n).batch(m * n), bias, Some(schedule)).unwrap();
                 assert_close(&format!("{entry} layout{label} M={m} on {schedule:?}"), &download(&c), want, 2e-5);
             }
             // Every kernel forced by name: those that fit the layouts compute the same
@@ -120,7 +132,7 @@ fn every_gemm_kernel_variant_matches_reference() {
                 assert_eq!(GemmKernel::from_name(kernel.entry()), Some(kernel));
                 gemm::force_kernel(Some(kernel));
                 let c = Tensor::zeros(&gpu(), &[batch * m * n]).unwrap();
-                let result = gemm::gemm(&g, &upload(&[a.len()], &a), av, &upload(&[b.len()], &b), bv, &c, View::row_major(n).batch(m * n), None, None);
+                let result = gemm::gemm(&g, &upload(&[a.len()], &a), av, &upload(&[b.len()], &b), bv, &c, View::row_major(n).batch(m * n), bias, None);
                 gemm::force_kernel(None);
                 if kernel.fits(&g, &av, &bv) {
                     result.unwrap();

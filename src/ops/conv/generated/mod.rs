@@ -2,7 +2,7 @@
 //! `ops::gemm::generated`'s any-layout kernel, reading the columns im2col would write straight
 //! from zero-padded input planes. Checked against the committed file by the same test.
 
-use crate::ops::gemm::generated::{EPILOGUE_DECLS, accumulators, block_origin, broadcast_a_quads, broadcast_fmas, dot_fmas, n4_fmas, quad_stores, sg_entry, w, Lines, SG, TM_SG, TQ};
+use crate::ops::gemm::generated::{EPILOGUE_DECLS, accumulators, block_origin, broadcast_a_quads, broadcast_fmas, dot_fmas, n4_fmas, quad_stores, sg_entry, StoreBias, w, Lines, SG, TM_SG, TQ};
 
 /// conv_sg with quad loads (stride 1, K a multiple of 4): a quad of output pixels of one row
 /// reads four consecutive plane elements per tap, at an offset whose remainder mod 4 is the
@@ -34,7 +34,7 @@ fn kernel_conv4(name: &str, tm: usize) -> String {
     }
     n4_fmas(&mut l, tm, "        ");
     l.w("    }");
-    quad_stores(&mut l, tm, "cq", |n| format!("quad_output({n})"), "store_quad4");
+    quad_stores(&mut l, tm, "cq", |n| format!("quad_output({n})"), "store_quad4", StoreBias::Row);
     l.w("}");
     l.join()
 }
@@ -60,7 +60,7 @@ fn kernel_wgrad4(name: &str, tm: usize) -> String {
     dot_fmas(&mut l, tm);
     l.w("        }");
     l.w("    }");
-    quad_stores(&mut l, tm, "cq", |n| format!("c_column({n})"), "store_quad");
+    quad_stores(&mut l, tm, "cq", |n| format!("c_column({n})"), "store_quad", StoreBias::Row);
     l.w("}");
     l.join()
 }
@@ -107,7 +107,7 @@ fn kernel_conv(name: &str, tm: usize, columns: &str, step: &str, doc: &str) -> S
         l.w("        }");
     }
     l.w("    }");
-    quad_stores(&mut l, tm, "cq", |n| format!("c_column({n})"), "store_quad");
+    quad_stores(&mut l, tm, "cq", |n| format!("c_column({n})"), "store_quad", StoreBias::Row);
     l.w("}");
     l.join()
 }
@@ -240,11 +240,12 @@ fn c_column(n: u32) -> u32 {
     return P.c_off + image * P.c_img + n - image * P.pixels;
 }
 
-// Row m, columns n..n+3 of C, whose row-0 offset is `col` (c_column(n)).
-fn store_quad(m: u32, n: u32, col: u32, acc: vec4<f32>) {
+// Row m, columns n..n+3 of C, whose row-0 offset is `col` (c_column(n)); `brow` is row m's
+// bias (row_bias).
+fn store_quad(m: u32, n: u32, col: u32, acc: vec4<f32>, brow: f32) {
     if (m >= P.M || n >= P.N) { return; }
     var v = acc;
-    if (BIAS_MODE == 1u) { v += vec4<f32>(bias[m]); }
+    if (BIAS_MODE == 1u) { v += vec4<f32>(brow); }
     if ((EPILOGUE & 4u) != 0u) {
         let q = (col + m * P.c_rs) / 4u;
         if ((EPILOGUE & 1u) != 0u) { v += C[q]; }
@@ -288,10 +289,10 @@ fn quad_output(n: u32) -> vec2<u32> {
 
 // Row m of the quad at `out` (quad_output): one vec4 store where OW is a multiple of 4
 // (EPILOGUE bit 2), else the columns inside the row one by one. Never accumulates.
-fn store_quad4(m: u32, n: u32, out: vec2<u32>, acc: vec4<f32>) {
+fn store_quad4(m: u32, n: u32, out: vec2<u32>, acc: vec4<f32>, brow: f32) {
     if (m >= P.M || n >= P.N) { return; }
     var v = acc;
-    if (BIAS_MODE == 1u) { v += vec4<f32>(bias[m]); }
+    if (BIAS_MODE == 1u) { v += vec4<f32>(brow); }
     if ((EPILOGUE & 2u) != 0u) { v = max(v, vec4<f32>(0.0)); }
     let idx = out.x + m * P.c_rs;
     if ((EPILOGUE & 4u) != 0u) {

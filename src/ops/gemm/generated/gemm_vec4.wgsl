@@ -22,6 +22,12 @@ override WGX: u32 = 64u;
 override BIAS_MODE: u32 = 0u;  // 1: bias per row, 2: per column
 override EPILOGUE: u32 = 0u;   // bit 0: add to the existing C; bit 1: ReLU; bit 2: C rows take vec4 stores
 
+// Row m's bias where BIAS_MODE takes one (else unused), read once per row for all its stores.
+fn row_bias(m: u32) -> f32 {
+    if (BIAS_MODE == 1u) { return bias[min(m, P.M - 1u)]; }
+    return 0.0;
+}
+
 struct Params {
     M: u32, N: u32, K: u32, R: u32,
     a_off: u32, a_rs: u32, a_ks: u32, a_bs: u32, a_rbs: u32,
@@ -56,16 +62,29 @@ fn column_base(z: u32, n: u32) -> vec2<u32> {
     return vec2<u32>(P.c_off + zz * P.c_bs + nn * P.c_ns, nn);
 }
 
-// Row m, columns n..n+3 (from column_base(n)) of C: alpha * acc (+ bias) (+ C) (ReLU).
+// Columns n..n+3's biases (from column_base(n).y) where BIAS_MODE takes them; columns
+// past N read nothing.
+fn column_bias4(n: u32, y: u32) -> vec4<f32> {
+    var b = vec4<f32>(0.0);
+    if (BIAS_MODE == 2u) {
+        for (var c = 0u; c < 4u; c++) {
+            if (n + c < P.N) { b[c] = bias[y + c]; }
+        }
+    }
+    return b;
+}
+
+// Row m, columns n..n+3 (from column_base(n)) of C: alpha * acc (+ bias) (+ C) (ReLU),
+// with the row's bias and the quad's column biases already read.
 // EPILOGUE bit 2 says the launcher found C's rows contiguous and 4-aligned with N a
 // multiple of 4: then the quad is one vec4 store.
-fn store4(m: u32, n: u32, base: vec2<u32>, acc: vec4<f32>) {
+fn store4(m: u32, n: u32, base: vec2<u32>, acc: vec4<f32>, brow: f32, bcol: vec4<f32>) {
     if (m >= P.M || n >= P.N) { return; }
     let row = base.x + m * P.c_rs;
     var v = P.alpha * acc;
-    if (BIAS_MODE == 1u) { v += vec4<f32>(bias[m]); }
+    if (BIAS_MODE == 1u) { v += vec4<f32>(brow); }
     if ((EPILOGUE & 4u) != 0u) {
-        if (BIAS_MODE == 2u) { v += vec4<f32>(bias[base.y], bias[base.y + 1u], bias[base.y + 2u], bias[base.y + 3u]); }
+        if (BIAS_MODE == 2u) { v += bcol; }
         if ((EPILOGUE & 1u) != 0u) { v += C[row / 4u]; }
         if ((EPILOGUE & 2u) != 0u) { v = max(v, vec4<f32>(0.0)); }
         C[row / 4u] = v;
@@ -75,7 +94,7 @@ fn store4(m: u32, n: u32, base: vec2<u32>, acc: vec4<f32>) {
         if (n + c >= P.N) { return; }
         let idx = row + c * P.c_ns;
         var e = v[c];
-        if (BIAS_MODE == 2u) { e += bias[base.y + c]; }
+        if (BIAS_MODE == 2u) { e += bcol[c]; }
         if ((EPILOGUE & 1u) != 0u) { e += C[idx / 4u][idx % 4u]; }
         if ((EPILOGUE & 2u) != 0u) { e = max(e, 0.0); }
         C[idx / 4u][idx % 4u] = e;
@@ -235,73 +254,93 @@ fn gemm_k4_n4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
         }
     }
     let cb0 = column_base(z, n0 + 0u);
+    let bcol0 = column_bias4(n0 + 0u, cb0.y);
     let cb1 = column_base(z, n0 + 4u);
+    let bcol1 = column_bias4(n0 + 4u, cb1.y);
     let cb2 = column_base(z, n0 + 8u);
+    let bcol2 = column_bias4(n0 + 8u, cb2.y);
     let cb3 = column_base(z, n0 + 12u);
-    store4(m0 + 0u, n0 + 0u, cb0, c0_0);
-    store4(m0 + 0u, n0 + 4u, cb1, c0_1);
-    store4(m0 + 0u, n0 + 8u, cb2, c0_2);
-    store4(m0 + 0u, n0 + 12u, cb3, c0_3);
-    store4(m0 + 1u, n0 + 0u, cb0, c1_0);
-    store4(m0 + 1u, n0 + 4u, cb1, c1_1);
-    store4(m0 + 1u, n0 + 8u, cb2, c1_2);
-    store4(m0 + 1u, n0 + 12u, cb3, c1_3);
-    store4(m0 + 2u, n0 + 0u, cb0, c2_0);
-    store4(m0 + 2u, n0 + 4u, cb1, c2_1);
-    store4(m0 + 2u, n0 + 8u, cb2, c2_2);
-    store4(m0 + 2u, n0 + 12u, cb3, c2_3);
-    store4(m0 + 3u, n0 + 0u, cb0, c3_0);
-    store4(m0 + 3u, n0 + 4u, cb1, c3_1);
-    store4(m0 + 3u, n0 + 8u, cb2, c3_2);
-    store4(m0 + 3u, n0 + 12u, cb3, c3_3);
-    store4(m0 + 4u, n0 + 0u, cb0, c4_0);
-    store4(m0 + 4u, n0 + 4u, cb1, c4_1);
-    store4(m0 + 4u, n0 + 8u, cb2, c4_2);
-    store4(m0 + 4u, n0 + 12u, cb3, c4_3);
-    store4(m0 + 5u, n0 + 0u, cb0, c5_0);
-    store4(m0 + 5u, n0 + 4u, cb1, c5_1);
-    store4(m0 + 5u, n0 + 8u, cb2, c5_2);
-    store4(m0 + 5u, n0 + 12u, cb3, c5_3);
-    store4(m0 + 6u, n0 + 0u, cb0, c6_0);
-    store4(m0 + 6u, n0 + 4u, cb1, c6_1);
-    store4(m0 + 6u, n0 + 8u, cb2, c6_2);
-    store4(m0 + 6u, n0 + 12u, cb3, c6_3);
-    store4(m0 + 7u, n0 + 0u, cb0, c7_0);
-    store4(m0 + 7u, n0 + 4u, cb1, c7_1);
-    store4(m0 + 7u, n0 + 8u, cb2, c7_2);
-    store4(m0 + 7u, n0 + 12u, cb3, c7_3);
-    store4(m0 + 8u, n0 + 0u, cb0, c8_0);
-    store4(m0 + 8u, n0 + 4u, cb1, c8_1);
-    store4(m0 + 8u, n0 + 8u, cb2, c8_2);
-    store4(m0 + 8u, n0 + 12u, cb3, c8_3);
-    store4(m0 + 9u, n0 + 0u, cb0, c9_0);
-    store4(m0 + 9u, n0 + 4u, cb1, c9_1);
-    store4(m0 + 9u, n0 + 8u, cb2, c9_2);
-    store4(m0 + 9u, n0 + 12u, cb3, c9_3);
-    store4(m0 + 10u, n0 + 0u, cb0, c10_0);
-    store4(m0 + 10u, n0 + 4u, cb1, c10_1);
-    store4(m0 + 10u, n0 + 8u, cb2, c10_2);
-    store4(m0 + 10u, n0 + 12u, cb3, c10_3);
-    store4(m0 + 11u, n0 + 0u, cb0, c11_0);
-    store4(m0 + 11u, n0 + 4u, cb1, c11_1);
-    store4(m0 + 11u, n0 + 8u, cb2, c11_2);
-    store4(m0 + 11u, n0 + 12u, cb3, c11_3);
-    store4(m0 + 12u, n0 + 0u, cb0, c12_0);
-    store4(m0 + 12u, n0 + 4u, cb1, c12_1);
-    store4(m0 + 12u, n0 + 8u, cb2, c12_2);
-    store4(m0 + 12u, n0 + 12u, cb3, c12_3);
-    store4(m0 + 13u, n0 + 0u, cb0, c13_0);
-    store4(m0 + 13u, n0 + 4u, cb1, c13_1);
-    store4(m0 + 13u, n0 + 8u, cb2, c13_2);
-    store4(m0 + 13u, n0 + 12u, cb3, c13_3);
-    store4(m0 + 14u, n0 + 0u, cb0, c14_0);
-    store4(m0 + 14u, n0 + 4u, cb1, c14_1);
-    store4(m0 + 14u, n0 + 8u, cb2, c14_2);
-    store4(m0 + 14u, n0 + 12u, cb3, c14_3);
-    store4(m0 + 15u, n0 + 0u, cb0, c15_0);
-    store4(m0 + 15u, n0 + 4u, cb1, c15_1);
-    store4(m0 + 15u, n0 + 8u, cb2, c15_2);
-    store4(m0 + 15u, n0 + 12u, cb3, c15_3);
+    let bcol3 = column_bias4(n0 + 12u, cb3.y);
+    let brow0 = row_bias(m0 + 0u);
+    let brow1 = row_bias(m0 + 1u);
+    let brow2 = row_bias(m0 + 2u);
+    let brow3 = row_bias(m0 + 3u);
+    let brow4 = row_bias(m0 + 4u);
+    let brow5 = row_bias(m0 + 5u);
+    let brow6 = row_bias(m0 + 6u);
+    let brow7 = row_bias(m0 + 7u);
+    let brow8 = row_bias(m0 + 8u);
+    let brow9 = row_bias(m0 + 9u);
+    let brow10 = row_bias(m0 + 10u);
+    let brow11 = row_bias(m0 + 11u);
+    let brow12 = row_bias(m0 + 12u);
+    let brow13 = row_bias(m0 + 13u);
+    let brow14 = row_bias(m0 + 14u);
+    let brow15 = row_bias(m0 + 15u);
+    store4(m0 + 0u, n0 + 0u, cb0, c0_0, brow0, bcol0);
+    store4(m0 + 0u, n0 + 4u, cb1, c0_1, brow0, bcol1);
+    store4(m0 + 0u, n0 + 8u, cb2, c0_2, brow0, bcol2);
+    store4(m0 + 0u, n0 + 12u, cb3, c0_3, brow0, bcol3);
+    store4(m0 + 1u, n0 + 0u, cb0, c1_0, brow1, bcol0);
+    store4(m0 + 1u, n0 + 4u, cb1, c1_1, brow1, bcol1);
+    store4(m0 + 1u, n0 + 8u, cb2, c1_2, brow1, bcol2);
+    store4(m0 + 1u, n0 + 12u, cb3, c1_3, brow1, bcol3);
+    store4(m0 + 2u, n0 + 0u, cb0, c2_0, brow2, bcol0);
+    store4(m0 + 2u, n0 + 4u, cb1, c2_1, brow2, bcol1);
+    store4(m0 + 2u, n0 + 8u, cb2, c2_2, brow2, bcol2);
+    store4(m0 + 2u, n0 + 12u, cb3, c2_3, brow2, bcol3);
+    store4(m0 + 3u, n0 + 0u, cb0, c3_0, brow3, bcol0);
+    store4(m0 + 3u, n0 + 4u, cb1, c3_1, brow3, bcol1);
+    store4(m0 + 3u, n0 + 8u, cb2, c3_2, brow3, bcol2);
+    store4(m0 + 3u, n0 + 12u, cb3, c3_3, brow3, bcol3);
+    store4(m0 + 4u, n0 + 0u, cb0, c4_0, brow4, bcol0);
+    store4(m0 + 4u, n0 + 4u, cb1, c4_1, brow4, bcol1);
+    store4(m0 + 4u, n0 + 8u, cb2, c4_2, brow4, bcol2);
+    store4(m0 + 4u, n0 + 12u, cb3, c4_3, brow4, bcol3);
+    store4(m0 + 5u, n0 + 0u, cb0, c5_0, brow5, bcol0);
+    store4(m0 + 5u, n0 + 4u, cb1, c5_1, brow5, bcol1);
+    store4(m0 + 5u, n0 + 8u, cb2, c5_2, brow5, bcol2);
+    store4(m0 + 5u, n0 + 12u, cb3, c5_3, brow5, bcol3);
+    store4(m0 + 6u, n0 + 0u, cb0, c6_0, brow6, bcol0);
+    store4(m0 + 6u, n0 + 4u, cb1, c6_1, brow6, bcol1);
+    store4(m0 + 6u, n0 + 8u, cb2, c6_2, brow6, bcol2);
+    store4(m0 + 6u, n0 + 12u, cb3, c6_3, brow6, bcol3);
+    store4(m0 + 7u, n0 + 0u, cb0, c7_0, brow7, bcol0);
+    store4(m0 + 7u, n0 + 4u, cb1, c7_1, brow7, bcol1);
+    store4(m0 + 7u, n0 + 8u, cb2, c7_2, brow7, bcol2);
+    store4(m0 + 7u, n0 + 12u, cb3, c7_3, brow7, bcol3);
+    store4(m0 + 8u, n0 + 0u, cb0, c8_0, brow8, bcol0);
+    store4(m0 + 8u, n0 + 4u, cb1, c8_1, brow8, bcol1);
+    store4(m0 + 8u, n0 + 8u, cb2, c8_2, brow8, bcol2);
+    store4(m0 + 8u, n0 + 12u, cb3, c8_3, brow8, bcol3);
+    store4(m0 + 9u, n0 + 0u, cb0, c9_0, brow9, bcol0);
+    store4(m0 + 9u, n0 + 4u, cb1, c9_1, brow9, bcol1);
+    store4(m0 + 9u, n0 + 8u, cb2, c9_2, brow9, bcol2);
+    store4(m0 + 9u, n0 + 12u, cb3, c9_3, brow9, bcol3);
+    store4(m0 + 10u, n0 + 0u, cb0, c10_0, brow10, bcol0);
+    store4(m0 + 10u, n0 + 4u, cb1, c10_1, brow10, bcol1);
+    store4(m0 + 10u, n0 + 8u, cb2, c10_2, brow10, bcol2);
+    store4(m0 + 10u, n0 + 12u, cb3, c10_3, brow10, bcol3);
+    store4(m0 + 11u, n0 + 0u, cb0, c11_0, brow11, bcol0);
+    store4(m0 + 11u, n0 + 4u, cb1, c11_1, brow11, bcol1);
+    store4(m0 + 11u, n0 + 8u, cb2, c11_2, brow11, bcol2);
+    store4(m0 + 11u, n0 + 12u, cb3, c11_3, brow11, bcol3);
+    store4(m0 + 12u, n0 + 0u, cb0, c12_0, brow12, bcol0);
+    store4(m0 + 12u, n0 + 4u, cb1, c12_1, brow12, bcol1);
+    store4(m0 + 12u, n0 + 8u, cb2, c12_2, brow12, bcol2);
+    store4(m0 + 12u, n0 + 12u, cb3, c12_3, brow12, bcol3);
+    store4(m0 + 13u, n0 + 0u, cb0, c13_0, brow13, bcol0);
+    store4(m0 + 13u, n0 + 4u, cb1, c13_1, brow13, bcol1);
+    store4(m0 + 13u, n0 + 8u, cb2, c13_2, brow13, bcol2);
+    store4(m0 + 13u, n0 + 12u, cb3, c13_3, brow13, bcol3);
+    store4(m0 + 14u, n0 + 0u, cb0, c14_0, brow14, bcol0);
+    store4(m0 + 14u, n0 + 4u, cb1, c14_1, brow14, bcol1);
+    store4(m0 + 14u, n0 + 8u, cb2, c14_2, brow14, bcol2);
+    store4(m0 + 14u, n0 + 12u, cb3, c14_3, brow14, bcol3);
+    store4(m0 + 15u, n0 + 0u, cb0, c15_0, brow15, bcol0);
+    store4(m0 + 15u, n0 + 4u, cb1, c15_1, brow15, bcol1);
+    store4(m0 + 15u, n0 + 8u, cb2, c15_2, brow15, bcol2);
+    store4(m0 + 15u, n0 + 12u, cb3, c15_3, brow15, bcol3);
 }
 
 // A and B both contiguous along k (C = A B^T in row-major terms).
@@ -464,73 +503,93 @@ fn gemm_k4_k4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
         }
     }
     let cb0 = column_base(z, n0 + 0u);
+    let bcol0 = column_bias4(n0 + 0u, cb0.y);
     let cb1 = column_base(z, n0 + 4u);
+    let bcol1 = column_bias4(n0 + 4u, cb1.y);
     let cb2 = column_base(z, n0 + 8u);
+    let bcol2 = column_bias4(n0 + 8u, cb2.y);
     let cb3 = column_base(z, n0 + 12u);
-    store4(m0 + 0u, n0 + 0u, cb0, c0_0);
-    store4(m0 + 0u, n0 + 4u, cb1, c0_1);
-    store4(m0 + 0u, n0 + 8u, cb2, c0_2);
-    store4(m0 + 0u, n0 + 12u, cb3, c0_3);
-    store4(m0 + 1u, n0 + 0u, cb0, c1_0);
-    store4(m0 + 1u, n0 + 4u, cb1, c1_1);
-    store4(m0 + 1u, n0 + 8u, cb2, c1_2);
-    store4(m0 + 1u, n0 + 12u, cb3, c1_3);
-    store4(m0 + 2u, n0 + 0u, cb0, c2_0);
-    store4(m0 + 2u, n0 + 4u, cb1, c2_1);
-    store4(m0 + 2u, n0 + 8u, cb2, c2_2);
-    store4(m0 + 2u, n0 + 12u, cb3, c2_3);
-    store4(m0 + 3u, n0 + 0u, cb0, c3_0);
-    store4(m0 + 3u, n0 + 4u, cb1, c3_1);
-    store4(m0 + 3u, n0 + 8u, cb2, c3_2);
-    store4(m0 + 3u, n0 + 12u, cb3, c3_3);
-    store4(m0 + 4u, n0 + 0u, cb0, c4_0);
-    store4(m0 + 4u, n0 + 4u, cb1, c4_1);
-    store4(m0 + 4u, n0 + 8u, cb2, c4_2);
-    store4(m0 + 4u, n0 + 12u, cb3, c4_3);
-    store4(m0 + 5u, n0 + 0u, cb0, c5_0);
-    store4(m0 + 5u, n0 + 4u, cb1, c5_1);
-    store4(m0 + 5u, n0 + 8u, cb2, c5_2);
-    store4(m0 + 5u, n0 + 12u, cb3, c5_3);
-    store4(m0 + 6u, n0 + 0u, cb0, c6_0);
-    store4(m0 + 6u, n0 + 4u, cb1, c6_1);
-    store4(m0 + 6u, n0 + 8u, cb2, c6_2);
-    store4(m0 + 6u, n0 + 12u, cb3, c6_3);
-    store4(m0 + 7u, n0 + 0u, cb0, c7_0);
-    store4(m0 + 7u, n0 + 4u, cb1, c7_1);
-    store4(m0 + 7u, n0 + 8u, cb2, c7_2);
-    store4(m0 + 7u, n0 + 12u, cb3, c7_3);
-    store4(m0 + 8u, n0 + 0u, cb0, c8_0);
-    store4(m0 + 8u, n0 + 4u, cb1, c8_1);
-    store4(m0 + 8u, n0 + 8u, cb2, c8_2);
-    store4(m0 + 8u, n0 + 12u, cb3, c8_3);
-    store4(m0 + 9u, n0 + 0u, cb0, c9_0);
-    store4(m0 + 9u, n0 + 4u, cb1, c9_1);
-    store4(m0 + 9u, n0 + 8u, cb2, c9_2);
-    store4(m0 + 9u, n0 + 12u, cb3, c9_3);
-    store4(m0 + 10u, n0 + 0u, cb0, c10_0);
-    store4(m0 + 10u, n0 + 4u, cb1, c10_1);
-    store4(m0 + 10u, n0 + 8u, cb2, c10_2);
-    store4(m0 + 10u, n0 + 12u, cb3, c10_3);
-    store4(m0 + 11u, n0 + 0u, cb0, c11_0);
-    store4(m0 + 11u, n0 + 4u, cb1, c11_1);
-    store4(m0 + 11u, n0 + 8u, cb2, c11_2);
-    store4(m0 + 11u, n0 + 12u, cb3, c11_3);
-    store4(m0 + 12u, n0 + 0u, cb0, c12_0);
-    store4(m0 + 12u, n0 + 4u, cb1, c12_1);
-    store4(m0 + 12u, n0 + 8u, cb2, c12_2);
-    store4(m0 + 12u, n0 + 12u, cb3, c12_3);
-    store4(m0 + 13u, n0 + 0u, cb0, c13_0);
-    store4(m0 + 13u, n0 + 4u, cb1, c13_1);
-    store4(m0 + 13u, n0 + 8u, cb2, c13_2);
-    store4(m0 + 13u, n0 + 12u, cb3, c13_3);
-    store4(m0 + 14u, n0 + 0u, cb0, c14_0);
-    store4(m0 + 14u, n0 + 4u, cb1, c14_1);
-    store4(m0 + 14u, n0 + 8u, cb2, c14_2);
-    store4(m0 + 14u, n0 + 12u, cb3, c14_3);
-    store4(m0 + 15u, n0 + 0u, cb0, c15_0);
-    store4(m0 + 15u, n0 + 4u, cb1, c15_1);
-    store4(m0 + 15u, n0 + 8u, cb2, c15_2);
-    store4(m0 + 15u, n0 + 12u, cb3, c15_3);
+    let bcol3 = column_bias4(n0 + 12u, cb3.y);
+    let brow0 = row_bias(m0 + 0u);
+    let brow1 = row_bias(m0 + 1u);
+    let brow2 = row_bias(m0 + 2u);
+    let brow3 = row_bias(m0 + 3u);
+    let brow4 = row_bias(m0 + 4u);
+    let brow5 = row_bias(m0 + 5u);
+    let brow6 = row_bias(m0 + 6u);
+    let brow7 = row_bias(m0 + 7u);
+    let brow8 = row_bias(m0 + 8u);
+    let brow9 = row_bias(m0 + 9u);
+    let brow10 = row_bias(m0 + 10u);
+    let brow11 = row_bias(m0 + 11u);
+    let brow12 = row_bias(m0 + 12u);
+    let brow13 = row_bias(m0 + 13u);
+    let brow14 = row_bias(m0 + 14u);
+    let brow15 = row_bias(m0 + 15u);
+    store4(m0 + 0u, n0 + 0u, cb0, c0_0, brow0, bcol0);
+    store4(m0 + 0u, n0 + 4u, cb1, c0_1, brow0, bcol1);
+    store4(m0 + 0u, n0 + 8u, cb2, c0_2, brow0, bcol2);
+    store4(m0 + 0u, n0 + 12u, cb3, c0_3, brow0, bcol3);
+    store4(m0 + 1u, n0 + 0u, cb0, c1_0, brow1, bcol0);
+    store4(m0 + 1u, n0 + 4u, cb1, c1_1, brow1, bcol1);
+    store4(m0 + 1u, n0 + 8u, cb2, c1_2, brow1, bcol2);
+    store4(m0 + 1u, n0 + 12u, cb3, c1_3, brow1, bcol3);
+    store4(m0 + 2u, n0 + 0u, cb0, c2_0, brow2, bcol0);
+    store4(m0 + 2u, n0 + 4u, cb1, c2_1, brow2, bcol1);
+    store4(m0 + 2u, n0 + 8u, cb2, c2_2, brow2, bcol2);
+    store4(m0 + 2u, n0 + 12u, cb3, c2_3, brow2, bcol3);
+    store4(m0 + 3u, n0 + 0u, cb0, c3_0, brow3, bcol0);
+    store4(m0 + 3u, n0 + 4u, cb1, c3_1, brow3, bcol1);
+    store4(m0 + 3u, n0 + 8u, cb2, c3_2, brow3, bcol2);
+    store4(m0 + 3u, n0 + 12u, cb3, c3_3, brow3, bcol3);
+    store4(m0 + 4u, n0 + 0u, cb0, c4_0, brow4, bcol0);
+    store4(m0 + 4u, n0 + 4u, cb1, c4_1, brow4, bcol1);
+    store4(m0 + 4u, n0 + 8u, cb2, c4_2, brow4, bcol2);
+    store4(m0 + 4u, n0 + 12u, cb3, c4_3, brow4, bcol3);
+    store4(m0 + 5u, n0 + 0u, cb0, c5_0, brow5, bcol0);
+    store4(m0 + 5u, n0 + 4u, cb1, c5_1, brow5, bcol1);
+    store4(m0 + 5u, n0 + 8u, cb2, c5_2, brow5, bcol2);
+    store4(m0 + 5u, n0 + 12u, cb3, c5_3, brow5, bcol3);
+    store4(m0 + 6u, n0 + 0u, cb0, c6_0, brow6, bcol0);
+    store4(m0 + 6u, n0 + 4u, cb1, c6_1, brow6, bcol1);
+    store4(m0 + 6u, n0 + 8u, cb2, c6_2, brow6, bcol2);
+    store4(m0 + 6u, n0 + 12u, cb3, c6_3, brow6, bcol3);
+    store4(m0 + 7u, n0 + 0u, cb0, c7_0, brow7, bcol0);
+    store4(m0 + 7u, n0 + 4u, cb1, c7_1, brow7, bcol1);
+    store4(m0 + 7u, n0 + 8u, cb2, c7_2, brow7, bcol2);
+    store4(m0 + 7u, n0 + 12u, cb3, c7_3, brow7, bcol3);
+    store4(m0 + 8u, n0 + 0u, cb0, c8_0, brow8, bcol0);
+    store4(m0 + 8u, n0 + 4u, cb1, c8_1, brow8, bcol1);
+    store4(m0 + 8u, n0 + 8u, cb2, c8_2, brow8, bcol2);
+    store4(m0 + 8u, n0 + 12u, cb3, c8_3, brow8, bcol3);
+    store4(m0 + 9u, n0 + 0u, cb0, c9_0, brow9, bcol0);
+    store4(m0 + 9u, n0 + 4u, cb1, c9_1, brow9, bcol1);
+    store4(m0 + 9u, n0 + 8u, cb2, c9_2, brow9, bcol2);
+    store4(m0 + 9u, n0 + 12u, cb3, c9_3, brow9, bcol3);
+    store4(m0 + 10u, n0 + 0u, cb0, c10_0, brow10, bcol0);
+    store4(m0 + 10u, n0 + 4u, cb1, c10_1, brow10, bcol1);
+    store4(m0 + 10u, n0 + 8u, cb2, c10_2, brow10, bcol2);
+    store4(m0 + 10u, n0 + 12u, cb3, c10_3, brow10, bcol3);
+    store4(m0 + 11u, n0 + 0u, cb0, c11_0, brow11, bcol0);
+    store4(m0 + 11u, n0 + 4u, cb1, c11_1, brow11, bcol1);
+    store4(m0 + 11u, n0 + 8u, cb2, c11_2, brow11, bcol2);
+    store4(m0 + 11u, n0 + 12u, cb3, c11_3, brow11, bcol3);
+    store4(m0 + 12u, n0 + 0u, cb0, c12_0, brow12, bcol0);
+    store4(m0 + 12u, n0 + 4u, cb1, c12_1, brow12, bcol1);
+    store4(m0 + 12u, n0 + 8u, cb2, c12_2, brow12, bcol2);
+    store4(m0 + 12u, n0 + 12u, cb3, c12_3, brow12, bcol3);
+    store4(m0 + 13u, n0 + 0u, cb0, c13_0, brow13, bcol0);
+    store4(m0 + 13u, n0 + 4u, cb1, c13_1, brow13, bcol1);
+    store4(m0 + 13u, n0 + 8u, cb2, c13_2, brow13, bcol2);
+    store4(m0 + 13u, n0 + 12u, cb3, c13_3, brow13, bcol3);
+    store4(m0 + 14u, n0 + 0u, cb0, c14_0, brow14, bcol0);
+    store4(m0 + 14u, n0 + 4u, cb1, c14_1, brow14, bcol1);
+    store4(m0 + 14u, n0 + 8u, cb2, c14_2, brow14, bcol2);
+    store4(m0 + 14u, n0 + 12u, cb3, c14_3, brow14, bcol3);
+    store4(m0 + 15u, n0 + 0u, cb0, c15_0, brow15, bcol0);
+    store4(m0 + 15u, n0 + 4u, cb1, c15_1, brow15, bcol1);
+    store4(m0 + 15u, n0 + 8u, cb2, c15_2, brow15, bcol2);
+    store4(m0 + 15u, n0 + 12u, cb3, c15_3, brow15, bcol3);
 }
 
 // A contiguous along m (A^T row-major), B along n.
@@ -749,71 +808,91 @@ fn gemm_m4_n4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
         }
     }
     let cb0 = column_base(z, n0 + 0u);
+    let bcol0 = column_bias4(n0 + 0u, cb0.y);
     let cb1 = column_base(z, n0 + 4u);
+    let bcol1 = column_bias4(n0 + 4u, cb1.y);
     let cb2 = column_base(z, n0 + 8u);
+    let bcol2 = column_bias4(n0 + 8u, cb2.y);
     let cb3 = column_base(z, n0 + 12u);
-    store4(m0 + 0u, n0 + 0u, cb0, c0_0);
-    store4(m0 + 0u, n0 + 4u, cb1, c0_1);
-    store4(m0 + 0u, n0 + 8u, cb2, c0_2);
-    store4(m0 + 0u, n0 + 12u, cb3, c0_3);
-    store4(m0 + 1u, n0 + 0u, cb0, c1_0);
-    store4(m0 + 1u, n0 + 4u, cb1, c1_1);
-    store4(m0 + 1u, n0 + 8u, cb2, c1_2);
-    store4(m0 + 1u, n0 + 12u, cb3, c1_3);
-    store4(m0 + 2u, n0 + 0u, cb0, c2_0);
-    store4(m0 + 2u, n0 + 4u, cb1, c2_1);
-    store4(m0 + 2u, n0 + 8u, cb2, c2_2);
-    store4(m0 + 2u, n0 + 12u, cb3, c2_3);
-    store4(m0 + 3u, n0 + 0u, cb0, c3_0);
-    store4(m0 + 3u, n0 + 4u, cb1, c3_1);
-    store4(m0 + 3u, n0 + 8u, cb2, c3_2);
-    store4(m0 + 3u, n0 + 12u, cb3, c3_3);
-    store4(m0 + 4u, n0 + 0u, cb0, c4_0);
-    store4(m0 + 4u, n0 + 4u, cb1, c4_1);
-    store4(m0 + 4u, n0 + 8u, cb2, c4_2);
-    store4(m0 + 4u, n0 + 12u, cb3, c4_3);
-    store4(m0 + 5u, n0 + 0u, cb0, c5_0);
-    store4(m0 + 5u, n0 + 4u, cb1, c5_1);
-    store4(m0 + 5u, n0 + 8u, cb2, c5_2);
-    store4(m0 + 5u, n0 + 12u, cb3, c5_3);
-    store4(m0 + 6u, n0 + 0u, cb0, c6_0);
-    store4(m0 + 6u, n0 + 4u, cb1, c6_1);
-    store4(m0 + 6u, n0 + 8u, cb2, c6_2);
-    store4(m0 + 6u, n0 + 12u, cb3, c6_3);
-    store4(m0 + 7u, n0 + 0u, cb0, c7_0);
-    store4(m0 + 7u, n0 + 4u, cb1, c7_1);
-    store4(m0 + 7u, n0 + 8u, cb2, c7_2);
-    store4(m0 + 7u, n0 + 12u, cb3, c7_3);
-    store4(m0 + 8u, n0 + 0u, cb0, c8_0);
-    store4(m0 + 8u, n0 + 4u, cb1, c8_1);
-    store4(m0 + 8u, n0 + 8u, cb2, c8_2);
-    store4(m0 + 8u, n0 + 12u, cb3, c8_3);
-    store4(m0 + 9u, n0 + 0u, cb0, c9_0);
-    store4(m0 + 9u, n0 + 4u, cb1, c9_1);
-    store4(m0 + 9u, n0 + 8u, cb2, c9_2);
-    store4(m0 + 9u, n0 + 12u, cb3, c9_3);
-    store4(m0 + 10u, n0 + 0u, cb0, c10_0);
-    store4(m0 + 10u, n0 + 4u, cb1, c10_1);
-    store4(m0 + 10u, n0 + 8u, cb2, c10_2);
-    store4(m0 + 10u, n0 + 12u, cb3, c10_3);
-    store4(m0 + 11u, n0 + 0u, cb0, c11_0);
-    store4(m0 + 11u, n0 + 4u, cb1, c11_1);
-    store4(m0 + 11u, n0 + 8u, cb2, c11_2);
-    store4(m0 + 11u, n0 + 12u, cb3, c11_3);
-    store4(m0 + 12u, n0 + 0u, cb0, c12_0);
-    store4(m0 + 12u, n0 + 4u, cb1, c12_1);
-    store4(m0 + 12u, n0 + 8u, cb2, c12_2);
-    store4(m0 + 12u, n0 + 12u, cb3, c12_3);
-    store4(m0 + 13u, n0 + 0u, cb0, c13_0);
-    store4(m0 + 13u, n0 + 4u, cb1, c13_1);
-    store4(m0 + 13u, n0 + 8u, cb2, c13_2);
-    store4(m0 + 13u, n0 + 12u, cb3, c13_3);
-    store4(m0 + 14u, n0 + 0u, cb0, c14_0);
-    store4(m0 + 14u, n0 + 4u, cb1, c14_1);
-    store4(m0 + 14u, n0 + 8u, cb2, c14_2);
-    store4(m0 + 14u, n0 + 12u, cb3, c14_3);
-    store4(m0 + 15u, n0 + 0u, cb0, c15_0);
-    store4(m0 + 15u, n0 + 4u, cb1, c15_1);
-    store4(m0 + 15u, n0 + 8u, cb2, c15_2);
-    store4(m0 + 15u, n0 + 12u, cb3, c15_3);
+    let bcol3 = column_bias4(n0 + 12u, cb3.y);
+    let brow0 = row_bias(m0 + 0u);
+    let brow1 = row_bias(m0 + 1u);
+    let brow2 = row_bias(m0 + 2u);
+    let brow3 = row_bias(m0 + 3u);
+    let brow4 = row_bias(m0 + 4u);
+    let brow5 = row_bias(m0 + 5u);
+    let brow6 = row_bias(m0 + 6u);
+    let brow7 = row_bias(m0 + 7u);
+    let brow8 = row_bias(m0 + 8u);
+    let brow9 = row_bias(m0 + 9u);
+    let brow10 = row_bias(m0 + 10u);
+    let brow11 = row_bias(m0 + 11u);
+    let brow12 = row_bias(m0 + 12u);
+    let brow13 = row_bias(m0 + 13u);
+    let brow14 = row_bias(m0 + 14u);
+    let brow15 = row_bias(m0 + 15u);
+    store4(m0 + 0u, n0 + 0u, cb0, c0_0, brow0, bcol0);
+    store4(m0 + 0u, n0 + 4u, cb1, c0_1, brow0, bcol1);
+    store4(m0 + 0u, n0 + 8u, cb2, c0_2, brow0, bcol2);
+    store4(m0 + 0u, n0 + 12u, cb3, c0_3, brow0, bcol3);
+    store4(m0 + 1u, n0 + 0u, cb0, c1_0, brow1, bcol0);
+    store4(m0 + 1u, n0 + 4u, cb1, c1_1, brow1, bcol1);
+    store4(m0 + 1u, n0 + 8u, cb2, c1_2, brow1, bcol2);
+    store4(m0 + 1u, n0 + 12u, cb3, c1_3, brow1, bcol3);
+    store4(m0 + 2u, n0 + 0u, cb0, c2_0, brow2, bcol0);
+    store4(m0 + 2u, n0 + 4u, cb1, c2_1, brow2, bcol1);
+    store4(m0 + 2u, n0 + 8u, cb2, c2_2, brow2, bcol2);
+    store4(m0 + 2u, n0 + 12u, cb3, c2_3, brow2, bcol3);
+    store4(m0 + 3u, n0 + 0u, cb0, c3_0, brow3, bcol0);
+    store4(m0 + 3u, n0 + 4u, cb1, c3_1, brow3, bcol1);
+    store4(m0 + 3u, n0 + 8u, cb2, c3_2, brow3, bcol2);
+    store4(m0 + 3u, n0 + 12u, cb3, c3_3, brow3, bcol3);
+    store4(m0 + 4u, n0 + 0u, cb0, c4_0, brow4, bcol0);
+    store4(m0 + 4u, n0 + 4u, cb1, c4_1, brow4, bcol1);
+    store4(m0 + 4u, n0 + 8u, cb2, c4_2, brow4, bcol2);
+    store4(m0 + 4u, n0 + 12u, cb3, c4_3, brow4, bcol3);
+    store4(m0 + 5u, n0 + 0u, cb0, c5_0, brow5, bcol0);
+    store4(m0 + 5u, n0 + 4u, cb1, c5_1, brow5, bcol1);
+    store4(m0 + 5u, n0 + 8u, cb2, c5_2, brow5, bcol2);
+    store4(m0 + 5u, n0 + 12u, cb3, c5_3, brow5, bcol3);
+    store4(m0 + 6u, n0 + 0u, cb0, c6_0, brow6, bcol0);
+    store4(m0 + 6u, n0 + 4u, cb1, c6_1, brow6, bcol1);
+    store4(m0 + 6u, n0 + 8u, cb2, c6_2, brow6, bcol2);
+    store4(m0 + 6u, n0 + 12u, cb3, c6_3, brow6, bcol3);
+    store4(m0 + 7u, n0 + 0u, cb0, c7_0, brow7, bcol0);
+    store4(m0 + 7u, n0 + 4u, cb1, c7_1, brow7, bcol1);
+    store4(m0 + 7u, n0 + 8u, cb2, c7_2, brow7, bcol2);
+    store4(m0 + 7u, n0 + 12u, cb3, c7_3, brow7, bcol3);
+    store4(m0 + 8u, n0 + 0u, cb0, c8_0, brow8, bcol0);
+    store4(m0 + 8u, n0 + 4u, cb1, c8_1, brow8, bcol1);
+    store4(m0 + 8u, n0 + 8u, cb2, c8_2, brow8, bcol2);
+    store4(m0 + 8u, n0 + 12u, cb3, c8_3, brow8, bcol3);
+    store4(m0 + 9u, n0 + 0u, cb0, c9_0, brow9, bcol0);
+    store4(m0 + 9u, n0 + 4u, cb1, c9_1, brow9, bcol1);
+    store4(m0 + 9u, n0 + 8u, cb2, c9_2, brow9, bcol2);
+    store4(m0 + 9u, n0 + 12u, cb3, c9_3, brow9, bcol3);
+    store4(m0 + 10u, n0 + 0u, cb0, c10_0, brow10, bcol0);
+    store4(m0 + 10u, n0 + 4u, cb1, c10_1, brow10, bcol1);
+    store4(m0 + 10u, n0 + 8u, cb2, c10_2, brow10, bcol2);
+    store4(m0 + 10u, n0 + 12u, cb3, c10_3, brow10, bcol3);
+    store4(m0 + 11u, n0 + 0u, cb0, c11_0, brow11, bcol0);
+    store4(m0 + 11u, n0 + 4u, cb1, c11_1, brow11, bcol1);
+    store4(m0 + 11u, n0 + 8u, cb2, c11_2, brow11, bcol2);
+    store4(m0 + 11u, n0 + 12u, cb3, c11_3, brow11, bcol3);
+    store4(m0 + 12u, n0 + 0u, cb0, c12_0, brow12, bcol0);
+    store4(m0 + 12u, n0 + 4u, cb1, c12_1, brow12, bcol1);
+    store4(m0 + 12u, n0 + 8u, cb2, c12_2, brow12, bcol2);
+    store4(m0 + 12u, n0 + 12u, cb3, c12_3, brow12, bcol3);
+    store4(m0 + 13u, n0 + 0u, cb0, c13_0, brow13, bcol0);
+    store4(m0 + 13u, n0 + 4u, cb1, c13_1, brow13, bcol1);
+    store4(m0 + 13u, n0 + 8u, cb2, c13_2, brow13, bcol2);
+    store4(m0 + 13u, n0 + 12u, cb3, c13_3, brow13, bcol3);
+    store4(m0 + 14u, n0 + 0u, cb0, c14_0, brow14, bcol0);
+    store4(m0 + 14u, n0 + 4u, cb1, c14_1, brow14, bcol1);
+    store4(m0 + 14u, n0 + 8u, cb2, c14_2, brow14, bcol2);
+    store4(m0 + 14u, n0 + 12u, cb3, c14_3, brow14, bcol3);
+    store4(m0 + 15u, n0 + 0u, cb0, c15_0, brow15, bcol0);
+    store4(m0 + 15u, n0 + 4u, cb1, c15_1, brow15, bcol1);
+    store4(m0 + 15u, n0 + 8u, cb2, c15_2, brow15, bcol2);
+    store4(m0 + 15u, n0 + 12u, cb3, c15_3, brow15, bcol3);
 }
