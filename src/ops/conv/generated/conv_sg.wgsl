@@ -120,14 +120,21 @@ fn c_column(n: u32) -> u32 {
     return P.c_off + image * P.c_img + n - image * P.pixels;
 }
 
-// Row m, columns n..n+3 of C, whose row-0 offset is `col` (c_column(n)); `brow` is row m's
-// bias (row_bias).
-fn store_quad(m: u32, n: u32, col: u32, acc: vec4<f32>, brow: f32) {
+// The row-0 offsets of columns n..n+3, found once per quad for all its rows' stores (the
+// first only where the quad is one vec4 store).
+fn c_columns4(n: u32) -> vec4<u32> {
+    if ((EPILOGUE & 4u) != 0u) { return vec4<u32>(c_column(n), 0u, 0u, 0u); }
+    return vec4<u32>(c_column(n), c_column(n + 1u), c_column(n + 2u), c_column(n + 3u));
+}
+
+// Row m, columns n..n+3 of C, whose row-0 offsets are `cols` (c_columns4(n)); `brow` is row
+// m's bias (row_bias).
+fn store_quad(m: u32, n: u32, cols: vec4<u32>, acc: vec4<f32>, brow: f32) {
     if (m >= P.M || n >= P.N) { return; }
     var v = acc;
     if (BIAS_MODE == 1u) { v += vec4<f32>(brow); }
     if ((EPILOGUE & 4u) != 0u) {
-        let q = (col + m * P.c_rs) / 4u;
+        let q = (cols.x + m * P.c_rs) / 4u;
         if ((EPILOGUE & 1u) != 0u) { v += C[q]; }
         if ((EPILOGUE & 2u) != 0u) { v = max(v, vec4<f32>(0.0)); }
         C[q] = v;
@@ -137,7 +144,7 @@ fn store_quad(m: u32, n: u32, col: u32, acc: vec4<f32>, brow: f32) {
     // two images): element by element.
     for (var c = 0u; c < 4u; c++) {
         if (n + c >= P.N) { return; }
-        let idx = c_column(n + c) + m * P.c_rs;
+        let idx = cols[c] + m * P.c_rs;
         var e = v[c];
         if ((EPILOGUE & 1u) != 0u) { e += C[idx / 4u][idx % 4u]; }
         if ((EPILOGUE & 2u) != 0u) { e = max(e, 0.0); }
@@ -558,10 +565,10 @@ fn conv_sg(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) 
             c31_3 += subgroupBroadcast(al3k0, 7u) * b0_3;
         }
     }
-    let cq0 = c_column(n0 + 0u);
-    let cq1 = c_column(n0 + 4u);
-    let cq2 = c_column(n0 + 8u);
-    let cq3 = c_column(n0 + 12u);
+    let cq0 = c_columns4(n0 + 0u);
+    let cq1 = c_columns4(n0 + 4u);
+    let cq2 = c_columns4(n0 + 8u);
+    let cq3 = c_columns4(n0 + 12u);
     let brow0 = row_bias(m0 + 0u);
     let brow1 = row_bias(m0 + 1u);
     let brow2 = row_bias(m0 + 2u);
@@ -1098,10 +1105,10 @@ fn conv_wgrad_sg(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
             c31_3 += subgroupBroadcast(al3k0, 7u) * b0_3;
         }
     }
-    let cq0 = c_column(n0 + 0u);
-    let cq1 = c_column(n0 + 4u);
-    let cq2 = c_column(n0 + 8u);
-    let cq3 = c_column(n0 + 12u);
+    let cq0 = c_columns4(n0 + 0u);
+    let cq1 = c_columns4(n0 + 4u);
+    let cq2 = c_columns4(n0 + 8u);
+    let cq3 = c_columns4(n0 + 12u);
     let brow0 = row_bias(m0 + 0u);
     let brow1 = row_bias(m0 + 1u);
     let brow2 = row_bias(m0 + 2u);
@@ -1918,10 +1925,10 @@ fn conv_wgrad_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
             c31_3 += vec4<f32>(dot(a31, b12), dot(a31, b13), dot(a31, b14), dot(a31, b15));
         }
     }
-    let cq0 = c_column(n0 + 0u);
-    let cq1 = c_column(n0 + 4u);
-    let cq2 = c_column(n0 + 8u);
-    let cq3 = c_column(n0 + 12u);
+    let cq0 = c_columns4(n0 + 0u);
+    let cq1 = c_columns4(n0 + 4u);
+    let cq2 = c_columns4(n0 + 8u);
+    let cq3 = c_columns4(n0 + 12u);
     let brow0 = row_bias(m0 + 0u);
     let brow1 = row_bias(m0 + 1u);
     let brow2 = row_bias(m0 + 2u);
@@ -2224,10 +2231,10 @@ fn conv_sg_m8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
             c7_3 += subgroupBroadcast(al0k0, 7u) * b0_3;
         }
     }
-    let cq0 = c_column(n0 + 0u);
-    let cq1 = c_column(n0 + 4u);
-    let cq2 = c_column(n0 + 8u);
-    let cq3 = c_column(n0 + 12u);
+    let cq0 = c_columns4(n0 + 0u);
+    let cq1 = c_columns4(n0 + 4u);
+    let cq2 = c_columns4(n0 + 8u);
+    let cq3 = c_columns4(n0 + 12u);
     let brow0 = row_bias(m0 + 0u);
     let brow1 = row_bias(m0 + 1u);
     let brow2 = row_bias(m0 + 2u);
@@ -2410,10 +2417,10 @@ fn conv_wgrad_sg_m8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invoca
             c7_3 += subgroupBroadcast(al0k0, 7u) * b0_3;
         }
     }
-    let cq0 = c_column(n0 + 0u);
-    let cq1 = c_column(n0 + 4u);
-    let cq2 = c_column(n0 + 8u);
-    let cq3 = c_column(n0 + 12u);
+    let cq0 = c_columns4(n0 + 0u);
+    let cq1 = c_columns4(n0 + 4u);
+    let cq2 = c_columns4(n0 + 8u);
+    let cq3 = c_columns4(n0 + 12u);
     let brow0 = row_bias(m0 + 0u);
     let brow1 = row_bias(m0 + 1u);
     let brow2 = row_bias(m0 + 2u);
@@ -2690,10 +2697,10 @@ fn conv_wgrad_sg4_m8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invoc
             c7_3 += vec4<f32>(dot(a7, b12), dot(a7, b13), dot(a7, b14), dot(a7, b15));
         }
     }
-    let cq0 = c_column(n0 + 0u);
-    let cq1 = c_column(n0 + 4u);
-    let cq2 = c_column(n0 + 8u);
-    let cq3 = c_column(n0 + 12u);
+    let cq0 = c_columns4(n0 + 0u);
+    let cq1 = c_columns4(n0 + 4u);
+    let cq2 = c_columns4(n0 + 8u);
+    let cq3 = c_columns4(n0 + 12u);
     let brow0 = row_bias(m0 + 0u);
     let brow1 = row_bias(m0 + 1u);
     let brow2 = row_bias(m0 + 2u);

@@ -60,7 +60,7 @@ fn kernel_wgrad4(name: &str, tm: usize) -> String {
     dot_fmas(&mut l, tm);
     l.w("        }");
     l.w("    }");
-    quad_stores(&mut l, tm, "cq", |n| format!("c_column({n})"), "store_quad", StoreBias::Row);
+    quad_stores(&mut l, tm, "cq", |n| format!("c_columns4({n})"), "store_quad", StoreBias::Row);
     l.w("}");
     l.join()
 }
@@ -107,7 +107,7 @@ fn kernel_conv(name: &str, tm: usize, columns: &str, step: &str, doc: &str) -> S
         l.w("        }");
     }
     l.w("    }");
-    quad_stores(&mut l, tm, "cq", |n| format!("c_column({n})"), "store_quad", StoreBias::Row);
+    quad_stores(&mut l, tm, "cq", |n| format!("c_columns4({n})"), "store_quad", StoreBias::Row);
     l.w("}");
     l.join()
 }
@@ -240,14 +240,21 @@ fn c_column(n: u32) -> u32 {
     return P.c_off + image * P.c_img + n - image * P.pixels;
 }
 
-// Row m, columns n..n+3 of C, whose row-0 offset is `col` (c_column(n)); `brow` is row m's
-// bias (row_bias).
-fn store_quad(m: u32, n: u32, col: u32, acc: vec4<f32>, brow: f32) {
+// The row-0 offsets of columns n..n+3, found once per quad for all its rows' stores (the
+// first only where the quad is one vec4 store).
+fn c_columns4(n: u32) -> vec4<u32> {
+    if ((EPILOGUE & 4u) != 0u) { return vec4<u32>(c_column(n), 0u, 0u, 0u); }
+    return vec4<u32>(c_column(n), c_column(n + 1u), c_column(n + 2u), c_column(n + 3u));
+}
+
+// Row m, columns n..n+3 of C, whose row-0 offsets are `cols` (c_columns4(n)); `brow` is row
+// m's bias (row_bias).
+fn store_quad(m: u32, n: u32, cols: vec4<u32>, acc: vec4<f32>, brow: f32) {
     if (m >= P.M || n >= P.N) { return; }
     var v = acc;
     if (BIAS_MODE == 1u) { v += vec4<f32>(brow); }
     if ((EPILOGUE & 4u) != 0u) {
-        let q = (col + m * P.c_rs) / 4u;
+        let q = (cols.x + m * P.c_rs) / 4u;
         if ((EPILOGUE & 1u) != 0u) { v += C[q]; }
         if ((EPILOGUE & 2u) != 0u) { v = max(v, vec4<f32>(0.0)); }
         C[q] = v;
@@ -257,7 +264,7 @@ fn store_quad(m: u32, n: u32, col: u32, acc: vec4<f32>, brow: f32) {
     // two images): element by element.
     for (var c = 0u; c < 4u; c++) {
         if (n + c >= P.N) { return; }
-        let idx = c_column(n + c) + m * P.c_rs;
+        let idx = cols[c] + m * P.c_rs;
         var e = v[c];
         if ((EPILOGUE & 1u) != 0u) { e += C[idx / 4u][idx % 4u]; }
         if ((EPILOGUE & 2u) != 0u) { e = max(e, 0.0); }
