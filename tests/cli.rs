@@ -14,14 +14,26 @@ fn devices_lists_at_least_one_adapter_with_its_limits() {
     assert!(out.contains("storage binding"), "{out}");
 }
 
+/// Also with RPNET_COMPILE_TIMES, which times each pipeline's first dispatch per device:
+/// the check's warm-up compiles on two devices, so a kernel shows once or twice.
 #[test]
 fn check_reports_every_kernel_and_passes() {
-    let (code, out, err) = run(&["check", "--device", "0"]);
+    let out = support::command().args(["check", "--device", "0"]).env("RPNET_COMPILE_TIMES", "1").output().expect("run rpnet-gpu");
+    let (code, out, err) = (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     assert_eq!(code, 0, "{out}{err}");
     for name in ["gemm", "conv2d weight gradient", "max pool gradient", "lrn gradient"] {
         assert!(out.contains(name), "{name} missing from {out}");
     }
     assert!(out.contains(" 0 failed"), "{out}");
+    let mut times: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
+    for line in err.lines().filter_map(|l| l.strip_prefix("first dispatch of ")) {
+        let (kernel, rest) = line.rsplit_once(": ").unwrap_or_else(|| panic!("no time in {line:?}"));
+        let seconds: f64 = rest.split(' ').next().and_then(|s| s.parse().ok()).unwrap_or_else(|| panic!("no seconds in {line:?}"));
+        assert!(seconds >= 0.0 && rest.contains(" s creating the pipeline)"), "{line:?}");
+        *times.entry(kernel).or_default() += 1;
+    }
+    assert!(times.keys().any(|k| k.starts_with("gemm")) && times.len() >= 20, "{} kernels timed: {err}", times.len());
+    assert!(times.values().all(|&n| n <= 2), "a kernel timed more than once per device: {times:?}");
 }
 
 #[test]

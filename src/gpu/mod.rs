@@ -244,7 +244,13 @@ impl Gpu {
             return;
         }
         self.inner.dispatched.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let timed = compile_times_wanted() && !self.inner.pipelines.lock().unwrap().contains(kernel);
+        let started = timed.then(|| {
+            let _ = self.sync();
+            std::time::Instant::now()
+        });
         let pipeline = self.inner.pipelines.lock().unwrap().get(&self.inner.device, kernel);
+        let created = started.map(|t| t.elapsed().as_secs_f64());
         let device = &self.inner.device;
         let mut entries = Vec::with_capacity(buffers.len() + 1);
         let uniform;
@@ -279,6 +285,10 @@ impl Gpu {
             pass.set_bind_group(0, &bind_group, &[]);
             pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
         });
+        if let (Some(started), Some(created)) = (started, created) {
+            let _ = self.sync();
+            eprintln!("first dispatch of {}: {:.2} s ({created:.2} s creating the pipeline)", kernel.key(), started.elapsed().as_secs_f64());
+        }
         if turn == pipelines::WarmUpTurn::Compile {
             // A failed wait shows again at the warm-up's own sync.
             let _ = self.sync();
@@ -488,4 +498,12 @@ impl std::fmt::Debug for Gpu {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "Gpu({}, {:?})", self.inner.summary.name, self.inner.profile)
     }
+}
+
+/// RPNET_COMPILE_TIMES=1: each pipeline's first dispatch on a device is waited for and timed
+/// on stderr (creating the pipeline, then its first run, where lavapipe compiles it). A
+/// diagnostic: the waits serialise the work they time.
+fn compile_times_wanted() -> bool {
+    static WANTED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *WANTED.get_or_init(|| std::env::var("RPNET_COMPILE_TIMES").as_deref() == Ok("1"))
 }

@@ -27,7 +27,7 @@ impl Kernel {
         self
     }
 
-    fn key(&self) -> String {
+    pub(crate) fn key(&self) -> String {
         let mut key = format!("{}::{}", self.shader.name, self.entry);
         for (k, v) in &self.constants {
             key.push_str(&format!(" {k}={v}"));
