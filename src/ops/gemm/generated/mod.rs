@@ -209,7 +209,7 @@ pub(crate) enum StoreBias {
 
 /// The epilogue: each column quad's base (`base` of its first column n), each row's bias
 /// (and each quad's, with `bias`) read once, then `store` of every row of every quad. Read
-/// per store, the bias loads were most of LLVM's compile time of a kernel with a bias.
+/// per store, the bias loads were about half of LLVM's compile time of a kernel with one.
 pub(crate) fn quad_stores(l: &mut Lines, tm: usize, var: &str, base: impl Fn(&str) -> String, store: &str, bias: StoreBias) {
     for q in 0..TQ {
         w!(l, "    let {var}{q} = {};", base(&format!("n0 + {}u", 4 * q)));
