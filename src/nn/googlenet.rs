@@ -125,13 +125,13 @@ pub struct Targets<T> {
     pub rel_q: T,
 }
 
-/// A pose head's output for all images: positions [N,3], quaternions [N,4], and its weight.
 /// A trunk's pooled features and the auxiliary heads it passed on the way.
 type Trunk<T> = (T, Vec<Head<T>>);
 
 /// The training loss and its named terms.
 pub type LossTerms<T> = (T, Vec<(String, T)>);
 
+/// A pose head's output for all images: positions [N,3], quaternions [N,4], and its weight.
 pub struct Head<T> {
     pub name: &'static str,
     pub xyz: T,
