@@ -250,7 +250,7 @@ impl Gpu {
             std::time::Instant::now()
         });
         let pipeline = self.inner.pipelines.lock().unwrap().get(&self.inner.device, kernel);
-        let created = started.map(|t| t.elapsed().as_secs_f64());
+        let timing = started.map(|t| (t, t.elapsed().as_secs_f64()));
         let device = &self.inner.device;
         let mut entries = Vec::with_capacity(buffers.len() + 1);
         let uniform;
@@ -285,7 +285,7 @@ impl Gpu {
             pass.set_bind_group(0, &bind_group, &[]);
             pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
         });
-        if let (Some(started), Some(created)) = (started, created) {
+        if let Some((started, created)) = timing {
             let _ = self.sync();
             eprintln!("first dispatch of {}: {:.2} s ({created:.2} s creating the pipeline)", kernel.key(), started.elapsed().as_secs_f64());
         }
@@ -419,6 +419,11 @@ impl Gpu {
     }
 }
 
+/// A device thread's result (`whose` names the thread); a panic there becomes an error here.
+pub(crate) fn joined<T>(worker: std::thread::ScopedJoinHandle<'_, Result<T>>, whose: &str) -> Result<T> {
+    worker.join().unwrap_or_else(|_| Err(Error::Device(format!("{whose} panicked"))))
+}
+
 /// Runs `work(i, gpus[i])` on every device at once, each on a thread of its own, as a
 /// warm-up (`Gpu::share_compiles`): each kernel it meets is compiled by the first device to
 /// meet it, and every other dispatch is skipped, so what `work` computes is meaningless and
@@ -445,7 +450,7 @@ where
                 })
             })
             .collect();
-        workers.into_iter().map(|w| w.join().unwrap_or_else(|_| Err(Error::Device("a warm-up thread panicked".into())))).collect()
+        workers.into_iter().map(|w| joined(w, "a warm-up thread")).collect()
     });
     results.into_iter().collect()
 }

@@ -68,7 +68,7 @@ fn replica_seed(seed: u32, r: usize) -> u32 {
 
 /// A replica thread's result; a panic there becomes an error here.
 fn joined<T>(worker: std::thread::ScopedJoinHandle<'_, Result<T>>) -> Result<T> {
-    worker.join().unwrap_or_else(|_| Err(Error::Device("a replica's thread panicked".into())))
+    crate::gpu::joined(worker, "a replica's thread")
 }
 
 impl Replicas {

@@ -217,14 +217,19 @@ pub(crate) fn quad_stores(l: &mut Lines, tm: usize, var: &str, base: impl Fn(&st
             w!(l, "    let bcol{q} = column_bias4(n0 + {}u, {var}{q}.y);", 4 * q);
         }
     }
-    for i in 0..tm {
-        w!(l, "    let brow{i} = row_bias(m0 + {i}u);");
-    }
+    row_biases(l, tm);
     for i in 0..tm {
         for q in 0..TQ {
             let column = if bias == StoreBias::RowAndColumn { format!(", bcol{q}") } else { String::new() };
             w!(l, "    {store}(m0 + {i}u, n0 + {}u, {var}{q}, c{i}_{q}, brow{i}{column});", 4 * q);
         }
+    }
+}
+
+/// brow{i}: row i's bias (row_bias), read once for all the row's stores.
+fn row_biases(l: &mut Lines, tm: usize) {
+    for i in 0..tm {
+        w!(l, "    let brow{i} = row_bias(m0 + {i}u);");
     }
 }
 
@@ -315,9 +320,7 @@ fn kernel_any(name: &str, tm: usize) -> String {
     }
     l.w("    }");
     // Each row's and column's bias read once, not once per element.
-    for i in 0..tm {
-        w!(l, "    let brow{i} = row_bias(m0 + {i}u);");
-    }
+    row_biases(&mut l, tm);
     for n in 0..4 * TQ {
         w!(l, "    let bcol{n} = column_bias(cb{n}.y);");
     }
