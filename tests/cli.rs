@@ -18,8 +18,7 @@ fn devices_lists_at_least_one_adapter_with_its_limits() {
 /// the check's warm-up compiles on two devices, so a kernel shows once or twice.
 #[test]
 fn check_reports_every_kernel_and_passes() {
-    let out = support::command().args(["check", "--device", "0"]).env("RPNET_COMPILE_TIMES", "1").output().expect("run rpnet-gpu");
-    let (code, out, err) = (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let (code, out, err) = support::outcome(support::command().args(["check", "--device", "0"]).env("RPNET_COMPILE_TIMES", "1"));
     assert_eq!(code, 0, "{out}{err}");
     for name in ["gemm", "conv2d weight gradient", "max pool gradient", "lrn gradient"] {
         assert!(out.contains(name), "{name} missing from {out}");

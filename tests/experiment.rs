@@ -230,6 +230,16 @@ fn the_weight_average_is_the_mean_of_its_snapshots_and_survives_a_resume() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A run or experiment folder's times.json.
+fn read_times(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("times.json")).unwrap()).unwrap()
+}
+
+/// The stages times.json lists, in order.
+fn stage_names(dir: &Path) -> Vec<String> {
+    read_times(dir)["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap().to_string()).collect()
+}
+
 /// `train` with no scene, the built-in job, on the tiny scene put where the job keeps its
 /// own and stamped as the built-in render (so it is not rendered again), on the tiny
 /// network: the paper's table, the split by pair kind and by keypoint success, the verdict
@@ -242,9 +252,8 @@ fn the_built_in_job_prints_the_comparison_the_verdict_and_its_stages() {
     copy_scene(scene(), &s);
     builtin::write_stamp(&s).unwrap();
     let args = ["train", "--input", "48", "--width", "0.0625", "--batch", "2", "--steps", "2", "--validate-every", "2", "--validation-pairs", "4", "--run", "job"];
-    let out = support::command().args(args).current_dir(&dir).output().unwrap();
-    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    assert_eq!(out.status.code(), Some(0), "{stdout}{stderr}");
+    let (code, stdout, stderr) = support::outcome(support::command().args(args).current_dir(&dir));
+    assert_eq!(code, 0, "{stdout}{stderr}");
     assert!(stderr.contains("no --scene: the built-in job"), "{stderr}");
     assert!(!stderr.contains("rendering the built-in synthetic scene"), "the stamped scene was rendered again: {stderr}");
     for row in ["RPNet ", "SURFSmall (classical)", "SURFFull (classical)", "floor (T = 0, identity R)", "medians by pair kind", "medians by whether the keypoint baseline worked", "RPNet (seed 1): translation"] {
@@ -253,9 +262,8 @@ fn the_built_in_job_prints_the_comparison_the_verdict_and_its_stages() {
     let last = stdout.lines().last().unwrap();
     assert!(last.starts_with("time: training ") && last.contains(" (first step ") && last.contains(", evaluation ") && last.contains(", keypoint rows and comparison ") && last.contains("; total "), "{last}");
     let run_dir = dir.join("job");
-    let times: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("times.json")).unwrap()).unwrap();
-    let stages: Vec<&str> = times["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap()).collect();
-    assert_eq!(stages, ["training", "evaluation", "keypoint rows and comparison"]);
+    assert_eq!(stage_names(&run_dir), ["training", "evaluation", "keypoint rows and comparison"]);
+    let times = read_times(&run_dir);
     let seconds: Vec<f64> = times["stages"].as_array().unwrap().iter().map(|s| s["seconds"].as_f64().unwrap()).collect();
     let first_step = times["stages"][0]["parts"]["first step"].as_f64().unwrap();
     assert!(first_step > 0.0 && first_step <= seconds[0], "{times}");
@@ -462,10 +470,6 @@ fn the_experiment_command_compares_every_variant_with_the_keypoints() {
     assert_eq!(json["summaries"].as_array().unwrap().len(), 6);
     assert!(!json["by_kind"].as_array().unwrap().is_empty(), "the tiny scene's pairs have kinds");
     // Where the time went: each variant, each keypoint row, the comparison.
-    let stage_names = |dir: &std::path::Path| -> Vec<String> {
-        let times: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("times.json")).unwrap()).unwrap();
-        times["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap().to_string()).collect()
-    };
     let names = ["PoseNet (trained, evaluated)", "RPNet (trained, evaluated)", "RPNet+ (trained, evaluated)", "RPNetFC (trained, evaluated)", "SURFSmall (classical)", "SURFFull (classical)", "comparison"];
     assert_eq!(stage_names(&out), names);
     let last = stdout.trim_end().lines().last().unwrap();

@@ -17,7 +17,12 @@ pub fn command() -> Command {
 }
 
 pub fn run(args: &[&str]) -> (i32, String, String) {
-    let out = command().args(args).output().expect("run rpnet-gpu");
+    outcome(command().args(args))
+}
+
+/// A prepared command's exit code (-1 when killed), stdout and stderr.
+pub fn outcome(command: &mut Command) -> (i32, String, String) {
+    let out = command.output().expect("run rpnet-gpu");
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
 }
 
