@@ -376,7 +376,7 @@ mod tests {
     #[test]
     fn blocked_nearest_search_is_the_sequential_one_bit_for_bit() {
         let mut rng = Rng::new(11);
-        for (na, nb, dim, grid) in [(37, 53, 64, 0.0), (64, 30, 128, 0.0), (5, 1, 12, 0.0), (1, 9, 7, 0.0), (29, 41, 64, 4.0), (16, 8, 64, 2.0), (3, 17, 16, 1.0)] {
+        for (na, nb, dim, grid) in [(37, 53, 64, 0.0), (40, 300, 64, 4.0), (7, 270, 128, 0.0), (64, 30, 128, 0.0), (5, 1, 12, 0.0), (1, 9, 7, 0.0), (29, 41, 64, 4.0), (16, 8, 64, 2.0), (3, 17, 16, 1.0)] {
             let mut random = |n: usize| -> Vec<Vec<f32>> {
                 (0..n)
                     .map(|_| (0..dim).map(|_| if grid > 0.0 { (rng.unit() * grid).floor() as f32 / grid as f32 } else { rng.unit() as f32 - 0.5 }).collect())
@@ -387,6 +387,8 @@ mod tests {
                 a[na - 1] = a[0].clone();
                 b[nb - 1] = b[1].clone();
                 b[2] = a[1].clone();
+                // A tie for a[1] with b[2], in the last block (another chunk where b has over 256 rows).
+                b[nb - 2] = a[1].clone();
             }
             let (ma, mb) = (DescriptorMatrix::new(&a, dim), DescriptorMatrix::new(&b, dim));
             let (want_a, want_b) = nearest_both_sequential(&ma, &mb);

@@ -154,7 +154,7 @@ pub fn nearest_blocks(a: &[f32], a_norms: &[f32], bt: &[f32], b_norms: &[f32], s
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{LaneBest, GROUP, LANES};
+    use super::{LaneBest, LANES};
     use std::arch::x86_64::*;
 
     #[target_feature(enable = "avx2")]
@@ -171,32 +171,98 @@ mod avx2 {
         _mm256_storeu_si256(best.index.as_mut_ptr() as *mut __m256i, idx);
     }
 
+    /// Rows of `a` and blocks of `b` in one register tile: ROWS x BLOCKS dot products
+    /// (each eight lanes) in flight, so each broadcast of an `a` value serves BLOCKS blocks
+    /// and each load of a block's column serves ROWS rows (the one-row form did a load per
+    /// multiply-add). The order of each dot product is kept: partial sum l (dimensions l,
+    /// l + 8, ...) is summed over the chunks in order, then added to the dot in order of l,
+    /// which is `(((p0 + p1) + p2) + ...)` as before, so one partial per dot is live at a
+    /// time instead of eight.
+    // The tails in `nearest_blocks` are written for 3 x 2 tiles.
+    const TILE_ROWS: usize = 3;
+    const TILE_BLOCKS: usize = 2;
+    /// Blocks of `b` per pass over `a` (32 blocks of 64-d descriptors: 64 KB).
+    const CHUNK: usize = 32;
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn tile<const ROWS: usize, const BLOCKS: usize>(a: *const f32, stride: usize, bb: *const f32) -> [[__m256; BLOCKS]; ROWS] {
+        let block = stride * LANES;
+        let mut dot = [[_mm256_setzero_ps(); BLOCKS]; ROWS];
+        for l in 0..LANES {
+            let mut p = [[_mm256_setzero_ps(); BLOCKS]; ROWS];
+            for c in 0..stride / LANES {
+                let columns: [__m256; BLOCKS] = std::array::from_fn(|k| _mm256_loadu_ps(bb.add(k * block + c * LANES * LANES + l * LANES)));
+                for (r, p) in p.iter_mut().enumerate() {
+                    let x = _mm256_broadcast_ss(&*a.add(r * stride + c * LANES + l));
+                    for (p, column) in p.iter_mut().zip(&columns) {
+                        *p = _mm256_add_ps(*p, _mm256_mul_ps(x, *column));
+                    }
+                }
+            }
+            for (dot, p) in dot.iter_mut().zip(&p) {
+                for (dot, p) in dot.iter_mut().zip(p) {
+                    *dot = if l == 0 { *p } else { _mm256_add_ps(*dot, *p) };
+                }
+            }
+        }
+        dot
+    }
+
+    /// What the tiles read: `a` row-major, `b` transposed in blocks, and their norms.
+    #[derive(Clone, Copy)]
+    struct Sides<'s> {
+        a: &'s [f32],
+        a_norms: &'s [f32],
+        bt: &'s [f32],
+        b_norms: &'s [f32],
+        stride: usize,
+    }
+
+    /// One tile's dot products (rows `row..row + ROWS`, blocks `blk..blk + BLOCKS`, all in
+    /// range) turned into distances and offered: each row's lanes take the blocks in
+    /// order, each block's lanes the rows in order, as in the sequential search (so ties
+    /// keep the first index).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn tile_offer<const ROWS: usize, const BLOCKS: usize>(s: Sides, row: usize, blk: usize, for_a: &mut [LaneBest], for_b: &mut [LaneBest]) {
+        let dots = tile::<ROWS, BLOCKS>(s.a.as_ptr().add(row * s.stride), s.stride, s.bt.as_ptr().add(blk * s.stride * LANES));
+        let (zero, two) = (_mm256_setzero_ps(), _mm256_set1_ps(2.0));
+        for (r, dots) in dots.iter().enumerate() {
+            let i = row + r;
+            for (k, dot) in dots.iter().enumerate() {
+                let nb = _mm256_loadu_ps(s.b_norms[(blk + k) * LANES..][..LANES].as_ptr());
+                let j = _mm256_add_epi32(_mm256_set1_epi32(((blk + k) * LANES) as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+                let d = _mm256_max_ps(_mm256_sub_ps(_mm256_add_ps(_mm256_set1_ps(s.a_norms[i]), nb), _mm256_mul_ps(two, *dot)), zero);
+                offer(&mut for_a[i], d, j);
+                offer(&mut for_b[blk + k], d, _mm256_set1_epi32(i as i32));
+            }
+        }
+    }
+
+    /// The caller has checked the lengths: `a` and `bt` hold `stride` values per row and
+    /// per padded row of `b`, `for_b` one entry per block.
     #[target_feature(enable = "avx2")]
     pub unsafe fn nearest_blocks(a: &[f32], a_norms: &[f32], bt: &[f32], b_norms: &[f32], stride: usize, for_a: &mut [LaneBest], for_b: &mut [LaneBest]) {
-        let block = stride * LANES;
-        let (zero, two) = (_mm256_setzero_ps(), _mm256_set1_ps(2.0));
-        for g in (0..a_norms.len()).step_by(GROUP) {
-            let rows = g..(g + GROUP).min(a_norms.len());
-            for (blk, fb) in for_b.iter_mut().enumerate() {
-                let bb = bt.as_ptr().add(blk * block);
-                let nb = _mm256_loadu_ps(b_norms.as_ptr().add(blk * LANES));
-                let j = _mm256_add_epi32(_mm256_set1_epi32((blk * LANES) as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-                for i in rows.clone() {
-                    let row = a.as_ptr().add(i * stride);
-                    let mut p = [zero; LANES];
-                    for c in 0..stride / LANES {
-                        let (x, columns) = (row.add(c * LANES), bb.add(c * LANES * LANES));
-                        for (l, p) in p.iter_mut().enumerate() {
-                            *p = _mm256_add_ps(*p, _mm256_mul_ps(_mm256_broadcast_ss(&*x.add(l)), _mm256_loadu_ps(columns.add(l * LANES))));
-                        }
+        let sides = Sides { a, a_norms, bt, b_norms, stride };
+        let (rows, blocks) = (a_norms.len(), for_b.len());
+        // `b` in chunks of blocks that stay in L2 while every row of `a` passes them
+        // (4706 SURF descriptors are 1.2 MB): each row still meets the blocks in order and
+        // each block the rows in order.
+        for chunk in (0..blocks).step_by(CHUNK) {
+            let chunk_end = (chunk + CHUNK).min(blocks);
+            for row in (0..rows).step_by(TILE_ROWS) {
+                let group = TILE_ROWS.min(rows - row);
+                for blk in (chunk..chunk_end).step_by(TILE_BLOCKS) {
+                    // Whole tiles, then the last rows and blocks in smaller ones.
+                    match (group, TILE_BLOCKS.min(chunk_end - blk)) {
+                        (3, 2) => tile_offer::<3, 2>(sides, row, blk, for_a, for_b),
+                        (3, _) => tile_offer::<3, 1>(sides, row, blk, for_a, for_b),
+                        (2, 2) => tile_offer::<2, 2>(sides, row, blk, for_a, for_b),
+                        (2, _) => tile_offer::<2, 1>(sides, row, blk, for_a, for_b),
+                        (_, 2) => tile_offer::<1, 2>(sides, row, blk, for_a, for_b),
+                        _ => tile_offer::<1, 1>(sides, row, blk, for_a, for_b),
                     }
-                    let mut dot = p[0];
-                    for q in &p[1..] {
-                        dot = _mm256_add_ps(dot, *q);
-                    }
-                    let d = _mm256_max_ps(_mm256_sub_ps(_mm256_add_ps(_mm256_set1_ps(a_norms[i]), nb), _mm256_mul_ps(two, dot)), zero);
-                    offer(&mut for_a[i], d, j);
-                    offer(fb, d, _mm256_set1_epi32(i as i32));
                 }
             }
         }
