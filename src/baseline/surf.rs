@@ -259,25 +259,44 @@ fn orientation(int: &Integral, k: &Keypoint) -> f64 {
             }
         }
     }
-    let (mut best, mut best_angle) = (-1.0f64, 0.0f64);
+    dominant_direction(&samples)
+}
+
+/// The angle of the largest summed response in a sliding window of 60 degrees, stepped by 5
+/// degrees round the circle, over samples (angle in [-pi, pi], dx, dy).
+///
+/// Eight windows at a time: each window still sums its samples in their order (the same
+/// bits as one window at a time), but the eight sums are independent, so they run side by
+/// side instead of each add waiting on the one before (it was a tenth of a full-size
+/// frame's SURF features).
+fn dominant_direction(samples: &[(f64, f64, f64)]) -> f64 {
+    const STEPS: usize = 72;
+    const WINDOWS: usize = 8;
     let window = std::f64::consts::PI / 3.0;
-    for step in 0..72 {
-        let start = (step as f64 * 5.0).to_radians() - std::f64::consts::PI;
-        let (mut sx, mut sy) = (0.0, 0.0);
-        for &(a, dx, dy) in &samples {
-            let mut d = a - start;
-            while d < 0.0 {
-                d += 2.0 * std::f64::consts::PI;
-            }
-            if d < window {
-                sx += dx;
-                sy += dy;
+    let (mut best, mut best_angle) = (-1.0f64, 0.0f64);
+    for first in (0..STEPS).step_by(WINDOWS) {
+        let start: [f64; WINDOWS] = std::array::from_fn(|w| ((first + w) as f64 * 5.0).to_radians() - std::f64::consts::PI);
+        let (mut sx, mut sy) = ([0.0f64; WINDOWS], [0.0f64; WINDOWS]);
+        for &(a, dx, dy) in samples {
+            for w in 0..WINDOWS {
+                // a - start > -2 pi (a >= -pi, start < 175 degrees): one turn brings it to
+                // [0, 2 pi), as the loop of the one-window form did.
+                let mut d = a - start[w];
+                if d < 0.0 {
+                    d += 2.0 * std::f64::consts::PI;
+                }
+                if d < window {
+                    sx[w] += dx;
+                    sy[w] += dy;
+                }
             }
         }
-        let m = sx * sx + sy * sy;
-        if m > best {
-            best = m;
-            best_angle = sy.atan2(sx);
+        for w in 0..WINDOWS {
+            let m = sx[w] * sx[w] + sy[w] * sy[w];
+            if m > best {
+                best = m;
+                best_angle = sy[w].atan2(sx[w]);
+            }
         }
     }
     best_angle
@@ -343,6 +362,61 @@ pub fn describe(img: &[f32], w: usize, h: usize, keypoints: &[Keypoint]) -> Vec<
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `dominant_direction` as it was written first, one window at a time.
+    fn dominant_direction_one_window_at_a_time(samples: &[(f64, f64, f64)]) -> f64 {
+        let (mut best, mut best_angle) = (-1.0f64, 0.0f64);
+        let window = std::f64::consts::PI / 3.0;
+        for step in 0..72 {
+            let start = (step as f64 * 5.0).to_radians() - std::f64::consts::PI;
+            let (mut sx, mut sy) = (0.0, 0.0);
+            for &(a, dx, dy) in samples {
+                let mut d = a - start;
+                while d < 0.0 {
+                    d += 2.0 * std::f64::consts::PI;
+                }
+                if d < window {
+                    sx += dx;
+                    sy += dy;
+                }
+            }
+            let m = sx * sx + sy * sy;
+            if m > best {
+                best = m;
+                best_angle = sy.atan2(sx);
+            }
+        }
+        best_angle
+    }
+
+    /// The eight-window search finds the one-window search's angle bit for bit: random
+    /// responses, angles on the window edges and at +-pi, zero responses, ties.
+    #[test]
+    fn windows_side_by_side_give_the_same_direction_bit_for_bit() {
+        let mut rng = crate::rng::Rng::new(3);
+        let pi = std::f64::consts::PI;
+        for case in 0..3000 {
+            let n = [0, 1, 5, 109, 109, 40][case % 6];
+            let samples: Vec<(f64, f64, f64)> = (0..n)
+                .map(|i| {
+                    let (dx, dy) = match case % 5 {
+                        0 => (0.0, 0.0),
+                        1 => (((rng.unit() * 4.0).floor() - 2.0), ((rng.unit() * 4.0).floor() - 2.0)),
+                        _ => (rng.unit() * 2.0 - 1.0, rng.unit() * 2.0 - 1.0),
+                    };
+                    let a = match (case + i) % 7 {
+                        0 => pi,
+                        1 => -pi,
+                        2 => ((rng.unit() * 72.0).floor() * 5.0).to_radians() - pi,
+                        _ => dy.atan2(dx),
+                    };
+                    (a, dx, dy)
+                })
+                .collect();
+            let (got, want) = (dominant_direction(&samples), dominant_direction_one_window_at_a_time(&samples));
+            assert_eq!(got.to_bits(), want.to_bits(), "case {case}: {got} against {want}");
+        }
+    }
 
     /// The row-wise responses are those of one sample at a time, each sample's boxes summed
     /// in the pattern's order (the form before), bit for bit in f64.
