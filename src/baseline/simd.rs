@@ -171,6 +171,14 @@ mod avx2 {
         _mm256_storeu_si256(best.index.as_mut_ptr() as *mut __m256i, idx);
     }
 
+    /// Rows of `a` per register tile (with TILE_BLOCKS blocks of `b`: 6 dot products and
+    /// 6 partials in 12 of the 16 AVX2 registers). `nearest_blocks`' tails are written for
+    /// 3 x 2.
+    const TILE_ROWS: usize = 3;
+    const TILE_BLOCKS: usize = 2;
+    /// Blocks of `b` per pass over `a` (32 blocks of 64-d descriptors: 64 KB).
+    const CHUNK: usize = 32;
+
     /// Rows of `a` and blocks of `b` in one register tile: ROWS x BLOCKS dot products
     /// (each eight lanes) in flight, so each broadcast of an `a` value serves BLOCKS blocks
     /// and each load of a block's column serves ROWS rows (the one-row form did a load per
@@ -178,12 +186,6 @@ mod avx2 {
     /// l + 8, ...) is summed over the chunks in order, then added to the dot in order of l,
     /// which is `(((p0 + p1) + p2) + ...)` as before, so one partial per dot is live at a
     /// time instead of eight.
-    // The tails in `nearest_blocks` are written for 3 x 2 tiles.
-    const TILE_ROWS: usize = 3;
-    const TILE_BLOCKS: usize = 2;
-    /// Blocks of `b` per pass over `a` (32 blocks of 64-d descriptors: 64 KB).
-    const CHUNK: usize = 32;
-
     #[target_feature(enable = "avx2")]
     #[inline]
     unsafe fn tile<const ROWS: usize, const BLOCKS: usize>(a: *const f32, stride: usize, bb: *const f32) -> [[__m256; BLOCKS]; ROWS] {
