@@ -272,6 +272,7 @@ fn orientation(int: &Integral, k: &Keypoint) -> f64 {
 fn dominant_direction(samples: &[(f64, f64, f64)]) -> f64 {
     const STEPS: usize = 72;
     const WINDOWS: usize = 8;
+    const _: () = assert!(STEPS % WINDOWS == 0, "every group of windows is whole");
     let window = std::f64::consts::PI / 3.0;
     let (mut best, mut best_angle) = (-1.0f64, 0.0f64);
     for first in (0..STEPS).step_by(WINDOWS) {
@@ -279,7 +280,7 @@ fn dominant_direction(samples: &[(f64, f64, f64)]) -> f64 {
         let (mut sx, mut sy) = ([0.0f64; WINDOWS], [0.0f64; WINDOWS]);
         for &(a, dx, dy) in samples {
             for w in 0..WINDOWS {
-                // a - start > -2 pi (a >= -pi, start < 175 degrees): one turn brings it to
+                // a - start > -2 pi (a >= -pi, start <= 175 degrees): one turn brings it to
                 // [0, 2 pi), as the loop of the one-window form did.
                 let mut d = a - start[w];
                 if d < 0.0 {
