@@ -181,11 +181,11 @@ mod avx2 {
 
     /// Rows of `a` and blocks of `b` in one register tile: ROWS x BLOCKS dot products
     /// (each eight lanes) in flight, so each broadcast of an `a` value serves BLOCKS blocks
-    /// and each load of a block's column serves ROWS rows (the one-row form did a load per
-    /// multiply-add). The order of each dot product is kept: partial sum l (dimensions l,
-    /// l + 8, ...) is summed over the chunks in order, then added to the dot in order of l,
-    /// which is `(((p0 + p1) + p2) + ...)` as before, so one partial per dot is live at a
-    /// time instead of eight.
+    /// and each load of a block's column serves ROWS rows (the one-row form did a broadcast
+    /// and a column load per multiply-add). The order of each dot product is kept: partial
+    /// sum l (dimensions l, l + 8, ...) is summed over the chunks in order, then added to the
+    /// dot in order of l, which is `(((p0 + p1) + p2) + ...)` as before, so one partial per
+    /// dot is live at a time instead of eight.
     #[target_feature(enable = "avx2")]
     #[inline]
     unsafe fn tile<const ROWS: usize, const BLOCKS: usize>(a: *const f32, stride: usize, bb: *const f32) -> [[__m256; BLOCKS]; ROWS] {
@@ -230,13 +230,14 @@ mod avx2 {
     unsafe fn tile_offer<const ROWS: usize, const BLOCKS: usize>(s: Sides, row: usize, blk: usize, for_a: &mut [LaneBest], for_b: &mut [LaneBest]) {
         let dots = tile::<ROWS, BLOCKS>(s.a.as_ptr().add(row * s.stride), s.stride, s.bt.as_ptr().add(blk * s.stride * LANES));
         let (zero, two) = (_mm256_setzero_ps(), _mm256_set1_ps(2.0));
+        // Each block's norms and row indices, for all the tile's rows.
+        let nb: [__m256; BLOCKS] = std::array::from_fn(|k| _mm256_loadu_ps(s.b_norms[(blk + k) * LANES..][..LANES].as_ptr()));
+        let j: [__m256i; BLOCKS] = std::array::from_fn(|k| _mm256_add_epi32(_mm256_set1_epi32(((blk + k) * LANES) as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)));
         for (r, dots) in dots.iter().enumerate() {
             let i = row + r;
             for (k, dot) in dots.iter().enumerate() {
-                let nb = _mm256_loadu_ps(s.b_norms[(blk + k) * LANES..][..LANES].as_ptr());
-                let j = _mm256_add_epi32(_mm256_set1_epi32(((blk + k) * LANES) as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-                let d = _mm256_max_ps(_mm256_sub_ps(_mm256_add_ps(_mm256_set1_ps(s.a_norms[i]), nb), _mm256_mul_ps(two, *dot)), zero);
-                offer(&mut for_a[i], d, j);
+                let d = _mm256_max_ps(_mm256_sub_ps(_mm256_add_ps(_mm256_set1_ps(s.a_norms[i]), nb[k]), _mm256_mul_ps(two, *dot)), zero);
+                offer(&mut for_a[i], d, j[k]);
                 offer(&mut for_b[blk + k], d, _mm256_set1_epi32(i as i32));
             }
         }

@@ -272,7 +272,7 @@ fn orientation(int: &Integral, k: &Keypoint) -> f64 {
 fn dominant_direction(samples: &[(f64, f64, f64)]) -> f64 {
     const STEPS: usize = 72;
     const WINDOWS: usize = 8;
-    const _: () = assert!(STEPS % WINDOWS == 0, "every group of windows is whole");
+    const _: () = assert!(STEPS.is_multiple_of(WINDOWS), "every group of windows is whole");
     let window = std::f64::consts::PI / 3.0;
     let (mut best, mut best_angle) = (-1.0f64, 0.0f64);
     for first in (0..STEPS).step_by(WINDOWS) {
