@@ -322,6 +322,36 @@ mod preprocessing_and_loading {
         assert_eq!(got, want);
     }
 
+    /// A photo unlike the training frames is named for what differs; one like them for
+    /// nothing. The training frames here: 1920x1080 read at 73 (130x73).
+    #[test]
+    fn photos_unlike_the_training_frames_are_named_and_tiny_ones_refused() {
+        let mean = MeanImage { width: 130, height: 73, images: 1, data: vec![0.0; 130 * 73 * 3] };
+        let warn = |w, h| preprocess::photo_warnings(w, h, &mean, 73);
+        for (w, h) in [(1920, 1080), (130, 73), (1280, 720), (455, 256), (1820, 1024)] {
+            assert_eq!(warn(w, h), Vec::<String>::new(), "{w}x{h}");
+        }
+        let portrait = warn(1080, 1920);
+        assert_eq!(portrait.len(), 1, "{portrait:?}");
+        assert!(portrait[0].contains("1080x1920, portrait") && portrait[0].contains("landscape frames of 1.78:1 (130x73"), "{portrait:?}");
+        assert!(warn(600, 600)[0].contains("square"), "{:?}", warn(600, 600));
+        let four_thirds = warn(640, 480);
+        assert_eq!(four_thirds.len(), 1, "{four_thirds:?}");
+        assert!(four_thirds[0].contains("640x480 (1.33:1) is not the training frames'"), "{four_thirds:?}");
+        assert_eq!(warn(1920, 1200).len(), 1, "16:10 is another shape");
+        let small = warn(64, 36);
+        assert_eq!(small.len(), 1, "{small:?}");
+        assert!(small[0].contains("short side is 36 pixels, under the 73") && small[0].contains("upscaled 2.0x"), "{small:?}");
+        assert_eq!(warn(36, 64).len(), 2, "portrait and upscaled");
+
+        let path = Path::new("photo.png");
+        for (w, h) in [(1, 1), (7, 100), (100, 7)] {
+            let err = preprocess::refuse_tiny(path, &image::RgbImage::new(w, h), "").unwrap_err().to_string();
+            assert!(err.contains("photo.png") && err.contains(&format!("{w}x{h}, too small")), "{err}");
+        }
+        preprocess::refuse_tiny(path, &image::RgbImage::new(8, 8), "").unwrap();
+    }
+
     #[test]
     fn the_mean_image_is_cached_beside_the_scene_and_refreshed_when_the_split_or_a_frame_changes() {
         let dir = scratch("mean");

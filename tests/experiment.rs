@@ -119,9 +119,28 @@ fn train_resume_eval_predict_report() {
     let q: Vec<f64> = v["rotation_wxyz"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     assert!((q.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-6, "{q:?}");
     assert!(v["distance_m"].as_f64().unwrap().is_finite());
+    // Two of the scene's own frames are what the network was trained on: nothing to say.
+    assert_eq!(v["warnings"], serde_json::json!([]), "{out}");
+    assert!(!err.contains("warning"), "{err}");
     let (code, out, _) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), a.to_str().unwrap(), b.to_str().unwrap()]);
     assert_eq!(code, 0);
     assert!(out.contains("rotation") && out.contains("translation"), "{out}");
+    // A photo turned on its side is predicted, and said to be unlike the training frames;
+    // a speck of a photo is refused, naming it.
+    std::fs::create_dir_all(&dir).unwrap();
+    let turned = dir.join("turned.png");
+    image::imageops::rotate90(&image::open(&b).unwrap().to_rgb8()).save(&turned).unwrap();
+    let (code, out, err) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), a.to_str().unwrap(), turned.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(err.contains("warning: ") && err.contains("turned.png: the photo is") && err.contains("portrait"), "{err}");
+    assert!(err.contains("1 of 1 pair(s) unlike the training pairs"), "{err}");
+    let turned_v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(turned_v["warnings"].as_array().unwrap().len(), 1, "{out}");
+    let speck = dir.join("speck.png");
+    image::RgbImage::new(4, 4).save(&speck).unwrap();
+    let (code, out, err) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), a.to_str().unwrap(), speck.to_str().unwrap()]);
+    assert_eq!(code, 1, "{out}{err}");
+    assert!(err.contains("speck.png") && err.contains("4x4, too small"), "{err}");
     // A list of pairs in one call gives the single calls' answers.
     let single_t: Vec<f64> = v["translation_m"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     let list = dir.join("pairs.txt");

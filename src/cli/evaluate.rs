@@ -70,7 +70,9 @@ pub fn eval(a: EvalArgs) -> Outcome {
 #[command(after_help = "Give two photos, or --pairs with a list. A list holds one pair a line: two image paths, or the \
     authors' 16-column format (path and 7 pose numbers, twice; its three header lines are skipped). Relative paths are \
     taken from the list's folder; a 16-column path that is not found there is looked up as its trailing seqN/frame.png. \
-    Results go to --out (.json: JSON, else CSV) or, as CSV, to stdout.")]
+    Results go to --out (.json: JSON, else CSV) or, as CSV, to stdout. A photo unlike the training frames (another \
+    orientation or shape, or smaller than the network reads) is still predicted, with a warning on stderr and in the \
+    JSON's `warnings`: the network knows only its training camera.")]
 pub struct PredictArgs {
     /// The checkpoint (a run's last.safetensors or best.safetensors).
     #[arg(long)]
@@ -101,6 +103,8 @@ struct Prediction {
     b: PathBuf,
     t: DVec3,
     q: DQuat,
+    /// What makes the pair unlike the training pairs (`pair_warnings`).
+    warnings: Vec<String>,
 }
 
 impl Prediction {
@@ -110,6 +114,7 @@ impl Prediction {
             "image_a": self.a, "image_b": self.b,
             "rotation_wxyz": wxyz(self.q), "rotation_deg": rotation_angle_deg(self.q),
             "translation_m": self.t.to_array(), "distance_m": self.t.length(), "direction": dir.to_array(),
+            "warnings": self.warnings,
         })
     }
 }
@@ -122,6 +127,36 @@ fn csv_field(p: &Path) -> String {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
         s
+    }
+}
+
+fn is_json(path: &Path) -> bool {
+    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"))
+}
+
+/// What makes a pair of photos (their paths and sizes) unlike the pairs the network was
+/// trained on: each photo's `preprocess::photo_warnings`, naming the photo. Two sizes of
+/// one shape are no warning: both are resized to the same short side.
+fn pair_warnings(paths: (&PathBuf, &PathBuf), sizes: [(u32, u32); 2], mean: &preprocess::MeanImage, short: u32) -> Vec<String> {
+    [paths.0, paths.1].into_iter().zip(sizes).flat_map(|(path, (w, h))| preprocess::photo_warnings(w, h, mean, short).into_iter().map(move |m| format!("{}: {m}", path.display()))).collect()
+}
+
+/// The warnings on standard error: every one for a single pair, a few and a count for a
+/// list (a JSON result holds each pair's in full).
+fn report_warnings(results: &[Prediction], to_json: bool) {
+    const SHOWN: usize = 5;
+    let mut seen = std::collections::HashSet::new();
+    let distinct: Vec<&String> = results.iter().flat_map(|p| &p.warnings).filter(|w| seen.insert(*w)).collect();
+    for w in distinct.iter().take(if results.len() == 1 { usize::MAX } else { SHOWN }) {
+        eprintln!("warning: {w}");
+    }
+    if distinct.len() > SHOWN && results.len() > 1 {
+        let where_all = if to_json { "the JSON result has each pair's" } else { "--out with .json lists each pair's" };
+        eprintln!("warning: and {} more ({where_all})", distinct.len() - SHOWN);
+    }
+    let flagged = results.iter().filter(|p| !p.warnings.is_empty()).count();
+    if flagged > 0 {
+        eprintln!("warning: {flagged} of {} pair(s) unlike the training pairs: their poses are less reliable", results.len());
     }
 }
 
@@ -145,20 +180,26 @@ pub fn predict(a: PredictArgs) -> Outcome {
     for chunk in pairs.chunks(a.batch as usize) {
         let n = chunk.len();
         let mut input = vec![0.0f32; 2 * n * per_image];
+        let mut warnings = Vec::with_capacity(n);
         for (i, (x, y)) in chunk.iter().enumerate() {
+            let mut sizes = [(0, 0); 2];
             // First images, then second ones: the Siamese batch layout.
-            for (slot, path) in [(i, x), (n + i, y)] {
+            for (side, (slot, path)) in [(i, x), (n + i, y)].into_iter().enumerate() {
                 let img = preprocess::decode(path, "")?;
+                preprocess::refuse_tiny(path, &img, "")?;
+                sizes[side] = img.dimensions();
                 preprocess::centre_input(&img, &mean, short, crop as u32, &mut input[slot * per_image..(slot + 1) * per_image])
                     .map_err(|e| Failure::Runtime(format!("{}: {e}", path.display())))?;
             }
+            warnings.push(pair_warnings((x, y), sizes, &mean, short));
         }
         let tensor = Tensor::from_slice(&gpu, &[2 * n, 3, crop, crop], &input)?;
-        for ((x, y), (t, q)) in chunk.iter().zip(predict_relative(&loaded.model, &tensor)?) {
+        for (((x, y), (t, q)), warnings) in chunk.iter().zip(predict_relative(&loaded.model, &tensor)?).zip(warnings) {
             let q = rpnet_gpu::geometry::w_positive(q);
-            results.push(Prediction { a: x.clone(), b: y.clone(), t, q });
+            results.push(Prediction { a: x.clone(), b: y.clone(), t, q, warnings });
         }
     }
+    report_warnings(&results, a.out.as_ref().is_some_and(|o| is_json(o)));
     let seconds = started.elapsed().as_secs_f64();
     if a.pairs.is_none() {
         let p = &results[0];
@@ -177,7 +218,7 @@ pub fn predict(a: PredictArgs) -> Outcome {
         return Ok(ExitCode::SUCCESS);
     }
     let text = match &a.out {
-        Some(out) if out.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) => {
+        Some(out) if is_json(out) => {
             let v = serde_json::json!({ "checkpoint": a.checkpoint, "pairs": results.iter().map(Prediction::json).collect::<Vec<_>>() });
             serde_json::to_string_pretty(&v).expect("serialises") + "\n"
         }

@@ -52,12 +52,50 @@ pub fn load_resized(scene_root: &Path, frame_image: &str, listed_at: &str, short
 pub fn load_resized_with_width(scene_root: &Path, frame_image: &str, listed_at: &str, short: u32) -> Result<(RgbImage, u32)> {
     let path = scene_root.join(frame_image);
     let img = decode(&path, listed_at)?;
-    // Frames smaller than the crop are upscaled to 256 like any other; only absurd sizes are refused.
-    if img.width() < 8 || img.height() < 8 {
-        return Err(input_err(&path, None, format!("image is {}x{}, too small{listed_at}", img.width(), img.height())));
-    }
+    refuse_tiny(&path, &img, listed_at)?;
     Ok((resize_short_side(&img, short), img.width()))
 }
+
+/// Below this many pixels on a side an image holds no view to speak of: resizing it to the
+/// network's input would invent the whole picture.
+pub const MIN_SIDE: u32 = 8;
+
+/// Refuses an image under `MIN_SIDE` pixels on a side, naming the file. Frames and photos
+/// smaller than the crop are otherwise upscaled like any other; only absurd sizes are refused.
+pub fn refuse_tiny(path: &Path, img: &RgbImage, listed_at: &str) -> Result<()> {
+    if img.width() < MIN_SIDE || img.height() < MIN_SIDE {
+        return Err(input_err(path, None, format!("image is {}x{}, too small (under {MIN_SIDE} pixels on a side){listed_at}", img.width(), img.height())));
+    }
+    Ok(())
+}
+
+/// Why a photo of `width` x `height` is unlike the frames a network was trained on, one
+/// sentence each; empty when nothing is. `mean` is those frames' mean image, resized to
+/// `short` on the short side as the network reads them. The network knows only its training
+/// camera: a photo in the other orientation, or of another shape, puts a different field
+/// of view in its centre crop, and a photo smaller than `short` is upscaled, so the network
+/// sees interpolated detail. Such a pose is less reliable; it is still computed.
+pub fn photo_warnings(width: u32, height: u32, mean: &MeanImage, short: u32) -> Vec<String> {
+    let mut out = Vec::new();
+    let orientation = |w: u32, h: u32| if w > h { "landscape" } else if w < h { "portrait" } else { "square" };
+    let elongation = |w: u32, h: u32| w.max(h) as f64 / w.min(h).max(1) as f64;
+    let (photo, trained) = (elongation(width, height), elongation(mean.width, mean.height));
+    let trained_on = format!("the network was trained on {} frames of {:.2}:1 ({}x{} as it reads them)", orientation(mean.width, mean.height), trained, mean.width, mean.height);
+    if orientation(width, height) != orientation(mean.width, mean.height) {
+        out.push(format!("the photo is {width}x{height}, {} {photo:.2}:1; {trained_on}", orientation(width, height)));
+    } else if (photo / trained - 1.0).abs() > ASPECT_TOLERANCE {
+        out.push(format!("the photo's shape {width}x{height} ({photo:.2}:1) is not the training frames' (another camera or a crop): {trained_on}"));
+    }
+    if width.min(height) < short {
+        out.push(format!("the photo's short side is {} pixels, under the {short} the network reads: it is upscaled {:.1}x", width.min(height), short as f64 / width.min(height) as f64));
+    }
+    out
+}
+
+/// How far a photo's long-to-short ratio may stray from the training frames' before
+/// `photo_warnings` says so: 16:9 against 16:10 (1.78 and 1.60) is past it, the rounding of
+/// a resize (130x73 for 1920x1080) is well within.
+const ASPECT_TOLERANCE: f64 = 0.08;
 
 /// The per-pixel mean of the resized training frames, HWC f32 on the 0-255 scale.
 #[derive(Debug, Clone, PartialEq)]
