@@ -320,6 +320,28 @@ mod preprocessing_and_loading {
         preprocess::centre_input(&img, &mean, 4, 2, &mut got).unwrap();
         to_network_input(&img, &mean, centre_window(5, 4, 2), 2, &mut want).unwrap();
         assert_eq!(got, want);
+        // A frame of the mean's shape takes the mean's own window, wherever the crop is.
+        let centre = mean.centre_crop(2);
+        let mut any = vec![0.0; 12];
+        for w in [Window { x: 0, y: 0 }, Window { x: 3, y: 2 }, centre_window(5, 4, 2)] {
+            preprocess::to_network_input_any(&img, &mean, &centre, w, 2, &mut any).unwrap();
+            to_network_input(&img, &mean, w, 2, &mut want).unwrap();
+            assert_eq!(any, want, "{w:?}");
+        }
+        // A frame of another shape (6x4 here) takes the mean's centre crop at any window:
+        // at its centre that is the photo's `centre_input`.
+        let mut wide = image::RgbImage::new(6, 4);
+        for (x, y, p) in wide.enumerate_pixels_mut() {
+            *p = image::Rgb([(9 * x + y) as u8, (x + 3 * y) as u8, 50]);
+        }
+        preprocess::to_network_input_any(&wide, &mean, &centre, centre_window(6, 4, 2), 2, &mut any).unwrap();
+        preprocess::centre_input(&wide, &mean, 4, 2, &mut got).unwrap();
+        assert_eq!(any, got);
+        preprocess::to_network_input_any(&wide, &mean, &centre, Window { x: 4, y: 0 }, 2, &mut any).unwrap();
+        let corner = image::imageops::crop_imm(&wide, 4, 0, 2, 2).to_image();
+        to_network_input(&corner, &centre, Window { x: 0, y: 0 }, 2, &mut want).unwrap();
+        assert_eq!(any, want);
+        assert!(preprocess::to_network_input_any(&wide, &mean, &centre, Window { x: 5, y: 0 }, 2, &mut any).is_err(), "crop past the edge");
     }
 
     /// A photo unlike the training frames is named for what differs; one like them for

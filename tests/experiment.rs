@@ -64,6 +64,18 @@ fn train_resume_eval_predict_report() {
     for p in v["plots"].as_array().unwrap() {
         assert_png(Path::new(p.as_str().unwrap()));
     }
+    // Another scene, its frames of another shape: judged all the same (each crop minus the
+    // mean's centre, as `predict` does), and said to be unlike the training frames.
+    let other = dir.join("other_scene");
+    let (code, out, err) = run(&["synth", "--out", other.to_str().unwrap(), "--width", "80", "--height", "64", "--frames", "12", "--train-seqs", "1", "--test-seqs", "1", "--points", "50"]);
+    assert_eq!(code, 0, "{out}{err}");
+    let (code, out, err) = run(&["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", other.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(err.contains("warning: ") && err.contains("test frames of") && err.contains("are 80x64") && err.contains("unlike the training frames"), "{err}");
+    let other_v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(other_v["summary"]["median_rotation_deg"].as_f64().unwrap().is_finite(), "{out}");
+    let (_, _, err) = run(&["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", scene().to_str().unwrap(), "--quiet"]);
+    assert!(!err.contains("warning"), "the training scene's own frames: {err}");
     // Dense test-time crops judge the same pairs; `--crops 1` is the centre crop's result.
     let eval_json = |extra: &[&str]| {
         let mut args = vec!["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", scene().to_str().unwrap(), "--json"];

@@ -5,7 +5,7 @@
 
 use super::pairs::PairRecord;
 use crate::rng::Rng;
-use super::preprocess::{load_resized_with_width, window_along, random_window, to_network_input, MeanImage, Window, CROP, SHORT_SIDE};
+use super::preprocess::{load_resized_with_width, window_along, random_window, to_network_input_any, MeanImage, Window, CROP, SHORT_SIDE};
 use crate::error::{input_err, Error, Result};
 use image::RgbImage;
 use std::collections::{BTreeMap, HashMap};
@@ -127,6 +127,8 @@ struct Shared {
     root: PathBuf,
     pairs: Vec<PairRecord>,
     mean: MeanImage,
+    /// The mean's centre crop: what frames of another shape than the mean's subtract.
+    mean_centre: MeanImage,
     cfg: LoaderConfig,
     cache: FrameCache,
     stop: AtomicBool,
@@ -184,8 +186,8 @@ impl Shared {
             check(&ia, &pair.image_a)?;
             check(&ib, &pair.image_b)?;
             let (out_a, out_b) = (slot * per_image..(slot + 1) * per_image, (b + slot) * per_image..(b + slot + 1) * per_image);
-            to_network_input(&ia, &self.mean, wa, crop, &mut images[out_a.clone()])?;
-            to_network_input(&ib, &self.mean, wb, crop, &mut images[out_b.clone()])?;
+            to_network_input_any(&ia, &self.mean, &self.mean_centre, wa, crop, &mut images[out_a.clone()])?;
+            to_network_input_any(&ib, &self.mean, &self.mean_centre, wb, crop, &mut images[out_b.clone()])?;
             let view = |img: &RgbImage, w: Window, width: u32| CropView {
                 dx: w.x as f64 + crop as f64 / 2.0 - img.width() as f64 / 2.0,
                 dy: w.y as f64 + crop as f64 / 2.0 - img.height() as f64 / 2.0,
@@ -246,7 +248,11 @@ impl Loader {
             return Err(Error::Shape { op: "loader", detail: format!("{n} pairs do not fill one batch of {}", cfg.batch_pairs) });
         }
         let total = cfg.epochs.map(|e| e * batches_per_epoch);
-        let shared = Arc::new(Shared { root, pairs, mean, cfg: cfg.clone(), cache, stop: AtomicBool::new(false) });
+        if mean.width < cfg.crop || mean.height < cfg.crop {
+            return Err(Error::Shape { op: "loader", detail: format!("the mean image is {}x{}, smaller than the {} crop", mean.width, mean.height, cfg.crop) });
+        }
+        let mean_centre = mean.centre_crop(cfg.crop);
+        let shared = Arc::new(Shared { root, pairs, mean, mean_centre, cfg: cfg.clone(), cache, stop: AtomicBool::new(false) });
         // Workers claim batch numbers in order; the bounded channel holds them back when the
         // consumer is slow.
         let (tx, rx) = sync_channel(cfg.queue_depth.max(1));

@@ -77,19 +77,40 @@ pub fn refuse_tiny(path: &Path, img: &RgbImage, listed_at: &str) -> Result<()> {
 /// sees interpolated detail. Such a pose is less reliable; it is still computed.
 pub fn photo_warnings(width: u32, height: u32, mean: &MeanImage, short: u32) -> Vec<String> {
     let mut out = Vec::new();
-    let orientation = |w: u32, h: u32| if w > h { "landscape" } else if w < h { "portrait" } else { "square" };
-    let elongation = |w: u32, h: u32| w.max(h) as f64 / w.min(h).max(1) as f64;
     let (photo, trained) = (elongation(width, height), elongation(mean.width, mean.height));
     let trained_on = format!("the network was trained on {} frames of {:.2}:1 ({}x{} as it reads them)", orientation(mean.width, mean.height), trained, mean.width, mean.height);
     if orientation(width, height) != orientation(mean.width, mean.height) {
         out.push(format!("the photo is {width}x{height}, {} {photo:.2}:1; {trained_on}", orientation(width, height)));
-    } else if (photo / trained - 1.0).abs() > ASPECT_TOLERANCE {
+    } else if !shaped_like(width, height, mean) {
         out.push(format!("the photo's shape {width}x{height} ({photo:.2}:1) is not the training frames' (another camera or a crop): {trained_on}"));
     }
     if width.min(height) < short {
         out.push(format!("the photo's short side is {} pixels, under the {short} the network reads: it is upscaled {:.1}x", width.min(height), short as f64 / width.min(height) as f64));
     }
     out
+}
+
+fn orientation(w: u32, h: u32) -> &'static str {
+    if w > h {
+        "landscape"
+    } else if w < h {
+        "portrait"
+    } else {
+        "square"
+    }
+}
+
+/// Long side over short side.
+fn elongation(w: u32, h: u32) -> f64 {
+    w.max(h) as f64 / w.min(h).max(1) as f64
+}
+
+/// Whether an image of `width` x `height` has the training frames' shape (`mean`'s): the
+/// same orientation and a long-to-short ratio within `ASPECT_TOLERANCE` of theirs. One a
+/// resize's rounding puts a pixel off the mean's size still has.
+pub fn shaped_like(width: u32, height: u32, mean: &MeanImage) -> bool {
+    orientation(width, height) == orientation(mean.width, mean.height)
+        && (elongation(width, height) / elongation(mean.width, mean.height) - 1.0).abs() <= ASPECT_TOLERANCE
 }
 
 /// How far a photo's long-to-short ratio may stray from the training frames' before
@@ -267,6 +288,21 @@ pub fn window_along(width: u32, height: u32, crop: u32, at: f64) -> Window {
 
 pub fn random_window(width: u32, height: u32, crop: u32, rng: &mut Rng) -> Window {
     Window { x: rng.below((width.saturating_sub(crop) + 1) as usize) as u32, y: rng.below((height.saturating_sub(crop) + 1) as usize) as u32 }
+}
+
+/// `to_network_input` for a frame of any shape: one of the mean's shape is cropped at `w`
+/// minus the mean's same window; one of another shape (test frames of another camera,
+/// another scene) is cropped at `w` minus `mean_centre` (the mean's centre crop), as
+/// `centre_input` treats photos.
+pub fn to_network_input_any(img: &RgbImage, mean: &MeanImage, mean_centre: &MeanImage, w: Window, crop: u32, out: &mut [f32]) -> Result<()> {
+    if img.dimensions() == (mean.width, mean.height) {
+        return to_network_input(img, mean, w, crop, out);
+    }
+    if w.x + crop > img.width() || w.y + crop > img.height() {
+        return Err(crate::Error::Shape { op: "preprocess", detail: format!("crop {crop} at {w:?} of {}x{}", img.width(), img.height()) });
+    }
+    let cropped = image::imageops::crop_imm(img, w.x, w.y, crop, crop).to_image();
+    to_network_input(&cropped, mean_centre, Window { x: 0, y: 0 }, crop, out)
 }
 
 /// Crops `img` at `w`, subtracts the mean, and writes CHW BGR f32 into `out` (3 * crop^2).

@@ -37,6 +37,9 @@ pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: 
     }
     let mean = mean_from_checkpoint(&loaded, path)?;
     let short_side = short_side_from_checkpoint(&loaded);
+    for warning in frames_unlike_training(&scene, split, list, &mean, short_side) {
+        eprintln!("warning: {warning}");
+    }
     let mut progress = Progress::new(&format!("evaluating {split} pairs"), 0, (crops.max(1) * list.len()) as u64, quiet);
     let started = std::time::Instant::now();
     // A model trained on crop-turned labels predicts between the crops' cameras.
@@ -47,4 +50,35 @@ pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: 
     let mut eval = Evaluation::new(loaded.model.config.variant.paper_name(), &pairs.scene.name(), split, &format!("{}, step {step}", path.display()), list, &errors);
     eval.seconds_per_pair = Some(started.elapsed().as_secs_f64() / list.len() as f64);
     Ok(eval)
+}
+
+/// The split's frames of another shape than the training frames (`mean`: their mean at the
+/// network's short side; `preprocess::shaped_like`), one sentence per size found: another
+/// camera or another scene. Every frame that reads at another size than the mean (these,
+/// and a resize's rounding a pixel off) is cropped minus the mean's centre crop, as
+/// `predict` treats photos, and judged all the same; the network knows only its training
+/// camera. A frame whose header cannot be read is left to the loader, which names it.
+pub fn frames_unlike_training(scene: &Path, split: &str, pairs: &[crate::data::pairs::PairRecord], mean: &crate::data::preprocess::MeanImage, short: u32) -> Vec<String> {
+    let frames: std::collections::BTreeSet<&str> = pairs.iter().flat_map(|p| [p.image_a.as_str(), p.image_b.as_str()]).collect();
+    let mut by_size: std::collections::BTreeMap<(u32, u32), (usize, &str)> = std::collections::BTreeMap::new();
+    for frame in &frames {
+        let Ok((w, h)) = image::image_dimensions(scene.join(frame)) else { continue };
+        if !crate::data::preprocess::shaped_like(w, h, mean) {
+            by_size.entry((w, h)).or_insert((0, frame)).0 += 1;
+        }
+    }
+    by_size
+        .into_iter()
+        .map(|((w, h), (count, first))| {
+            let (rw, rh) = crate::data::preprocess::resized_size(w, h, short);
+            format!(
+                "{count} of the {} {split} frames of {} are {w}x{h} (read at {rw}x{rh}; {first} among them), unlike the training frames ({}x{} as the network reads them): \
+                 each is judged on its crop minus the training mean's centre, and the network knows only its training camera",
+                frames.len(),
+                scene.display(),
+                mean.width,
+                mean.height
+            )
+        })
+        .collect()
 }
