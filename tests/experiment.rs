@@ -436,6 +436,9 @@ fn bad_input_fails_in_one_line() {
     let junk = dir.join("junk.safetensors");
     std::fs::write(&junk, b"not a checkpoint").unwrap();
     let missing = dir.join("no-such-scene");
+    let no_focals = dir.join("no-focals");
+    copy_scene(scene(), &no_focals);
+    std::fs::remove_file(no_focals.join("reconstruction.nvm")).unwrap();
     // Wrong arguments exit with 2, failures while running (a file, the device) with 1.
     let cases: Vec<(Vec<&str>, i32, &str)> = vec![
         (vec!["train", "--bogus"], 2, "unexpected argument '--bogus'"),
@@ -453,6 +456,7 @@ fn bad_input_fails_in_one_line() {
         (vec!["train", "--resume", missing.to_str().unwrap()], 1, "cannot read the run's config"),
         (vec!["report", missing.to_str().unwrap()], 1, "train writes it when a run ends"),
         (vec!["baseline", "--scene", scene().to_str().unwrap(), "--features", "orb"], 2, "invalid value 'orb' for '--features"),
+        (vec!["baseline", "--scene", no_focals.to_str().unwrap(), "--out", dir.to_str().unwrap()], 1, "reconstruction.nvm: cannot read: No such file or directory (os error 2) (the keypoint baseline takes each frame's focal length from it"),
         (vec!["train", "--test-checkpoint", "worst"], 2, "invalid value 'worst' for '--test-checkpoint"),
         (vec!["train", "--mirror", "maybe"], 2, "invalid value 'maybe' for '--mirror"),
         (vec!["train", "--replicas", "0"], 2, "expects a count of at least 1 or auto"),

@@ -59,7 +59,12 @@ pub fn evaluate_pairs(
     progress: &(dyn Fn(&str, usize, usize) + Sync),
 ) -> Result<Vec<PairOutcome>> {
     let nvm = root.join("reconstruction.nvm");
-    let focals = read_nvm_focals(&nvm)?;
+    let focals = read_nvm_focals(&nvm).map_err(|e| match e {
+        crate::Error::Input { file, line, detail } => {
+            crate::Error::Input { file, line, detail: format!("{detail} (the keypoint baseline takes each frame's focal length from it; `synth` and `import` write it)") }
+        }
+        other => other,
+    })?;
     let mut frames: Vec<(&str, String)> = Vec::new();
     let mut index: HashMap<&str, usize> = HashMap::new();
     for p in pairs {
