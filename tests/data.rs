@@ -779,6 +779,14 @@ mod colmap_import {
         for w in ["COLMAP's units", "camera 3 (SIMPLE_RADIAL) has radial distortion", "camera 7 (RADIAL)", "fx 50.0 and fy 52.0 differ"] {
             assert!(all.contains(w), "no warning {w:?} in\n{all}");
         }
+        assert!(!all.contains("shapes"), "{all}");
+        // A training photo turned on its side: the import says training will refuse it.
+        let turned = dir.join("turned");
+        colmap_fixture_images(&turned);
+        image::RgbImage::from_pixel(48, 64, image::Rgb([90, 120, 150])).save(turned.join("walk2/img1.png")).unwrap();
+        let s = import(&ImportConfig { scale: Scale::Unknown, ..config(&fixture().join("bin"), &turned, &dir.join("turned-scene")) }).unwrap();
+        let all = s.warnings.join("\n");
+        assert!(all.contains("the training frames come in 2 shapes: ") && all.contains("3 of 64x48 (") && all.contains("1 of 48x64 (walk2/img1.png among them)") && all.contains("`train` needs one"), "{all}");
         let scene = Scene::open(&dir.join("scene")).unwrap();
         assert_eq!(scene.test.iter().map(|f| f.image.as_str()).collect::<Vec<_>>(), ["walk3/img4.png", "walk3/img5.png"]);
         assert!(!dir.join("scene/walk1/img0.png").symlink_metadata().unwrap().file_type().is_symlink(), "copied by default");

@@ -149,8 +149,13 @@ pub fn import(cfg: &ImportConfig) -> Result<ImportSummary> {
     // undistorted or resized copy) gets its focal rescaled to the frame.
     let mut rescaled = 0;
     let mut focals = Vec::with_capacity(planned.len());
-    for p in &planned {
-        let (w, _) = image::image_dimensions(&p.source).map_err(|e| input_err(&p.source, None, format!("not a readable image: {e}")))?;
+    // Training frames of each shape (their size at the paper's short side), for the warning below.
+    let mut shapes: BTreeMap<(u32, u32), (usize, (u32, u32), &str)> = BTreeMap::new();
+    for (i, p) in planned.iter().enumerate() {
+        let (w, h) = image::image_dimensions(&p.source).map_err(|e| input_err(&p.source, None, format!("not a readable image: {e}")))?;
+        if !test[i] {
+            shapes.entry(super::preprocess::resized_size(w, h, super::preprocess::SHORT_SIDE)).or_insert((0, (w, h), p.image.name.as_str())).0 += 1;
+        }
         let mut focal = p.camera.focal();
         if w as u64 != p.camera.width {
             focal *= w as f64 / p.camera.width as f64;
@@ -160,6 +165,14 @@ pub fn import(cfg: &ImportConfig) -> Result<ImportSummary> {
     }
     if rescaled > 0 {
         warnings.push(format!("{rescaled} images are not the size of their camera: their focal lengths were scaled to the image width"));
+    }
+    if shapes.len() > 1 {
+        let listed: Vec<String> = shapes.values().map(|(n, (w, h), first)| format!("{n} of {w}x{h} ({first} among them)")).collect();
+        warnings.push(format!(
+            "the training frames come in {} shapes: {}; `train` needs one (its mean image is per pixel) and refuses the scene as it is: rotate or crop them to one shape first (the keypoint baseline takes any)",
+            shapes.len(),
+            listed.join(", ")
+        ));
     }
 
     std::fs::create_dir_all(&cfg.out).map_err(|e| input_err(&cfg.out, None, format!("cannot create: {e}")))?;
