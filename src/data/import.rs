@@ -150,7 +150,7 @@ pub fn import(cfg: &ImportConfig) -> Result<ImportSummary> {
     let mut rescaled = 0;
     let mut focals = Vec::with_capacity(planned.len());
     // Training frames of each shape (their size at the paper's short side), for the warning below.
-    let mut shapes: BTreeMap<(u32, u32), (usize, (u32, u32), &str)> = BTreeMap::new();
+    let mut shapes: BTreeMap<(u32, u32), ShapeCount> = BTreeMap::new();
     for (i, p) in planned.iter().enumerate() {
         let (w, h) = image::image_dimensions(&p.source).map_err(|e| input_err(&p.source, None, format!("not a readable image: {e}")))?;
         if !test[i] {
@@ -207,6 +207,9 @@ pub fn import(cfg: &ImportConfig) -> Result<ImportSummary> {
         warnings,
     })
 }
+
+/// How many frames have one shape, one of their sizes on disk and one of their names.
+type ShapeCount<'a> = (usize, (u32, u32), &'a str);
 
 fn scaled(p: Pose, s: f64) -> Pose {
     Pose::new(p.centre * s, p.rotation)
