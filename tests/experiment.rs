@@ -303,6 +303,46 @@ fn the_built_in_job_prints_the_comparison_the_verdict_and_its_stages() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The built-in job cut short goes on where it stopped when it is run again, and only a
+/// job with the same settings takes it up (the steps may grow, as with --resume).
+#[test]
+fn the_built_in_job_cut_short_resumes_when_run_again() {
+    use rpnet_gpu::experiment::builtin;
+    use rpnet_gpu::experiment::config::TrainConfig;
+    let dir = scratch("builtin-resume");
+    let s = dir.join(builtin::DEFAULT_SCENE);
+    copy_scene(scene(), &s);
+    builtin::write_stamp(&s).unwrap();
+    let job = |steps: &'static str, extra: &[&'static str]| {
+        let mut args = vec!["train", "--input", "48", "--width", "0.0625", "--batch", "2", "--steps", steps, "--lr-every", "100", "--validate-every", "2", "--validation-pairs", "4", "--checkpoint-every", "2"];
+        args.extend_from_slice(extra);
+        support::outcome(support::command().args(args).current_dir(&dir))
+    };
+    // A job that stopped after its step-2 checkpoint, before evaluating (what Ctrl-C leaves).
+    let (code, stdout, stderr) = job("2", &["--no-eval"]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let runs = dir.join("runs");
+    let first = runs.join("rpnet-1");
+    let cfg = TrainConfig::load(&first.join("config.json")).unwrap();
+    let wanted = |steps: u64, seed: u64| TrainConfig { scene: s.clone(), steps, seed, history: Vec::new(), scene_fingerprint: None, ..cfg.clone() };
+    let found = builtin::unfinished_run(&runs, "rpnet", &wanted(4, 1)).map(|(r, step)| (r.0, step));
+    assert_eq!(found, Some((first.clone(), 2)));
+    assert!(builtin::unfinished_run(&runs, "rpnet", &wanted(4, 2)).is_none(), "another seed is another job");
+    assert!(builtin::unfinished_run(&runs, "rpnet", &wanted(1, 1)).is_none(), "fewer steps than it has trained");
+    assert!(builtin::unfinished_run(&runs, "posenet", &wanted(4, 1)).is_none(), "another variant's folders");
+
+    let (code, stdout, stderr) = job("4", &[]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(stderr.contains("runs/rpnet-1 is this job cut short at step 2 of 4: resuming it"), "{stderr}");
+    assert!(!runs.join("rpnet-2").exists(), "a new run was started");
+    assert_eq!(metrics_steps(&first), (0..4).collect::<Vec<_>>());
+    assert!(stdout.contains("RPNet (seed 1): translation"), "{stdout}");
+    // Done (its comparison written), it is nobody's to resume.
+    assert!(first.join("comparison/comparison.json").exists());
+    assert!(builtin::unfinished_run(&runs, "rpnet", &wanted(4, 1)).is_none());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn the_jobs_keypoint_rows_are_kept_with_the_scene_and_redone_when_a_frame_changes() {
     use rpnet_gpu::baseline::evaluate::FeatureKind;

@@ -55,7 +55,7 @@ pub enum WhichCheckpoint {
 #[command(args_override_self = true)]
 #[command(after_help = "Without --scene (and without --resume) this is the built-in job: it renders a synthetic street into \
     rpnet-data/synthetic once, trains RPNet's quick config on it and prints the paper's comparison; about 10 minutes on \
-    2 CPU cores. Defaults not shown are the config's: the authors' settings for the variant with --scene, the quick \
+    2 CPU cores. Run again after being cut short, it goes on from its run's last checkpoint (without --run). Defaults not shown are the config's: the authors' settings for the variant with --scene, the quick \
     config with --quick or without a scene (input 64, width 1/8, 1500 steps of 32 pairs, Adam 1e-3, random crops labelled with their turn on a CPU adapter).")]
 pub struct TrainArgs {
     /// The scene folder (Cambridge layout). Given with --resume: where the run's scene is now.
@@ -442,8 +442,21 @@ pub fn train(a: TrainArgs) -> Outcome {
         let pairs = ScenePairs::load(&scene, a.pair_seed.unwrap_or(1))?;
         let mut cfg = if builtin || a.quick { TrainConfig::quick(a.variant, &scene, cpu) } else { TrainConfig::full(a.variant, &scene, pairs.train.len()) };
         a.apply(&mut cfg, pairs.train.len())?;
-        let run = RunDir(a.run.clone().unwrap_or_else(|| next_run_dir(a.variant)));
-        (run, cfg, false)
+        // The built-in job cut short earlier goes on where it stopped (with --run, the
+        // folder given is the run).
+        match (builtin && a.run.is_none()).then(|| builtin::unfinished_run(Path::new(RUNS), &a.variant.file_name(), &cfg)).flatten() {
+            Some((run, step)) => {
+                if !quiet {
+                    eprintln!(
+                        "{} is this job cut short at step {step} of {}: resuming it (--run DIR starts a new run)",
+                        run.0.display(),
+                        cfg.steps
+                    );
+                }
+                (run, cfg, true)
+            }
+            None => (RunDir(a.run.clone().unwrap_or_else(|| next_run_dir(a.variant))), cfg, false),
+        }
     };
     let replicas = a.replicas.resolve(cpu).min(cfg.batch);
     if !quiet {

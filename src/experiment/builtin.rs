@@ -6,7 +6,9 @@
 
 use super::comparison::Comparison;
 use super::progress::Progress;
+use super::config::TrainConfig;
 use super::report::Evaluation;
+use super::train::RunDir;
 use crate::data::synth::{self, SynthConfig};
 use crate::error::Result;
 use std::path::Path;
@@ -50,6 +52,39 @@ fn stamp() -> String {
 /// rendered; a test marks a tiny scene so, to run the job without its render).
 pub fn write_stamp(dir: &Path) -> Result<()> {
     crate::fsutil::write_atomic(&stamp_path(dir), stamp().as_bytes())
+}
+
+/// An earlier built-in job cut short (Ctrl-C, a crash, a closed laptop) that a job with
+/// `cfg` would repeat: the newest run folder in `runs` named `stem-N` whose config is
+/// `cfg` in every setting but the steps (its scene the same folder, its pose files
+/// unchanged), whose checkpoint is at most `cfg.steps` in, which has no comparison yet
+/// (the job's last file) and which no trainer holds. The job then resumes it instead of
+/// starting over: a resumed run ends bit for bit where an uninterrupted one does. Returns
+/// the folder and its checkpoint's step.
+pub fn unfinished_run(runs: &Path, stem: &str, cfg: &TrainConfig) -> Option<(RunDir, u64)> {
+    let scene = std::fs::canonicalize(&cfg.scene).ok()?;
+    let fingerprint = crate::data::fingerprint::scene(&scene).ok()?;
+    let wanted = TrainConfig { scene, scene_fingerprint: Some(fingerprint), history: Vec::new(), steps: 0, ..cfg.clone() };
+    let mut candidates: Vec<(u64, RunDir)> = std::fs::read_dir(runs)
+        .ok()?
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let n: u64 = name.strip_prefix(stem)?.strip_prefix('-')?.parse().ok()?;
+            Some((n, RunDir(e.path())))
+        })
+        .collect();
+    candidates.sort_by_key(|(n, _)| std::cmp::Reverse(*n));
+    candidates.into_iter().find_map(|(_, run)| {
+        let saved = TrainConfig::load(&run.config()).ok()?;
+        if (TrainConfig { history: Vec::new(), steps: 0, ..saved } != wanted) || run.0.join("comparison").join("comparison.json").exists() {
+            return None;
+        }
+        let step: u64 = crate::checkpoint::read_safetensors(&run.last()).ok()?.metadata.get("step")?.parse().ok()?;
+        // Held by a trainer that is still running: not this job's to take.
+        let free = run.lock().is_ok();
+        (free && step <= cfg.steps).then_some((run, step))
+    })
 }
 
 /// A network's test medians over the no-image floors'.
