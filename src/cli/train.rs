@@ -410,7 +410,7 @@ pub fn train(a: TrainArgs) -> Outcome {
     let adapter = gpu.adapter();
     let cpu = adapter.device_type == "Cpu";
     let mut stages = Stages::start();
-    let builtin = a.scene.is_none() && a.resume.is_none();
+    let mut builtin = a.scene.is_none() && a.resume.is_none();
 
     let (run, cfg, resume) = if let Some(dir) = &a.resume {
         let run = RunDir(dir.clone());
@@ -421,6 +421,8 @@ pub fn train(a: TrainArgs) -> Outcome {
         if let Some(s) = &a.scene {
             cfg.scene = s.clone();
         }
+        // A built-in job resumed by hand ends as the job does.
+        builtin = cfg.builtin_job;
         (run, cfg, true)
     } else {
         let scene = a.scene.clone().unwrap_or_else(|| PathBuf::from(builtin::DEFAULT_SCENE));
@@ -442,6 +444,7 @@ pub fn train(a: TrainArgs) -> Outcome {
         let pairs = ScenePairs::load(&scene, a.pair_seed.unwrap_or(1))?;
         let mut cfg = if builtin || a.quick { TrainConfig::quick(a.variant, &scene, cpu) } else { TrainConfig::full(a.variant, &scene, pairs.train.len()) };
         a.apply(&mut cfg, pairs.train.len())?;
+        cfg.builtin_job = builtin;
         // The built-in job cut short earlier goes on where it stopped (with --run, the
         // folder given is the run).
         match (builtin && a.run.is_none()).then(|| builtin::unfinished_run(Path::new(RUNS), &a.variant.file_name(), &cfg)).flatten() {

@@ -57,6 +57,10 @@ pub struct TrainConfig {
     /// Older configs lack it: none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub average: Option<WeightAveraging>,
+    /// The run is the built-in job's (`train` without a scene): resumed, it ends with the
+    /// job's comparison as it would have. Older configs lack it: not.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub builtin_job: bool,
     /// Every command that trained in the run folder: the start, then each resume.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub history: Vec<Invocation>,
@@ -181,6 +185,7 @@ impl TrainConfig {
             pair_seed: 1,
             test_checkpoint: TestCheckpoint::Best,
             average: None,
+            builtin_job: false,
             history: Vec::new(),
         }
     }
@@ -259,6 +264,7 @@ impl TrainConfig {
             // 100), so a minutes-long run is judged at the end of its budget.
             test_checkpoint: TestCheckpoint::Last,
             average: None,
+            builtin_job: false,
             history: Vec::new(),
         }
     }
