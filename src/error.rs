@@ -21,6 +21,8 @@ pub enum Error {
     NonFinite(String),
     /// A training run that cannot go on (a loss that diverged, a batch that does not fit).
     Training(String),
+    /// Training stopped on request (Ctrl-C) after `step`, its checkpoint written in `run`.
+    Interrupted { run: std::path::PathBuf, step: u64, steps: u64 },
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -41,6 +43,7 @@ impl fmt::Display for Error {
             Error::Input { file, line: None, detail } => write!(f, "{file}: {detail}"),
             Error::NonFinite(msg) => write!(f, "non-finite values: {msg}"),
             Error::Training(msg) => write!(f, "training: {msg}"),
+            Error::Interrupted { run, step, steps } => write!(f, "interrupted after step {step} of {steps}: {} holds the run at that step", run.join("last.safetensors").display()),
         }
     }
 }

@@ -13,6 +13,7 @@ pub mod experiment;
 pub mod fsutil;
 pub mod geometry;
 pub mod gpu;
+pub mod interrupt;
 pub mod nn;
 pub mod ops;
 pub mod metrics;

@@ -15,6 +15,27 @@ fn main() -> ExitCode {
     #[cfg(unix)]
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        // Training stops between steps with a checkpoint (rpnet_gpu::interrupt).
+        for sig in [libc::SIGINT, libc::SIGTERM] {
+            libc::signal(sig, on_stop_signal as extern "C" fn(libc::c_int) as libc::sighandler_t);
+        }
     }
     cli::main()
+}
+
+/// Ctrl-C or SIGTERM: a stop request where training can take one, else the signal's
+/// default. Either way the next such signal gets the default (ends the process at once).
+#[cfg(unix)]
+extern "C" fn on_stop_signal(sig: libc::c_int) {
+    // Only async-signal-safe calls: atomics, signal(), raise().
+    unsafe {
+        libc::signal(sig, libc::SIG_DFL);
+        if rpnet_gpu::interrupt::take_signal() {
+            // A step can take a while (the first compiles the kernels): say it was heard.
+            const HEARD: &[u8] = b"\nstopping after this step with a checkpoint (Ctrl-C again stops at once, losing the steps since the last one)\n";
+            libc::write(2, HEARD.as_ptr().cast(), HEARD.len());
+        } else {
+            libc::raise(sig);
+        }
+    }
 }

@@ -68,6 +68,39 @@ fn a_run_killed_at_ten_moments_resumes_to_the_uninterrupted_parameters() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Ctrl-C (SIGINT) while training stops the run between steps with a checkpoint at the
+/// step it reached, far from the last periodic one, says how to go on and exits 130; the
+/// resumed run takes up the next step.
+#[test]
+fn ctrl_c_stops_a_run_with_a_checkpoint_at_its_step() {
+    let dir = scratch("ctrl-c");
+    let r = dir.join("run");
+    let args = [train_args(r.to_str().unwrap(), "5000"), vec!["--no-eval", "--checkpoint-every", "4000", "--validate-every", "0"]].concat();
+    let child = command().args(&args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let lines = || std::fs::read_to_string(r.join("metrics.jsonl")).map(|t| t.lines().count()).unwrap_or(0);
+    let waited = std::time::Instant::now();
+    while lines() < 3 {
+        assert!(waited.elapsed().as_secs() < 300, "no training steps after 300 s");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) }, 0);
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    let steps = metrics_steps(&r);
+    let reached = steps.len() as u64;
+    assert!((3..4000).contains(&reached), "{reached}");
+    assert_eq!(steps, (0..reached).collect::<Vec<_>>());
+    assert!(err.contains("stopping after this step with a checkpoint") && err.contains(&format!("interrupted after step {reached} of 5000: ")) && err.contains(&format!("train --resume {}", r.display())), "{err}");
+    let st = rpnet_gpu::checkpoint::read_safetensors(&r.join("last.safetensors")).unwrap();
+    assert_eq!(st.metadata["step"], reached.to_string(), "the checkpoint is at the step reached");
+    let next = (reached + 1).to_string();
+    let (code, out, err) = run(&["train", "--resume", r.to_str().unwrap(), "--steps", &next, "--quiet", "--no-eval"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert_eq!(metrics_steps(&r), (0..reached + 1).collect::<Vec<_>>());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A run stopped with its folder made but no checkpoint written (killed in its first
 /// steps) does not block the same command from starting it again.
 #[test]

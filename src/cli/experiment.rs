@@ -66,7 +66,8 @@ pub fn experiment(a: ExperimentArgs) -> Outcome {
             Event::Skipped(what) => eprintln!("{what}"),
             Event::Keypoints(label) => eprintln!("running {label}"),
         }
-    })?;
+    })
+    .map_err(|e| super::go_on_with(e, "the same `rpnet-gpu experiment` command again"))?;
     print!("{}", comparison.text);
     println!("report: {} (Fig. 2: median_*.png, Fig. 3: cdf_*.png, report.txt, comparison.json; each run's folder beside them)", out.display());
     println!("{}", stages.line());

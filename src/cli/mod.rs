@@ -74,11 +74,25 @@ enum Command {
 pub enum Failure {
     Usage(String),
     Runtime(String),
+    /// Stopped on request (Ctrl-C): what was kept and how to go on.
+    Interrupted(String),
 }
 
 impl From<rpnet_gpu::Error> for Failure {
     fn from(e: rpnet_gpu::Error) -> Failure {
-        Failure::Runtime(e.to_string())
+        match e {
+            rpnet_gpu::Error::Interrupted { ref run, .. } => Failure::Interrupted(format!("{e}; `rpnet-gpu train --resume {}` goes on from there", run.display())),
+            e => Failure::Runtime(e.to_string()),
+        }
+    }
+}
+
+/// A stopped run's error with how to go on in words of the command that stopped (`again`:
+/// "the same `experiment` command again"); other errors as they are.
+pub fn go_on_with(e: rpnet_gpu::Error, again: &str) -> Failure {
+    match e {
+        rpnet_gpu::Error::Interrupted { .. } => Failure::Interrupted(format!("{e}; {again} goes on from there")),
+        e => e.into(),
     }
 }
 
@@ -148,6 +162,11 @@ pub fn main() -> ExitCode {
         Err(Failure::Runtime(msg)) => {
             eprintln!("error: {msg}");
             ExitCode::from(1)
+        }
+        // 128 + SIGINT, as a shell reports a process Ctrl-C ended.
+        Err(Failure::Interrupted(msg)) => {
+            eprintln!("{msg}");
+            ExitCode::from(130)
         }
     }
 }

@@ -470,7 +470,13 @@ pub fn train(a: TrainArgs) -> Outcome {
     }
     let moved_scene = a.scene.clone().filter(|_| resume);
     stages.skip();
-    let outcome = train::train(&gpu, &run, &cfg, &TrainOptions { resume, quiet, replicas, scene: moved_scene, command: std::env::args().collect() })?;
+    let outcome = train::train(&gpu, &run, &cfg, &TrainOptions { resume, quiet, replicas, scene: moved_scene, command: std::env::args().collect() }).map_err(|e| {
+        if builtin {
+            super::go_on_with(e, "`rpnet-gpu train` again (with the same options)")
+        } else {
+            e.into()
+        }
+    })?;
     if !quiet {
         eprintln!(
             "trained steps {}..{} in {} ({:.2} pairs/s), final loss {:.3}{}",

@@ -402,6 +402,8 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     let mut last_loss = f32::NAN;
     let mut last_saved = start;
     let mut first_step_seconds = None;
+    // Ctrl-C from here on stops between steps with a checkpoint (crate::interrupt).
+    let _stoppable = crate::interrupt::Stoppable::new();
     for step in start..cfg.steps {
         let t0 = Instant::now();
         let batch = loader.next().ok_or_else(|| Error::Training("the loader stopped early".into()))??;
@@ -480,6 +482,16 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
                     e => e,
                 })?;
             last_saved = done;
+        }
+        if crate::interrupt::requested() && done < cfg.steps {
+            if last_saved != done {
+                let primary = replicas.primary();
+                checkpoint::save_run_state(&run.last(), &primary.model, &primary.opt, &checkpoint_metadata(&cfg, best), &inputs, Some(&average))?;
+            }
+            progress.finish();
+            let stop = Error::Interrupted { run: run.0.clone(), step: done, steps: cfg.steps };
+            progress.log_only(&stop.to_string());
+            return Err(stop);
         }
     }
     progress.finish();
