@@ -101,6 +101,32 @@ fn ctrl_c_stops_a_run_with_a_checkpoint_at_its_step() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A stop asked for during a run's last step (here before it, taken when that step ends)
+/// still stops it, after the step's checkpoint, instead of going on to what follows
+/// training; a request outside training is no stop request at all.
+#[test]
+fn a_stop_asked_during_the_last_step_is_still_a_stop() {
+    use rpnet_gpu::experiment::config::TrainConfig;
+    use rpnet_gpu::experiment::train::{self, RunDir, TrainOptions};
+    use rpnet_gpu::interrupt;
+    assert!(!interrupt::take_signal(), "no training: the signal keeps its default");
+    let dir = scratch("stop-last");
+    let run = RunDir(dir.join("run"));
+    let mut cfg = TrainConfig::quick(rpnet_gpu::nn::googlenet::Variant::RpNet, scene(), true);
+    (cfg.model.input, cfg.model.width, cfg.short_side, cfg.batch, cfg.steps, cfg.validate_every) = (48, 0.0625, 55, 2, 1, 0);
+    let gpu = rpnet_gpu::gpu::shared().unwrap();
+    let opts = TrainOptions { resume: false, quiet: true, replicas: 1, scene: None, command: vec!["test".into()] };
+    interrupt::request();
+    match train::train(&gpu, &run, &cfg, &opts) {
+        Err(rpnet_gpu::Error::Interrupted { step: 1, steps: 1, .. }) => {}
+        other => panic!("not stopped after its one step: {:?}", other.map(|o| o.steps)),
+    }
+    assert!(!interrupt::requested(), "the request was taken");
+    let st = rpnet_gpu::checkpoint::read_safetensors(&run.last()).unwrap();
+    assert_eq!(st.metadata["step"], "1");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A run stopped with its folder made but no checkpoint written (killed in its first
 /// steps) does not block the same command from starting it again.
 #[test]

@@ -483,7 +483,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
                 })?;
             last_saved = done;
         }
-        if crate::interrupt::requested() && done < cfg.steps {
+        if done < cfg.steps && crate::interrupt::requested() {
             if last_saved != done {
                 let primary = replicas.primary();
                 checkpoint::save_run_state(&run.last(), &primary.model, &primary.opt, &checkpoint_metadata(&cfg, best), &inputs, Some(&average))?;
@@ -496,6 +496,12 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     }
     progress.finish();
     write_curves(run)?;
+    // Asked during the last step: its checkpoint is written; the stop is still a stop.
+    if crate::interrupt::requested() {
+        let stop = Error::Interrupted { run: run.0.clone(), step: cfg.steps, steps: cfg.steps };
+        progress.log_only(&stop.to_string());
+        return Err(stop);
+    }
     let seconds = started.elapsed().as_secs_f64();
     let trained = cfg.steps.saturating_sub(start);
     Ok(TrainOutcome {
