@@ -25,6 +25,7 @@ fn train_resume_eval_predict_report() {
     // the other tests train on one (support::command).
     let (code, out, err) = run(&[train_args(r, "6"), vec!["--replicas", "auto"]].concat());
     assert_eq!(code, 0, "{out}{err}");
+    assert!(!err.contains("no validation"), "the tiny scene has validation pairs: {err}");
     for f in ["config.json", "metrics.jsonl", "validation.jsonl", "last.safetensors", "best.safetensors", "test_results.json", "test_results.txt", "train.log", "curve_loss.csv", "curve_validation.csv"] {
         assert!(run_dir.join(f).exists(), "{f} missing");
     }
@@ -76,6 +77,10 @@ fn train_resume_eval_predict_report() {
     assert!(other_v["summary"]["median_rotation_deg"].as_f64().unwrap().is_finite(), "{out}");
     let (_, _, err) = run(&["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", scene().to_str().unwrap(), "--quiet"]);
     assert!(!err.contains("warning"), "the training scene's own frames: {err}");
+    // Its one training walk leaves the validation hold-out without a pair: said, even quiet.
+    let (code, out, err) = run(&train_args_on(other.to_str().unwrap(), dir.join("other_run").to_str().unwrap(), "1"));
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(err.contains("warning: no validation: the scene's validation hold-out holds no pair"), "{err}");
     // Dense test-time crops judge the same pairs; `--crops 1` is the centre crop's result.
     let eval_json = |extra: &[&str]| {
         let mut args = vec!["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", scene().to_str().unwrap(), "--json"];

@@ -387,6 +387,16 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     if start > 0 {
         progress.println(&format!("resuming {} at step {start}", run.0.display()));
     }
+    if validation.is_empty() && cfg.validate_every > 0 {
+        let which = match cfg.test_checkpoint {
+            TestCheckpoint::Best => "the test takes the last checkpoint, not the best on validation",
+            _ => "the test is not affected (it takes the last checkpoint)",
+        };
+        // A warning, not progress: said even when quiet.
+        let warning = format!("warning: no validation: the scene's validation hold-out holds no pair under the pair rule (`pairs --scene` lists the splits); {which}");
+        progress.log_only(&warning);
+        eprintln!("{warning}");
+    }
     if start < cfg.steps && a.device_type == "Cpu" {
         // Else the first step's silence looks like a hang: lavapipe compiles each kernel
         // when it first runs (docs/BENCHMARKS.md, "Compiling the kernels").
