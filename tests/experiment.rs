@@ -345,12 +345,13 @@ fn the_built_in_job_cut_short_resumes_when_run_again() {
     // Done (its comparison written), it is nobody's to resume.
     assert!(first.join("comparison/comparison.json").exists());
     assert!(builtin::unfinished_run(&runs, "rpnet", &wanted(4, 1)).is_none());
-    // Resumed by hand, a job's run ends with the job's comparison too.
+    // Resumed by hand, a job's run ends with the job's comparison too, here one stopped
+    // after training (cut short in its evaluation or keypoint rows): nothing to train.
     let (code, stdout, stderr) = job("2", &["--no-eval", "--seed", "3"]);
     assert_eq!(code, 0, "{stdout}{stderr}");
     assert!(!stderr.contains("cut short"), "another seed's job took up a run: {stderr}");
     let second = runs.join("rpnet-2");
-    let (code, stdout, stderr) = support::outcome(support::command().args(["train", "--resume", second.to_str().unwrap(), "--steps", "3"]).current_dir(&dir));
+    let (code, stdout, stderr) = support::outcome(support::command().args(["train", "--resume", second.to_str().unwrap()]).current_dir(&dir));
     assert_eq!(code, 0, "{stdout}{stderr}");
     assert!(stdout.contains("RPNet (seed 3): translation") && second.join("comparison/comparison.json").exists(), "{stdout}");
     let _ = std::fs::remove_dir_all(&dir);
