@@ -490,6 +490,7 @@ fn bad_input_fails_in_one_line() {
     let junk = dir.join("junk.safetensors");
     std::fs::write(&junk, b"not a checkpoint").unwrap();
     let missing = dir.join("no-such-scene");
+    let big_batch_run = dir.join("big-batch");
     let no_focals = dir.join("no-focals");
     copy_scene(scene(), &no_focals);
     std::fs::remove_file(no_focals.join("reconstruction.nvm")).unwrap();
@@ -504,6 +505,11 @@ fn bad_input_fails_in_one_line() {
         (vec!["train", "--steps", "3", "--epochs", "2"], 2, "cannot be used with"),
         (vec!["train", "--resume", missing.to_str().unwrap(), "--lr", "0.1"], 2, "cannot be used with"),
         (vec!["train", "--input", "24"], 2, "too small for GoogLeNet"),
+        (
+            vec!["train", "--scene", scene().to_str().unwrap(), "--quick", "--input", "48", "--width", "0.0625", "--batch", "500", "--steps", "1", "--quiet", "--run", big_batch_run.to_str().unwrap()],
+            1,
+            "do not fill one batch of 500: give --batch ",
+        ),
         (vec!["eval", "--checkpoint", junk.to_str().unwrap(), "--scene", scene().to_str().unwrap()], 1, "not a valid checkpoint"),
         (vec!["eval", "--scene", scene().to_str().unwrap()], 2, "required arguments were not provided: --checkpoint"),
         (vec!["predict", "--checkpoint", junk.to_str().unwrap(), "a.png"], 2, "predict needs two images"),
@@ -569,8 +575,10 @@ fn the_experiment_command_compares_every_variant_with_the_keypoints() {
     let kept = |mode: &str| std::fs::read_dir(scene()).unwrap().flatten().any(|e| e.file_name().to_string_lossy().starts_with(&format!("keypoint_row_surf_{mode}_")));
     assert!(kept("small") && kept("full"), "no keypoint rows kept in {}", scene().display());
     let elsewhere = scratch("suite-elsewhere");
-    let (code, stdout, err) = run(&["experiment", "--scene", scene().to_str().unwrap(), "--quick", "--steps", "2", "--variants", "rpnet", "--out", elsewhere.to_str().unwrap()]);
+    let (code, stdout, err) = run(&["experiment", "--scene", scene().to_str().unwrap(), "--quick", "--steps", "2", "--variants", "rpnet", "--batch", "4", "--out", elsewhere.to_str().unwrap()]);
     assert_eq!(code, 0, "{stdout}{err}");
+    let rpnet_cfg: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(elsewhere.join("rpnet/config.json")).unwrap()).unwrap();
+    assert_eq!(rpnet_cfg["batch"], 4, "--batch sets every variant's");
     assert!(err.contains("SURFSmall (classical): the results of an earlier run") && err.contains("SURFFull (classical): the results of an earlier run"), "{err}");
     let pairs = |dir: &std::path::Path| -> serde_json::Value {
         serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(dir.join("baseline_surf_full_test_results.json")).unwrap()).unwrap()["pairs"].clone()

@@ -29,6 +29,9 @@ pub struct ExperimentArgs {
     /// Training steps of every variant [default: each config's].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     steps: Option<u64>,
+    /// Pairs per step of every variant [default: each config's; a small scene needs fewer].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    batch: Option<u64>,
     /// Seed of every run.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -55,7 +58,7 @@ pub fn experiment(a: ExperimentArgs) -> Outcome {
     let out = a.out.clone().unwrap_or_else(|| Path::new("experiments").join(format!("{name}-{}", if a.quick { "quick" } else { "paper" })));
     let mut stages = Stages::start();
     let quiet = a.quiet;
-    let options = SuiteOptions { scene: a.scene, out: out.clone(), variants, quick: a.quick, steps: a.steps, seed: a.seed, replicas: a.replicas.resolve(cpu), quiet };
+    let options = SuiteOptions { scene: a.scene, out: out.clone(), variants, quick: a.quick, steps: a.steps, batch: a.batch.map(|b| b as usize), seed: a.seed, replicas: a.replicas.resolve(cpu), quiet };
     let comparison = suite::run(&gpu, &options, &mut stages, |event| {
         if quiet {
             return;

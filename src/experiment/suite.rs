@@ -27,6 +27,8 @@ pub struct SuiteOptions {
     pub quick: bool,
     /// Overrides the configs' step count (a smoke test).
     pub steps: Option<u64>,
+    /// Overrides the configs' pairs per step (a scene too small for them).
+    pub batch: Option<usize>,
     pub seed: u64,
     pub replicas: usize,
     pub quiet: bool,
@@ -63,6 +65,9 @@ pub fn run(gpu: &Gpu, opts: &SuiteOptions, stages: &mut Stages, mut log: impl Fn
         let resume = run.config().exists();
         let mut cfg = if opts.quick { TrainConfig::quick(variant, &opts.scene, cpu) } else { TrainConfig::full(variant, &opts.scene, pairs.train.len()) };
         cfg.seed = opts.seed;
+        if let Some(batch) = opts.batch {
+            cfg.batch = batch;
+        }
         if let Some(steps) = opts.steps {
             cfg.optimizer.schedule.every = (cfg.optimizer.schedule.every * steps / cfg.steps.max(1)).max(1);
             cfg.validate_every = (cfg.validate_every * steps / cfg.steps.max(1)).max(1);

@@ -331,7 +331,12 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     check_batch_fits(gpu, &cfg.model, cfg.batch)?;
     let pairs = ScenePairs::load(&cfg.scene, cfg.pair_seed)?;
     if pairs.train.len() < cfg.batch {
-        return Err(Error::Training(format!("{} training pairs do not fill one batch of {}", pairs.train.len(), cfg.batch)));
+        return Err(Error::Training(format!(
+            "{} training pairs do not fill one batch of {}: give --batch {} or fewer, or a scene with more frames",
+            pairs.train.len(),
+            cfg.batch,
+            pairs.train.len()
+        )));
     }
     let mean = MeanImage::for_scene(&cfg.scene, &pairs.scene.train, LoaderConfig::default().workers, cfg.short_side)?;
     let _lock = match early_lock {
