@@ -326,6 +326,7 @@ fn the_built_in_job_cut_short_resumes_when_run_again() {
     // A job that stopped after its step-2 checkpoint, before evaluating (what Ctrl-C leaves).
     let (code, stdout, stderr) = job("2", &["--no-eval"]);
     assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(stderr.contains("(Ctrl-C stops after the step under way with a checkpoint; the job run again goes on from it)"), "{stderr}");
     let runs = dir.join("runs");
     let first = runs.join("rpnet-1");
     let cfg = TrainConfig::load(&first.join("config.json")).unwrap();

@@ -466,7 +466,8 @@ pub fn train(a: TrainArgs) -> Outcome {
         let spread = if replicas > 1 { format!(", {replicas} data-parallel replicas") } else { String::new() };
         eprintln!("device: {} ({}, {}){spread}", adapter.name, adapter.backend, adapter.device_type);
         eprintln!("{}", describe(&cfg));
-        eprintln!("run folder: {}", run.0.display());
+        let go_on = if builtin { "the job run again goes on from it" } else { "--resume goes on from it" };
+        eprintln!("run folder: {} (Ctrl-C stops after the step under way with a checkpoint; {go_on})", run.0.display());
     }
     let moved_scene = a.scene.clone().filter(|_| resume);
     stages.skip();
