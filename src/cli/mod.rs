@@ -80,9 +80,12 @@ pub enum Failure {
 
 impl From<rpnet_gpu::Error> for Failure {
     fn from(e: rpnet_gpu::Error) -> Failure {
-        match e {
-            rpnet_gpu::Error::Interrupted { ref run, .. } => Failure::Interrupted(format!("{e}; `rpnet-gpu train --resume {}` goes on from there", run.display())),
-            e => Failure::Runtime(e.to_string()),
+        match &e {
+            rpnet_gpu::Error::Interrupted { run, .. } => {
+                let again = format!("`rpnet-gpu train --resume {}`", run.display());
+                go_on_with(e, &again)
+            }
+            _ => Failure::Runtime(e.to_string()),
         }
     }
 }

@@ -418,7 +418,13 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     let mut last_saved = start;
     let mut first_step_seconds = None;
     // Ctrl-C from here on stops between steps with a checkpoint (crate::interrupt).
-    let _stoppable = crate::interrupt::Stoppable::new();
+    let stoppable = crate::interrupt::Stoppable::new();
+    let stopped = |step: u64, progress: &mut Progress| {
+        progress.finish();
+        let stop = Error::Interrupted { run: run.0.clone(), step, steps: cfg.steps };
+        progress.log_only(&stop.to_string());
+        stop
+    };
     for step in start..cfg.steps {
         let t0 = Instant::now();
         let batch = loader.next().ok_or_else(|| Error::Training("the loader stopped early".into()))??;
@@ -488,7 +494,9 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
                 }
             }
         }
-        if done % cfg.checkpoint_every.max(1) == 0 || done == cfg.steps {
+        // Ctrl-C (crate::interrupt): a checkpoint at this step, then the stop.
+        let stop = crate::interrupt::requested();
+        if stop || done % cfg.checkpoint_every.max(1) == 0 || done == cfg.steps {
             let primary = replicas.primary();
             checkpoint::save_run_state(&run.last(), &primary.model, &primary.opt, &checkpoint_metadata(&cfg, best), &inputs, Some(&average))
                 .and_then(|()| save_average(run, &cfg, &primary.model, &average, done, &inputs))
@@ -498,25 +506,18 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
                 })?;
             last_saved = done;
         }
-        if done < cfg.steps && crate::interrupt::requested() {
-            if last_saved != done {
-                let primary = replicas.primary();
-                checkpoint::save_run_state(&run.last(), &primary.model, &primary.opt, &checkpoint_metadata(&cfg, best), &inputs, Some(&average))?;
-            }
-            progress.finish();
-            let stop = Error::Interrupted { run: run.0.clone(), step: done, steps: cfg.steps };
-            progress.log_only(&stop.to_string());
-            return Err(stop);
+        if stop {
+            return Err(stopped(done, &mut progress));
         }
+    }
+    drop(stoppable);
+    // A signal between the last step's check and the end of the section: still a stop
+    // (the last step's checkpoint is written).
+    if crate::interrupt::requested() {
+        return Err(stopped(cfg.steps, &mut progress));
     }
     progress.finish();
     write_curves(run)?;
-    // Asked during the last step: its checkpoint is written; the stop is still a stop.
-    if crate::interrupt::requested() {
-        let stop = Error::Interrupted { run: run.0.clone(), step: cfg.steps, steps: cfg.steps };
-        progress.log_only(&stop.to_string());
-        return Err(stop);
-    }
     let seconds = started.elapsed().as_secs_f64();
     let trained = cfg.steps.saturating_sub(start);
     Ok(TrainOutcome {
