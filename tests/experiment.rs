@@ -276,19 +276,31 @@ fn stage_names(dir: &Path) -> Vec<String> {
     read_times(dir)["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap().to_string()).collect()
 }
 
+/// A working folder where `train` without a scene (the built-in job) finds the tiny scene
+/// as its render, stamped so that it is not rendered again; and that scene's path.
+fn builtin_job_folder(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    use rpnet_gpu::experiment::builtin;
+    let dir = scratch(name);
+    let s = dir.join(builtin::DEFAULT_SCENE);
+    copy_scene(scene(), &s);
+    builtin::write_stamp(&s).unwrap();
+    (dir, s)
+}
+
+/// The program run with `args` in `dir`: its exit code, stdout and stderr.
+fn run_in(dir: &Path, args: &[&str]) -> (i32, String, String) {
+    support::outcome(support::command().args(args).current_dir(dir))
+}
+
 /// `train` with no scene, the built-in job, on the tiny scene put where the job keeps its
 /// own and stamped as the built-in render (so it is not rendered again), on the tiny
 /// network: the paper's table, the split by pair kind and by keypoint success, the verdict
 /// naming the seed, and where the time went, on the last line and in times.json.
 #[test]
 fn the_built_in_job_prints_the_comparison_the_verdict_and_its_stages() {
-    use rpnet_gpu::experiment::builtin;
-    let dir = scratch("builtin-job");
-    let s = dir.join(builtin::DEFAULT_SCENE);
-    copy_scene(scene(), &s);
-    builtin::write_stamp(&s).unwrap();
+    let (dir, _) = builtin_job_folder("builtin-job");
     let args = ["train", "--input", "48", "--width", "0.0625", "--batch", "2", "--steps", "2", "--validate-every", "2", "--validation-pairs", "4", "--run", "job"];
-    let (code, stdout, stderr) = support::outcome(support::command().args(args).current_dir(&dir));
+    let (code, stdout, stderr) = run_in(&dir, &args);
     assert_eq!(code, 0, "{stdout}{stderr}");
     assert!(stderr.contains("no --scene: the built-in job"), "{stderr}");
     assert!(!stderr.contains("rendering the built-in synthetic scene"), "the stamped scene was rendered again: {stderr}");
@@ -314,14 +326,11 @@ fn the_built_in_job_prints_the_comparison_the_verdict_and_its_stages() {
 fn the_built_in_job_cut_short_resumes_when_run_again() {
     use rpnet_gpu::experiment::builtin;
     use rpnet_gpu::experiment::config::TrainConfig;
-    let dir = scratch("builtin-resume");
-    let s = dir.join(builtin::DEFAULT_SCENE);
-    copy_scene(scene(), &s);
-    builtin::write_stamp(&s).unwrap();
+    let (dir, s) = builtin_job_folder("builtin-resume");
     let job = |steps: &'static str, extra: &[&'static str]| {
         let mut args = vec!["train", "--input", "48", "--width", "0.0625", "--batch", "2", "--steps", steps, "--lr-every", "100", "--validate-every", "2", "--validation-pairs", "4", "--checkpoint-every", "2"];
         args.extend_from_slice(extra);
-        support::outcome(support::command().args(args).current_dir(&dir))
+        run_in(&dir, &args)
     };
     // A job that stopped after its step-2 checkpoint, before evaluating (what Ctrl-C leaves).
     let (code, stdout, stderr) = job("2", &["--no-eval"]);
@@ -352,7 +361,7 @@ fn the_built_in_job_cut_short_resumes_when_run_again() {
     assert_eq!(code, 0, "{stdout}{stderr}");
     assert!(!stderr.contains("cut short"), "another seed's job took up a run: {stderr}");
     let second = runs.join("rpnet-2");
-    let (code, stdout, stderr) = support::outcome(support::command().args(["train", "--resume", second.to_str().unwrap()]).current_dir(&dir));
+    let (code, stdout, stderr) = run_in(&dir, &["train", "--resume", second.to_str().unwrap()]);
     assert_eq!(code, 0, "{stdout}{stderr}");
     assert!(stdout.contains("RPNet (seed 3): translation") && second.join("comparison/comparison.json").exists(), "{stdout}");
     let _ = std::fs::remove_dir_all(&dir);
