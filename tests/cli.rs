@@ -242,6 +242,20 @@ fn every_command_answers_help_and_the_program_its_version() {
     for want in ["--lr-gamma <LR_GAMMA>", "Factor the learning rate is multiplied by", "--variant <VARIANT>", "[default: rpnet]", "[possible values: on, off]", "built-in job", "[env: RPNET_REPLICAS"] {
         assert!(out.contains(want), "train --help lacks {want:?}:\n{out}");
     }
+    // The defaults a config gives, in --help's tables (not in -h's summary).
+    let tables = out.split("Defaults by config").nth(1).unwrap_or_else(|| panic!("no defaults table:\n{out}"));
+    let lr_row = tables.lines().find(|l| l.trim_start().starts_with("--lr ")).unwrap_or_else(|| panic!("no --lr row:\n{tables}"));
+    assert!(lr_row.contains("1e-5 (RPNetFC 0.001)") && lr_row.trim_end().ends_with("0.001"), "{lr_row}");
+    assert!(out.contains("RPNet, --quick"), "{out}");
+    let (_, short, _) = run(&["train", "-h"]);
+    assert!(!short.contains("Defaults by config") && short.contains("`--help` lists every value"), "{short}");
+    // synth's two starting points side by side.
+    let (_, out, _) = run(&["synth", "--help"]);
+    let (small, builtin) = (rpnet_gpu::data::synth::SynthConfig::default(), rpnet_gpu::data::synth::SynthConfig::builtin());
+    let table = out.split("Defaults, without and with --builtin").nth(1).unwrap_or_else(|| panic!("no defaults table:\n{out}"));
+    let row = table.lines().find(|l| l.trim_start().starts_with("--train-seqs ")).map(|l| l.split_whitespace().collect::<Vec<_>>());
+    assert_eq!(row, Some(vec!["--train-seqs", &small.train_sequences.to_string(), &builtin.train_sequences.to_string()]), "{table}");
+    assert!(table.contains("1920x1080") && table.contains("(test walks 24)"), "{table}");
     let (code, out, _) = run(&["help", "train"]);
     assert_eq!(code, 0);
     assert!(out.contains("--lr-gamma"), "{out}");

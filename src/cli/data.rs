@@ -125,7 +125,7 @@ pub fn params(a: ParamsArgs) -> Outcome {
 
 #[derive(Args)]
 // Given twice, the last one counts (as in most tools, and in scripts that append options).
-#[command(args_override_self = true)]
+#[command(args_override_self = true, after_long_help = synth_defaults())]
 pub struct SynthArgs {
     /// The scene folder to write (created; a scene already there is replaced, and the files
     /// derived from it removed).
@@ -174,6 +174,37 @@ pub struct SynthArgs {
     /// Render along the trajectories of a Cambridge scene's pose files instead of walks.
     #[arg(long)]
     poses: Option<PathBuf>,
+}
+
+/// `synth --help`'s table of the two starting points' values, read from them.
+fn synth_defaults() -> String {
+    let (small, builtin) = (SynthConfig::default(), SynthConfig::builtin());
+    let frames = |c: &SynthConfig| match c.test_frames_per_sequence {
+        Some(t) if t != c.frames_per_sequence => format!("{} (test walks {t})", c.frames_per_sequence),
+        _ => c.frames_per_sequence.to_string(),
+    };
+    let test_size = |c: &SynthConfig| match c.test_size {
+        Some((w, h)) => format!("{w}x{h}"),
+        None => "same".into(),
+    };
+    type Value = fn(&SynthConfig) -> String;
+    let rows: [(&str, Value); 12] = [
+        ("--seed", |c| c.seed.to_string()),
+        ("--frames", frames),
+        ("--train-seqs", |c| c.train_sequences.to_string()),
+        ("--test-seqs", |c| c.test_sequences.to_string()),
+        ("--width", |c| c.width.to_string()),
+        ("--height", |c| c.height.to_string()),
+        ("--test-size", test_size),
+        ("--points", |c| c.points.to_string()),
+        ("--step", |c| c.step_m.to_string()),
+        ("--yaw-swing", |c| c.yaw_swing.to_string()),
+        ("--yaw-rate", |c| c.yaw_rate.to_string()),
+        ("--lateral", |c| c.lateral_m.to_string()),
+    ];
+    let mut table = vec![["option", "default", "--builtin"].map(String::from).to_vec()];
+    table.extend(rows.iter().map(|(name, value)| vec![name.to_string(), value(&small), value(&builtin)]));
+    format!("Defaults, without and with --builtin:\n\n{}", rpnet_gpu::experiment::defaults::columns(&table))
 }
 
 #[derive(Clone, Copy)]

@@ -37,7 +37,8 @@ pub struct EvalArgs {
     /// Where the results and plots go [default: the checkpoint's folder].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// The adapter: an index from `devices`, or part of its name.
+    /// The adapter: an index from `devices`, or part of its name
+    /// [default: $RPNET_DEVICE, else the most capable adapter].
     #[arg(long)]
     device: Option<String>,
     /// Print the summary as JSON (implies --quiet).
@@ -89,7 +90,8 @@ pub struct PredictArgs {
     /// Pairs per forward pass.
     #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..=256))]
     batch: u64,
-    /// The adapter: an index from `devices`, or part of its name.
+    /// The adapter: an index from `devices`, or part of its name
+    /// [default: $RPNET_DEVICE, else the most capable adapter].
     #[arg(long)]
     device: Option<String>,
     /// Print one pair's result as JSON.
@@ -362,7 +364,8 @@ pub struct ExportArgs {
     /// Pairs per run of the Siamese graph (its batch is fixed; the branch graph's is free).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=4096))]
     pairs: u64,
-    /// The adapter used to read the checkpoint: an index from `devices`, or part of its name.
+    /// The adapter used to read the checkpoint: an index from `devices`, or part of its name
+    /// [default: $RPNET_DEVICE, else the most capable adapter].
     #[arg(long)]
     device: Option<String>,
 }

@@ -38,7 +38,8 @@ pub struct ExperimentArgs {
     /// Data-parallel replicas on the adapter, or auto (one per core on a CPU adapter).
     #[arg(long, default_value = "auto", value_parser = parse_replicas, env = "RPNET_REPLICAS")]
     replicas: Replicas,
-    /// The adapter: an index from `devices`, or part of its name.
+    /// The adapter: an index from `devices`, or part of its name
+    /// [default: $RPNET_DEVICE, else the most capable adapter].
     #[arg(long)]
     device: Option<String>,
     /// No progress output.

@@ -24,7 +24,8 @@ use rpnet_gpu::VERSION;
         config on it and compares it with the keypoint baseline (about 10 minutes on 2 fast CPU cores).",
     after_help = "The device is picked by --device (an index from `devices`, or part of the adapter name), else by the \
         RPNET_DEVICE environment variable, else the most capable adapter. RPNET_KERNELS=registers|tiled forces a GEMM schedule.\n\
-        Exit codes: 0 done, 1 failed while running (a file, the device, training), 2 wrong arguments."
+        Exit codes: 0 done, 1 failed while running (a file, the device, training), 2 wrong arguments, 130 stopped by Ctrl-C \
+        or SIGTERM (a training run keeps its step)."
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -37,7 +38,8 @@ enum Command {
     Devices,
     /// Run every kernel family on a device against the CPU reference.
     Check {
-        /// The adapter: an index from `devices`, or part of its name.
+        /// The adapter: an index from `devices`, or part of its name
+        /// [default: $RPNET_DEVICE, else the most capable adapter].
         #[arg(long)]
         device: Option<String>,
     },

@@ -53,10 +53,7 @@ pub enum WhichCheckpoint {
 #[derive(Args)]
 // Given twice, the last one counts (as in most tools, and in scripts that append options).
 #[command(args_override_self = true)]
-#[command(after_help = "Without --scene (and without --resume) this is the built-in job: it renders a synthetic street into \
-    rpnet-data/synthetic once, trains RPNet's quick config on it and prints the paper's comparison; about 10 minutes on \
-    2 CPU cores. Run again after being cut short, it goes on from its run's last checkpoint (without --run). Defaults not shown are the config's: the authors' settings for the variant with --scene, the quick \
-    config with --quick or without a scene (input 64, width 1/8, 1500 steps of 32 pairs, Adam 1e-3, random crops labelled with their turn on a CPU adapter).")]
+#[command(after_help = after_help(false), after_long_help = after_help(true))]
 pub struct TrainArgs {
     /// The scene folder (Cambridge layout). Given with --resume: where the run's scene is now.
     #[arg(long)]
@@ -73,7 +70,8 @@ pub struct TrainArgs {
     /// Continue the run in this folder from its last checkpoint, bit for bit.
     #[arg(long, value_name = "RUN")]
     resume: Option<PathBuf>,
-    /// The adapter: an index from `devices`, or part of its name.
+    /// The adapter: an index from `devices`, or part of its name
+    /// [default: $RPNET_DEVICE, else the most capable adapter].
     #[arg(long)]
     device: Option<String>,
     /// Training steps (batches); with --resume, the run's new total.
@@ -188,6 +186,21 @@ pub struct TrainArgs {
     /// No progress output.
     #[arg(long)]
     quiet: bool,
+}
+
+/// What `train -h` and `train --help` end with: the built-in job, then where the defaults
+/// not shown come from (`--help`: the tables of every config's values).
+fn after_help(long: bool) -> String {
+    let job = "Without --scene (and without --resume) this is the built-in job: it renders a synthetic street into \
+        rpnet-data/synthetic once, trains RPNet's quick config on it and prints the paper's comparison; about 10 minutes on \
+        2 CPU cores. Run again after being cut short, it goes on from its run's last checkpoint (without --run).";
+    let configs = "Defaults not shown are the config's: the authors' settings for the variant with --scene, the quick \
+        config with --quick or without a scene";
+    if long {
+        format!("{job}\n\n{configs}.\n\n{}", rpnet_gpu::experiment::defaults::defaults_table())
+    } else {
+        format!("{job} {configs} (input 64, width 1/8, 1500 steps of 32 pairs, Adam 1e-3, random crops labelled with their turn on a CPU adapter; `--help` lists every value).")
+    }
 }
 
 /// `--average-from`: a step, or none (`off`).

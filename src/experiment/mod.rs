@@ -5,6 +5,7 @@ pub mod assess;
 pub mod builtin;
 pub mod comparison;
 pub mod config;
+pub mod defaults;
 pub mod evaluate;
 mod font;
 pub mod keypoints;
