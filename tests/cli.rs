@@ -69,7 +69,13 @@ fn synth_then_pairs_on_the_rendered_scene() {
     for want in ["train", "validation", "test", "median |T|", "pairs_test.txt"] {
         assert!(out.contains(want), "{want} missing from {out}");
     }
-    let (code, out, _) = run(&["pairs", "--scene", d, "--json", "--seed", "3"]);
+    // The same lists again are written over; other pairs only with --force.
+    let (code, _, err) = run(&["pairs", "--scene", d, "--seed", "1"]);
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = run(&["pairs", "--scene", d, "--json", "--seed", "3"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("pairs_train.txt: holds other pairs than seed 3 gives") && err.contains("--force"), "{err}");
+    let (code, out, _) = run(&["pairs", "--scene", d, "--json", "--seed", "3", "--force"]);
     assert_eq!(code, 0);
     let v: serde_json::Value = serde_json::from_str(&out).expect("valid JSON");
     assert_eq!(v["seed"], 3);

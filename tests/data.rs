@@ -70,6 +70,39 @@ fn authors_pair_lists_parse_and_match_hand_checked_relative_poses() {
     assert!((rotation_angle_deg(q) - 90.20538603).abs() < 1e-5);
 }
 
+/// A scene holding the authors' split (their code's train_set.txt, validation_set.txt,
+/// test_set.txt) trains and tests on it; our own lists, where written, come first; a
+/// partial split is an error naming the missing file.
+#[test]
+fn the_authors_pair_lists_are_the_scenes_split_when_present() {
+    use rpnet_gpu::data::scene_pairs::ScenePairs;
+    let pairs = ScenePairs::load(&shop_facade(), 1).unwrap();
+    assert_eq!([pairs.train.len(), pairs.validation.len(), pairs.test.len()], [1385, 258, 607]);
+    assert!(pairs.source.starts_with("the authors' pair lists train_set.txt"), "{}", pairs.source);
+    assert_eq!(pairs.train[0].image_a, "seq2/frame00104.png");
+
+    let dir = scratch("authors-split");
+    for f in ["dataset_train.txt", "dataset_test.txt", "train_set.txt", "validation_set.txt", "test_set.txt"] {
+        std::fs::copy(shop_facade().join(f), dir.join(f)).unwrap();
+    }
+    // Our lists beside them: ours are used.
+    let ours: Vec<_> = pairs.test.iter().take(5).cloned().collect();
+    for (name, list) in [("pairs_train.txt", &pairs.train[..7]), ("pairs_validation.txt", &pairs.validation[..3]), ("pairs_test.txt", &ours[..])] {
+        rpnet_gpu::data::pairs::write_pair_list(&dir.join(name), list).unwrap();
+    }
+    let with_ours = ScenePairs::load(&dir, 1).unwrap();
+    assert_eq!([with_ours.train.len(), with_ours.validation.len(), with_ours.test.len()], [7, 3, 5]);
+    assert_ne!(with_ours.fingerprint(), pairs.fingerprint());
+    for name in ["pairs_train.txt", "pairs_validation.txt", "pairs_test.txt"] {
+        std::fs::remove_file(dir.join(name)).unwrap();
+    }
+    assert_eq!(ScenePairs::load(&dir, 1).unwrap().fingerprint(), pairs.fingerprint());
+    std::fs::remove_file(dir.join("validation_set.txt")).unwrap();
+    let err = ScenePairs::load(&dir, 1).err().expect("a partial split is refused").to_string();
+    assert!(err.contains("validation_set.txt: missing beside train_set.txt, test_set.txt"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn pair_rule_stays_in_sequence_offsets_and_partner_count_and_is_seeded() {
     let scene = Scene::open(tiny_scene()).unwrap();

@@ -345,6 +345,12 @@ fn the_built_in_job_cut_short_resumes_when_run_again() {
     assert!(builtin::unfinished_run(&runs, "rpnet", &wanted(4, 2)).is_none(), "another seed is another job");
     assert!(builtin::unfinished_run(&runs, "rpnet", &wanted(1, 1)).is_none(), "fewer steps than it has trained");
     assert!(builtin::unfinished_run(&runs, "posenet", &wanted(4, 1)).is_none(), "another variant's folders");
+    // A run that started on other pairs would refuse to resume: not taken.
+    let other_pairs = TrainConfig { pairs_fingerprint: Some("0123456789abcdef".into()), ..cfg.clone() };
+    other_pairs.save(&first.join("config.json")).unwrap();
+    assert!(builtin::unfinished_run(&runs, "rpnet", &wanted(4, 1)).is_none(), "a run on other pairs");
+    cfg.save(&first.join("config.json")).unwrap();
+    assert!(cfg.pairs_fingerprint.is_some(), "a run records its pairs");
 
     let (code, stdout, stderr) = job("4", &[]);
     assert_eq!(code, 0, "{stdout}{stderr}");

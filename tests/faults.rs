@@ -324,6 +324,26 @@ fn stale_or_partial_pair_lists_are_errors() {
     assert!(err.contains("pairs_validation.txt: missing beside pairs_train.txt, pairs_test.txt"), "{err}");
     std::fs::write(&validation, kept).unwrap();
 
+    // A run is tied to the pairs it started on: lists written again with another seed make
+    // its resume fail (it would train and test on other pairs), the old ones let it go on.
+    let (code, _, err) = run(&with_scene("2"));
+    assert_eq!(code, 0, "{err}");
+    let lists: Vec<(PathBuf, Vec<u8>)> =
+        ["pairs_train.txt", "pairs_validation.txt", "pairs_test.txt"].iter().map(|f| (street.join(f), std::fs::read(street.join(f)).unwrap())).collect();
+    let (code, _, err) = run(&["pairs", "--scene", s, "--seed", "9", "--force"]);
+    assert_eq!(code, 0, "{err}");
+    let resume = ["train", "--resume", r.to_str().unwrap(), "--steps", "4", "--quiet", "--no-eval"];
+    let (code, _, err) = run(&resume);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("started on other pairs than the scene gives now (pair lists pairs_train.txt"), "{err}");
+    for (file, bytes) in &lists {
+        std::fs::write(file, bytes).unwrap();
+    }
+    let (code, _, err) = run(&resume);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(metrics_steps(&r), [0, 1, 2, 3]);
+    std::fs::remove_dir_all(&r).unwrap();
+
     // The poses change under the lists (a scene edited or rendered again by another tool).
     let poses = street.join("dataset_train.txt");
     let text = std::fs::read_to_string(&poses).unwrap();

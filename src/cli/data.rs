@@ -4,7 +4,9 @@
 use super::{finite, usage, Outcome};
 use clap::Args;
 use rpnet_gpu::data::cambridge::Scene;
-use rpnet_gpu::data::pairs::{pair_stats, scene_splits, write_pair_list, PairStats};
+use rpnet_gpu::data::pairs::{pair_stats, read_pair_list, scene_splits, write_pair_list, PairRecord, PairStats, SplitPairs};
+use rpnet_gpu::data::scene_pairs::PAIR_LISTS;
+use rpnet_gpu::error::input_err;
 use rpnet_gpu::data::synth::{self, SynthConfig};
 use rpnet_gpu::experiment::progress::Progress;
 use rpnet_gpu::nn::googlenet::{ModelConfig, Variant};
@@ -25,6 +27,11 @@ pub struct PairsArgs {
     /// Seed of the validation hold-out and of the pair rule's sampling.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Replace pair lists already there that hold other pairs, or that would hide the
+    /// authors' split in the scene folder (runs started on the old ones then refuse to
+    /// resume).
+    #[arg(long)]
+    force: bool,
     /// Print the statistics as JSON.
     #[arg(long)]
     json: bool,
@@ -46,8 +53,8 @@ struct PairsReport {
 }
 
 pub fn pairs(a: PairsArgs) -> Outcome {
-    let out = a.out.unwrap_or_else(|| a.scene.clone());
-    let report = write_pairs(&a.scene, &out, a.seed)?;
+    let out = a.out.clone().unwrap_or_else(|| a.scene.clone());
+    let report = write_pairs(&a.scene, &out, a.seed, a.force)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report).expect("serialises"));
     } else {
@@ -58,15 +65,49 @@ pub fn pairs(a: PairsArgs) -> Outcome {
 
 /// Generates and writes the pair lists of a scene: the validation hold-out of the training
 /// images, then the authors' pair rule inside each split.
-fn write_pairs(scene_dir: &Path, out: &Path, seed: u64) -> rpnet_gpu::Result<PairsReport> {
+fn write_pairs(scene_dir: &Path, out: &Path, seed: u64, force: bool) -> rpnet_gpu::Result<PairsReport> {
     let scene = Scene::open(scene_dir)?;
-    let mut splits = Vec::new();
-    for (name, split) in ["train", "validation", "test"].into_iter().zip(scene_splits(&scene, seed)) {
-        let file = out.join(format!("pairs_{name}.txt"));
-        write_pair_list(&file, &split.pairs)?;
-        splits.push(SplitReport { split: name, file: file.display().to_string(), images: split.images, stats: pair_stats(&split.pairs) });
+    let splits = scene_splits(&scene, seed);
+    let files: Vec<PathBuf> = ["train", "validation", "test"].iter().map(|name| out.join(format!("pairs_{name}.txt"))).collect();
+    if !force {
+        refuse_to_replace(scene_dir, out, seed, &files, &splits)?;
     }
-    Ok(PairsReport { scene: scene.name(), seed, splits })
+    let mut reports = Vec::new();
+    for ((name, split), file) in ["train", "validation", "test"].into_iter().zip(splits).zip(files) {
+        write_pair_list(&file, &split.pairs)?;
+        reports.push(SplitReport { split: name, file: file.display().to_string(), images: split.images, stats: pair_stats(&split.pairs) });
+    }
+    Ok(PairsReport { scene: scene.name(), seed, splits: reports })
+}
+
+/// Lists are written over only where nothing is lost: the same pairs again, or none there.
+/// Lists of other pairs (another seed, edited by hand, the authors' copied in) are what
+/// runs trained on, and in the scene folder ours would hide the authors' split.
+fn refuse_to_replace(scene_dir: &Path, out: &Path, seed: u64, files: &[PathBuf], splits: &[SplitPairs; 3]) -> rpnet_gpu::Result<()> {
+    let names = |pairs: &[PairRecord]| pairs.iter().map(|p| (p.image_a.clone(), p.image_b.clone())).collect::<Vec<_>>();
+    for (file, split) in files.iter().zip(splits) {
+        if !file.exists() {
+            continue;
+        }
+        let same = read_pair_list(file).is_ok_and(|old| names(&old) == names(&split.pairs));
+        if !same {
+            return Err(input_err(
+                file,
+                None,
+                format!("holds other pairs than seed {seed} gives, and runs started on them would refuse to resume on new ones: give --force to replace the lists, or --out DIR to write them elsewhere"),
+            ));
+        }
+    }
+    let into_scene = std::fs::canonicalize(out).ok().is_some_and(|o| std::fs::canonicalize(scene_dir).ok() == Some(o));
+    let (_, authors) = PAIR_LISTS[1];
+    if into_scene && authors.iter().all(|f| scene_dir.join(f).exists()) && !files.iter().all(|f| f.exists()) {
+        return Err(input_err(
+            scene_dir,
+            None,
+            format!("holds the authors' split ({}), which train uses; lists written here would take its place: give --out DIR to write them elsewhere, or --force", authors.join(", ")),
+        ));
+    }
+    Ok(())
 }
 
 fn pairs_table(r: &PairsReport) -> String {

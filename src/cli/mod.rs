@@ -43,8 +43,8 @@ enum Command {
         #[arg(long)]
         device: Option<String>,
     },
-    /// Write a scene's train / validation / test pair lists (pairs_*.txt) and print
-    /// relative-pose statistics.
+    /// Write a scene's train / validation / test pair lists (pairs_*.txt, by the authors'
+    /// rule; train then uses them) and print relative-pose statistics.
     Pairs(data::PairsArgs),
     /// List the network's parameters (Caffe names, shapes, counts).
     Params(data::ParamsArgs),

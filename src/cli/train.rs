@@ -126,7 +126,8 @@ pub struct TrainArgs {
     /// Seed of the initialisation, the batches and dropout [default: 1].
     #[arg(long, conflicts_with = "resume")]
     seed: Option<u64>,
-    /// Seed of generated pair lists (when the scene has no pairs_*.txt) [default: 1].
+    /// Seed of the pairs generated when the scene holds no pair lists (pairs_*.txt, or the
+    /// authors' train_set.txt, validation_set.txt, test_set.txt) [default: 1].
     #[arg(long = "pair-seed", conflicts_with = "resume")]
     pair_seed: Option<u64>,
     /// The input crop's side (pixels); frames are resized in proportion (256 for 224).

@@ -6,9 +6,10 @@ use super::pairs::{read_pair_list, scene_splits, PairRecord};
 use crate::error::{input_err, Error, Result};
 use std::path::{Path, PathBuf};
 
-/// A scene's train / validation / test pairs: the lists in the scene folder
-/// (`pairs_<split>.txt`, from `rpnet-gpu pairs` or the authors') when all three are there,
-/// else generated with `seed` by the same rule.
+/// A scene's train / validation / test pairs: the lists in the scene folder when it holds
+/// all three (`pairs_<split>.txt`, written by `rpnet-gpu pairs`; else the authors' own
+/// split, `train_set.txt`, `validation_set.txt`, `test_set.txt` from their code), else
+/// generated with `seed` by the same rule.
 pub struct ScenePairs {
     pub scene: Scene,
     pub train: Vec<PairRecord>,
@@ -18,28 +19,52 @@ pub struct ScenePairs {
     pub source: String,
 }
 
+/// The pair lists a scene folder can hold, in the order they are looked for: ours
+/// (`rpnet-gpu pairs`), then the authors'.
+pub const PAIR_LISTS: [(&str, [&str; 3]); 2] = [
+    ("pair lists", ["pairs_train.txt", "pairs_validation.txt", "pairs_test.txt"]),
+    ("the authors' pair lists", ["train_set.txt", "validation_set.txt", "test_set.txt"]),
+];
+
 impl ScenePairs {
     pub fn load(scene_root: &Path, seed: u64) -> Result<ScenePairs> {
         let scene = Scene::open(scene_root)?;
-        let files: Vec<PathBuf> = ["train", "validation", "test"].iter().map(|s| scene_root.join(format!("pairs_{s}.txt"))).collect();
-        let (present, missing): (Vec<&PathBuf>, Vec<&PathBuf>) = files.iter().partition(|f| f.exists());
-        if !present.is_empty() && !missing.is_empty() {
-            let names = |v: &[&PathBuf]| v.iter().map(|f| f.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect::<Vec<_>>().join(", ");
-            return Err(input_err(
-                missing[0],
-                None,
-                format!("missing beside {}: a scene's pair lists are used all three or not at all; write them with `rpnet-gpu pairs --scene {}` or remove the others", names(&present), scene_root.display()),
-            ));
-        }
-        if missing.is_empty() {
+        for (what, names) in PAIR_LISTS {
+            let files: Vec<PathBuf> = names.iter().map(|n| scene_root.join(n)).collect();
+            let (present, missing): (Vec<&PathBuf>, Vec<&PathBuf>) = files.iter().partition(|f| f.exists());
+            if present.is_empty() {
+                continue;
+            }
+            if !missing.is_empty() {
+                let names = |v: &[&PathBuf]| v.iter().map(|f| f.file_name().unwrap_or_default().to_string_lossy().into_owned()).collect::<Vec<_>>().join(", ");
+                return Err(input_err(
+                    missing[0],
+                    None,
+                    format!("missing beside {}: a scene's pair lists are used all three or not at all; write them with `rpnet-gpu pairs --scene {}` or remove the others", names(&present), scene_root.display()),
+                ));
+            }
             let (train, validation, test) = (read_pair_list(&files[0])?, read_pair_list(&files[1])?, read_pair_list(&files[2])?);
             for (list, split) in [(&train, Split::Train), (&validation, Split::Train), (&test, Split::Test)] {
                 check_pairs_against_poses(list, &scene, split)?;
             }
-            return Ok(ScenePairs { train, validation, test, scene, source: format!("pair lists pairs_*.txt in {}", scene_root.display()) });
+            return Ok(ScenePairs { train, validation, test, scene, source: format!("{what} {} in {}", names.join(", "), scene_root.display()) });
         }
         let [train, validation, test] = scene_splits(&scene, seed).map(|s| s.pairs);
         Ok(ScenePairs { scene, train, validation, test, source: format!("pairs generated with seed {seed}") })
+    }
+
+    /// What the pairs are, whatever they came from: the three splits' image names in order
+    /// (16 hex digits). A run records it, so a resume on other pairs (lists written again,
+    /// another rule) is refused rather than training and testing on something else.
+    pub fn fingerprint(&self) -> String {
+        let mut h = crate::data::fingerprint::Fnv64::default();
+        for split in [&self.train, &self.validation, &self.test] {
+            for p in split {
+                h.bytes(p.image_a.as_bytes()).bytes(&[0]).bytes(p.image_b.as_bytes()).bytes(&[0]);
+            }
+            h.bytes(&[1]);
+        }
+        h.hex()
     }
 
     pub fn split(&self, name: &str) -> Option<&[PairRecord]> {

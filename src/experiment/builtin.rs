@@ -56,15 +56,16 @@ pub fn write_stamp(dir: &Path) -> Result<()> {
 
 /// An earlier built-in job cut short (Ctrl-C, a crash, a closed laptop) that a job with
 /// `cfg` would repeat: the newest run folder in `runs` named `stem-N` whose config is
-/// `cfg` in every setting but the steps (its scene the same folder, its pose files
-/// unchanged), whose checkpoint is at most `cfg.steps` in, which has no comparison yet
+/// `cfg` in every setting but the steps (its scene the same folder, its pose files and
+/// pairs unchanged), whose checkpoint is at most `cfg.steps` in, which has no comparison yet
 /// (the job's last file) and which no trainer holds. The job then resumes it instead of
 /// starting over: a resumed run ends bit for bit where an uninterrupted one does. Returns
 /// the folder and its checkpoint's step.
 pub fn unfinished_run(runs: &Path, stem: &str, cfg: &TrainConfig) -> Option<(RunDir, u64)> {
     let scene = std::fs::canonicalize(&cfg.scene).ok()?;
     let fingerprint = crate::data::fingerprint::scene(&scene).ok()?;
-    let wanted = TrainConfig { scene, scene_fingerprint: Some(fingerprint), history: Vec::new(), steps: 0, ..cfg.clone() };
+    let pairs = crate::data::scene_pairs::ScenePairs::load(&scene, cfg.pair_seed).ok()?.fingerprint();
+    let wanted = TrainConfig { scene, scene_fingerprint: Some(fingerprint), pairs_fingerprint: None, history: Vec::new(), steps: 0, ..cfg.clone() };
     let mut candidates: Vec<(u64, RunDir)> = std::fs::read_dir(runs)
         .ok()?
         .flatten()
@@ -77,7 +78,11 @@ pub fn unfinished_run(runs: &Path, stem: &str, cfg: &TrainConfig) -> Option<(Run
     candidates.sort_by_key(|(n, _)| std::cmp::Reverse(*n));
     candidates.into_iter().find_map(|(_, run)| {
         let saved = TrainConfig::load(&run.config()).ok()?;
-        if (TrainConfig { history: Vec::new(), steps: 0, ..saved } != wanted) || run.0.join("comparison").join("comparison.json").exists() {
+        // Trained on other pairs (older runs recorded none): a resume would refuse it.
+        if saved.pairs_fingerprint.as_ref().is_some_and(|fp| *fp != pairs) {
+            return None;
+        }
+        if (TrainConfig { history: Vec::new(), steps: 0, pairs_fingerprint: None, ..saved } != wanted) || run.0.join("comparison").join("comparison.json").exists() {
             return None;
         }
         let step: u64 = crate::checkpoint::read_safetensors(&run.last()).ok()?.metadata.get("step")?.parse().ok()?;

@@ -17,6 +17,10 @@ pub struct TrainConfig {
     /// when the run starts. Older configs lack it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scene_fingerprint: Option<String>,
+    /// The fingerprint of the pairs the run trains, validates and tests on
+    /// (`ScenePairs::fingerprint`), recorded when it starts. Older configs lack it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pairs_fingerprint: Option<String>,
     pub model: ModelConfig,
     /// Frames are resized so their smaller side is this before cropping `model.input`.
     pub short_side: u32,
@@ -163,6 +167,7 @@ impl TrainConfig {
         TrainConfig {
             scene: scene.to_path_buf(),
             scene_fingerprint: None,
+            pairs_fingerprint: None,
             model: ModelConfig::full(variant),
             short_side: SHORT_SIDE,
             optimizer: OptimizerConfig {
@@ -218,6 +223,7 @@ impl TrainConfig {
         TrainConfig {
             scene: scene.to_path_buf(),
             scene_fingerprint: None,
+            pairs_fingerprint: None,
             model,
             short_side: short_side_for(input),
             optimizer: OptimizerConfig {

@@ -330,6 +330,19 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     // Everything that can refuse the run does so before the run folder is written.
     check_batch_fits(gpu, &cfg.model, cfg.batch)?;
     let pairs = ScenePairs::load(&cfg.scene, cfg.pair_seed)?;
+    // A run is tied to its pairs as to its scene (a start that failed takes today's).
+    let cfg = match &cfg.pairs_fingerprint {
+        _ if fresh => TrainConfig { pairs_fingerprint: Some(pairs.fingerprint()), ..cfg },
+        Some(fp) if *fp != pairs.fingerprint() => {
+            return Err(Error::Training(format!(
+                "the run {} started on other pairs than the scene gives now ({}): its pair lists were written again or removed; put back the lists it started with, or start a new run",
+                run.0.display(),
+                pairs.source
+            )))
+        }
+        // Older runs recorded none.
+        _ => cfg,
+    };
     if pairs.train.len() < cfg.batch {
         return Err(Error::Training(format!(
             "{} training pairs do not fill one batch of {}: give --batch {} or fewer, or a scene with more frames",
@@ -392,6 +405,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     if start > 0 {
         progress.println(&format!("resuming {} at step {start}", run.0.display()));
     }
+    progress.println(&format!("{} training, {} validation and {} test pairs: {}", pairs.train.len(), pairs.validation.len(), pairs.test.len(), pairs.source));
     if validation.is_empty() && cfg.validate_every > 0 {
         let which = match cfg.test_checkpoint {
             TestCheckpoint::Best => "the test takes the last checkpoint, not the best on validation",
