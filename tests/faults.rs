@@ -336,9 +336,17 @@ fn stale_or_partial_pair_lists_are_errors() {
     let (code, _, err) = run(&resume);
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("started on other pairs than the scene gives now (pair lists pairs_train.txt"), "{err}");
+    let checkpoint = r.join("last.safetensors");
+    let eval = ["eval", "--checkpoint", checkpoint.to_str().unwrap(), "--quiet", "--out", dir.to_str().unwrap()];
+    let (code, _, err) = run(&eval);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("warning: the scene's pairs (pair lists") && err.contains("its test split is judged as it is now"), "{err}");
     for (file, bytes) in &lists {
         std::fs::write(file, bytes).unwrap();
     }
+    let (code, _, err) = run(&eval);
+    assert_eq!(code, 0, "{err}");
+    assert!(!err.contains("warning"), "{err}");
     let (code, _, err) = run(&resume);
     assert_eq!(code, 0, "{err}");
     assert_eq!(metrics_steps(&r), [0, 1, 2, 3]);

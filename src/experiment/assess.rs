@@ -31,6 +31,12 @@ pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: 
     };
     let pair_seed = loaded.metadata.get("pair_seed").and_then(|s| s.parse().ok()).unwrap_or(1);
     let pairs = ScenePairs::load(&scene, pair_seed)?;
+    // The run's own scene, whose pair lists have changed since: the numbers are not the
+    // run's (the split is judged as it is now, which may be what is wanted).
+    let same_scene = loaded.metadata.get("scene_fingerprint").is_some_and(|fp| crate::data::fingerprint::scene(&scene).is_ok_and(|now| now == *fp));
+    if same_scene && loaded.metadata.get("pairs_fingerprint").is_some_and(|fp| *fp != pairs.fingerprint()) {
+        eprintln!("warning: the scene's pairs ({}) are not those the checkpoint's run was trained and tested on: its {split} split is judged as it is now", pairs.source);
+    }
     let list = pairs.split(split).ok_or_else(|| Error::Training(format!("--split expects train, validation or test, got {split:?}")))?;
     if list.is_empty() {
         return Err(Error::Training(format!("{}: the {split} split has no pairs", scene.display())));

@@ -228,6 +228,9 @@ fn checkpoint_metadata(cfg: &TrainConfig, best: Option<(f64, u64)>) -> Metadata 
         m.insert("scene_fingerprint".into(), fp.clone());
     }
     m.insert("pair_seed".into(), cfg.pair_seed.to_string());
+    if let Some(fp) = &cfg.pairs_fingerprint {
+        m.insert("pairs_fingerprint".into(), fp.clone());
+    }
     if cfg.crop_rotation {
         // Its predictions are between crop-turned cameras: eval turns them back.
         m.insert("crop_rotation".into(), "true".into());
