@@ -122,6 +122,18 @@ pub struct SafeTensors {
 }
 
 pub fn read_safetensors(path: &Path) -> Result<SafeTensors> {
+    if path.is_dir() {
+        // A run folder given for one of its checkpoints: name them.
+        let mut inside: Vec<String> = std::fs::read_dir(path)
+            .map(|entries| entries.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.ends_with(".safetensors")).collect())
+            .unwrap_or_default();
+        inside.sort();
+        let choice = match inside.as_slice() {
+            [] => "it holds none".to_string(),
+            names => format!("it holds {}", names.join(", ")),
+        };
+        return Err(input_err(path, None, format!("is a folder, not a checkpoint file ({choice})")));
+    }
     let bytes = std::fs::read(path).map_err(|e| input_err(path, None, format!("cannot read: {e}")))?;
     let bad = |what: String| input_err(path, None, format!("not a valid checkpoint: {what}"));
     if bytes.len() < 8 {

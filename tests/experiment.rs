@@ -510,6 +510,7 @@ fn bad_input_fails_in_one_line() {
     let no_focals = dir.join("no-focals");
     copy_scene(scene(), &no_focals);
     std::fs::remove_file(no_focals.join("reconstruction.nvm")).unwrap();
+    let junk_is_a_file = format!("junk.safetensors: is a file: --resume takes the run folder ({} holds this one)", dir.display());
     // Wrong arguments exit with 2, failures while running (a file, the device) with 1.
     let cases: Vec<(Vec<&str>, i32, &str)> = vec![
         (vec!["train", "--bogus"], 2, "unexpected argument '--bogus'"),
@@ -529,7 +530,10 @@ fn bad_input_fails_in_one_line() {
         (vec!["eval", "--checkpoint", junk.to_str().unwrap(), "--scene", scene().to_str().unwrap()], 1, "not a valid checkpoint"),
         (vec!["eval", "--scene", scene().to_str().unwrap()], 2, "required arguments were not provided: --checkpoint"),
         (vec!["predict", "--checkpoint", junk.to_str().unwrap(), "a.png"], 2, "predict needs two images"),
-        (vec!["train", "--resume", missing.to_str().unwrap()], 1, "cannot read the run's config"),
+        (vec!["train", "--resume", missing.to_str().unwrap()], 1, "no-such-scene: no such run folder to resume"),
+        (vec!["train", "--resume", junk.to_str().unwrap()], 1, &junk_is_a_file),
+        (vec!["train", "--resume", dir.to_str().unwrap()], 1, "holds no run to resume (no config.json)"),
+        (vec!["eval", "--checkpoint", dir.to_str().unwrap()], 1, "is a folder, not a checkpoint file (it holds junk.safetensors)"),
         (vec!["report", missing.to_str().unwrap()], 1, "train writes it when a run ends"),
         (vec!["baseline", "--scene", scene().to_str().unwrap(), "--features", "orb"], 2, "invalid value 'orb' for '--features"),
         (vec!["baseline", "--scene", no_focals.to_str().unwrap(), "--out", dir.to_str().unwrap()], 1, "reconstruction.nvm: cannot read: No such file or directory (os error 2) (the keypoint baseline takes each frame's focal length from it"),

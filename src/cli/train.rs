@@ -428,7 +428,7 @@ pub fn train(a: TrainArgs) -> Outcome {
 
     let (run, cfg, resume) = if let Some(dir) = &a.resume {
         let run = RunDir(dir.clone());
-        let mut cfg = TrainConfig::load(&run.config())?;
+        let mut cfg = run.config_to_resume()?;
         if let Some(s) = a.steps {
             cfg.steps = s;
         }

@@ -32,6 +32,21 @@ use std::time::Instant;
 pub struct RunDir(pub PathBuf);
 
 impl RunDir {
+    /// The config of the run to resume in this folder, or what is wrong with the folder.
+    pub fn config_to_resume(&self) -> Result<TrainConfig> {
+        if self.0.is_file() {
+            let folder = self.0.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            return Err(input_err(&self.0, None, format!("is a file: --resume takes the run folder ({} holds this one)", folder.display())));
+        }
+        if !self.0.exists() {
+            return Err(input_err(&self.0, None, "no such run folder to resume"));
+        }
+        if !self.config().exists() {
+            return Err(input_err(&self.0, None, "holds no run to resume (no config.json)"));
+        }
+        TrainConfig::load(&self.config())
+    }
+
     pub fn config(&self) -> PathBuf {
         self.0.join("config.json")
     }
@@ -308,10 +323,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     let early_lock = if run.0.is_dir() { Some(run.lock()?) } else { None };
     let fresh = !opts.resume || !run.last().exists();
     let cfg = if opts.resume {
-        if !run.config().exists() {
-            return Err(input_err(&run.0, None, "holds no run to resume (no config.json)"));
-        }
-        let mut saved = TrainConfig::load(&run.config())?;
+        let mut saved = run.config_to_resume()?;
         saved.steps = cfg.steps;
         if let Some(scene) = &opts.scene {
             saved.scene = scene.clone();
