@@ -63,6 +63,24 @@ fn synth_then_pairs_on_the_rendered_scene() {
     let lines = err.lines().filter(|l| l.starts_with("rendering")).count();
     assert!((2..=11).contains(&lines), "{lines} progress lines: {err}");
     assert!(dir.join("seq3/frame00025.png").exists() && dir.join("reconstruction.nvm").exists());
+    // A scene synth did not render (the ShopFacade pose files here) is not written over
+    // without --force; its own render is.
+    let photos = scratch("synth-photos");
+    std::fs::create_dir_all(&photos).unwrap();
+    for f in ["dataset_train.txt", "dataset_test.txt"] {
+        std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("data/cambridge/ShopFacade").join(f), photos.join(f)).unwrap();
+    }
+    let small = ["--frames", "4", "--train-seqs", "1", "--test-seqs", "1", "--width", "32", "--height", "24", "--points", "10"];
+    let (code, _, err) = run(&[&["synth", "--out", photos.to_str().unwrap()][..], &small].concat());
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("holds a scene that synth did not render (no pair_kinds.txt)") && err.contains("--force"), "{err}");
+    let kept = std::fs::read(photos.join("dataset_train.txt")).unwrap();
+    assert_eq!(kept, std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("data/cambridge/ShopFacade/dataset_train.txt")).unwrap());
+    let (code, _, err) = run(&[&["synth", "--out", photos.to_str().unwrap(), "--force"][..], &small].concat());
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = run(&[&["synth", "--out", photos.to_str().unwrap()][..], &small].concat());
+    assert_eq!(code, 0, "a render is written over: {err}");
+    let _ = std::fs::remove_dir_all(&photos);
 
     let (code, out, err) = run(&["pairs", "--scene", d]);
     assert_eq!(code, 0, "{out}{err}");

@@ -168,8 +168,8 @@ pub fn params(a: ParamsArgs) -> Outcome {
 // Given twice, the last one counts (as in most tools, and in scripts that append options).
 #[command(args_override_self = true, after_long_help = synth_defaults())]
 pub struct SynthArgs {
-    /// The scene folder to write (created; a scene already there is replaced, and the files
-    /// derived from it removed).
+    /// The scene folder to write (created; a scene rendered there before is replaced, and
+    /// the files derived from it removed; any other scene needs --force).
     #[arg(long)]
     out: PathBuf,
     /// Start from the built-in job's street (32 training and 4 test walks, test frames at
@@ -215,6 +215,10 @@ pub struct SynthArgs {
     /// Render along the trajectories of a Cambridge scene's pose files instead of walks.
     #[arg(long)]
     poses: Option<PathBuf>,
+    /// Write into a scene that synth did not render (photos, an import), whose pose files
+    /// and frames of the same names are then replaced.
+    #[arg(long)]
+    force: bool,
 }
 
 /// `synth --help`'s table of the two starting points' values, read from them.
@@ -285,6 +289,16 @@ pub fn synth(a: SynthArgs) -> Outcome {
         ..d.clone()
     };
     cfg.check().map_err(usage)?;
+    // Every render writes its pair kinds: a scene without them is someone's photos.
+    let a_scene = ["dataset_train.txt", "dataset_test.txt"].iter().any(|f| a.out.join(f).exists());
+    if a_scene && !a.out.join(synth::kinds::FILE).exists() && !a.force {
+        return Err(input_err(
+            &a.out,
+            None,
+            format!("holds a scene that synth did not render (no {}): its pose files and frames would be replaced; choose another --out, or give --force", synth::kinds::FILE),
+        )
+        .into());
+    }
     // The shared progress line: redrawn on a terminal, one line per tenth in a log.
     let mut bar: Option<Progress> = None;
     let summary = synth::generate(&a.out, &cfg, |done, total| {
