@@ -65,6 +65,29 @@ fn train_resume_eval_predict_report() {
     for p in v["plots"].as_array().unwrap() {
         assert_png(Path::new(p.as_str().unwrap()));
     }
+    // Each pair's true and estimated relative poses beside its errors, one CSV line each:
+    // the errors follow from the two poses, and `predict` on the pair gives the estimate.
+    let pairs_csv = std::fs::read_to_string(run_dir.join("eval_last_test_pairs.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = pairs_csv.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len() as u64, v["summary"]["pairs"].as_u64().unwrap() + 1, "{pairs_csv}");
+    assert_eq!(rows[0][..4], ["image_a", "image_b", "true_tx_m", "true_ty_m"]);
+    let numbers = |row: &[&str], from: usize, n: usize| row[from..from + n].iter().map(|x| x.parse::<f64>().unwrap()).collect::<Vec<f64>>();
+    for row in &rows[1..] {
+        let (t, q, t_hat, q_hat) = (numbers(row, 2, 3), numbers(row, 5, 4), numbers(row, 9, 3), numbers(row, 12, 4));
+        let distance = t.iter().zip(&t_hat).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+        assert!((distance - row[16].parse::<f64>().unwrap()).abs() < 1e-4, "{row:?}");
+        let dot = q.iter().zip(&q_hat).map(|(a, b)| a * b).sum::<f64>().abs().min(1.0);
+        assert!((2.0 * dot.acos().to_degrees() - row[17].parse::<f64>().unwrap()).abs() < 0.05, "{row:?}");
+        assert_eq!(row[19], "false", "{row:?}");
+    }
+    let pair = (scene().join(rows[1][0]), scene().join(rows[1][1]));
+    let (code, out, err) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), pair.0.to_str().unwrap(), pair.1.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{out}{err}");
+    let predicted: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let as_f64 = |key: &str| predicted[key].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect::<Vec<f64>>();
+    for (got, want) in as_f64("translation_m").iter().chain(&as_f64("rotation_wxyz")).zip(numbers(&rows[1], 9, 7)) {
+        assert!((got - want).abs() < 1e-3, "predict {got} against eval's {want}: {out}");
+    }
     // Another scene, its frames of another shape: judged all the same (each crop minus the
     // mean's centre, as `predict` does), and said to be unlike the training frames.
     let other = dir.join("other_scene");
@@ -190,6 +213,13 @@ fn train_resume_eval_predict_report() {
     let (code, out, err) = run(&["baseline", "--scene", scene().to_str().unwrap(), "--split", "test", "--mode", "full", "--out", bl.to_str().unwrap(), "--quiet"]);
     assert_eq!(code, 0, "{out}{err}");
     let bl_json = bl.join("baseline_surf_full_test_results.json");
+    // The baseline's lines too: a failure has no estimate and says why.
+    let bl_csv = std::fs::read_to_string(bl.join("baseline_surf_full_test_pairs.csv")).unwrap();
+    for line in bl_csv.lines().skip(1) {
+        let row: Vec<&str> = line.splitn(21, ',').collect();
+        assert_eq!(row[19] == "true", row[9].is_empty(), "{line}");
+        assert_eq!(row[19] == "true", row[20].starts_with('"'), "{line}");
+    }
     let report_dir = dir.join("report");
     let (code, out, err) = run(&["report", r, "--baseline", bl_json.to_str().unwrap(), "--out", report_dir.to_str().unwrap()]);
     assert_eq!(code, 0, "{out}{err}");

@@ -43,6 +43,9 @@ impl FeatureKind {
 /// consistent with the true geometry (all of them, and the ones the pose was fitted to).
 pub struct PairOutcome {
     pub errors: PairErrors,
+    /// The pose found (its translation the direction found times the true |T|: keypoints
+    /// give no scale); none for a failure.
+    pub estimate: Option<(glam::DVec3, glam::DQuat)>,
     pub failure: Option<String>,
     pub inliers: usize,
     pub correct_share: Option<(f64, f64)>,
@@ -97,8 +100,11 @@ pub fn evaluate_pairs(
         let all = matches(fa, fb, cfg);
         let correct_share = correct_share(&all, a, b, (t, q), cfg.threshold, cfg.keep_matches);
         let out = match estimate_from(&all, fa, ka, fb, kb, cfg) {
-            Ok(e) => PairOutcome { errors: PairErrors::of(e.direction * t.length(), e.rotation, t, q), failure: None, inliers: e.inliers, correct_share },
-            Err(why) => PairOutcome { errors: PairErrors::failure(t), failure: Some(why.to_string()), inliers: 0, correct_share },
+            Ok(e) => {
+                let found = (e.direction * t.length(), e.rotation);
+                PairOutcome { errors: PairErrors::of(found.0, found.1, t, q), estimate: Some(found), failure: None, inliers: e.inliers, correct_share }
+            }
+            Err(why) => PairOutcome { errors: PairErrors::failure(t), estimate: None, failure: Some(why.to_string()), inliers: 0, correct_share },
         };
         progress("pairs", done.fetch_add(1, Ordering::Relaxed) + 1, pairs.len());
         Ok(out)

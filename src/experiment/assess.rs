@@ -2,7 +2,7 @@
 //! checkpoint's own mean image and frame size, predicted, and their errors gathered as an
 //! `Evaluation` (the same results files, tables and plots as every method's).
 
-use super::evaluate::evaluate;
+use super::evaluate::{errors_of, estimate};
 use super::progress::Progress;
 use super::report::Evaluation;
 use super::train::{mean_from_checkpoint, short_side_from_checkpoint, CropFocals};
@@ -50,10 +50,12 @@ pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: 
     let started = std::time::Instant::now();
     // A model trained on crop-turned labels predicts between the crops' cameras.
     let crop_focals = (loaded.metadata.get("crop_rotation").map(String::as_str) == Some("true")).then(|| CropFocals::read(&scene, list)).transpose()?;
-    let errors = evaluate(&loaded.model, &scene, list, &mean, short_side, crops, crop_focals.as_ref(), |done, _| progress.update(done as u64, ""))?;
+    let estimates = estimate(&loaded.model, &scene, list, &mean, short_side, crops, crop_focals.as_ref(), |done, _| progress.update(done as u64, ""))?;
     progress.finish();
     let step = loaded.optimizer.step;
-    let mut eval = Evaluation::new(loaded.model.config.variant.paper_name(), &pairs.scene.name(), split, &format!("{}, step {step}", path.display()), list, &errors);
+    let errors = errors_of(&estimates, list);
+    let mut eval = Evaluation::new(loaded.model.config.variant.paper_name(), &pairs.scene.name(), split, &format!("{}, step {step}", path.display()), list, &errors)
+        .with_estimates(estimates.into_iter().map(Some));
     eval.seconds_per_pair = Some(started.elapsed().as_secs_f64() / list.len() as f64);
     Ok(eval)
 }

@@ -59,13 +59,8 @@ pub fn eval_loader_config(model: &Model, short_side: u32, batch: usize) -> Loade
     }
 }
 
-/// Predicts every pair and returns its errors, in the list's order. `crops` 1 judges the
-/// centre crop; more average the relative poses predicted from that many crops spaced
-/// evenly along the frames' long side (PoseNet's dense test-time cropping: a centre crop
-/// of a wide frame sees half of it). A model trained with crop-turned labels
-/// (`--crop-rotation`) predicts the pose between the cameras that look through the crops:
-/// given `crop_focals`, each prediction is turned back to the frames' cameras before the
-/// average. `progress(done, total)` counts pairs times crops.
+/// Predicts every pair and returns its errors, in the list's order (`estimate`, then each
+/// estimate against the pair's true relative pose).
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     model: &Model,
@@ -75,8 +70,42 @@ pub fn evaluate(
     short_side: u32,
     crops: usize,
     crop_focals: Option<&CropFocals>,
-    mut progress: impl FnMut(usize, usize),
+    progress: impl FnMut(usize, usize),
 ) -> Result<Vec<PairErrors>> {
+    let estimates = estimate(model, scene_root, pairs, mean, short_side, crops, crop_focals, progress)?;
+    Ok(errors_of(&estimates, pairs))
+}
+
+/// Each estimate's errors against its pair's true relative pose.
+pub fn errors_of(estimates: &[(DVec3, DQuat)], pairs: &[PairRecord]) -> Vec<PairErrors> {
+    estimates
+        .iter()
+        .zip(pairs)
+        .map(|(&(t_hat, q_hat), pair)| {
+            let (t, q) = pair.relative();
+            PairErrors::of(t_hat, q_hat, t, q)
+        })
+        .collect()
+}
+
+/// Predicts every pair's relative pose (T in camera B's frame, q), in the list's order.
+/// `crops` 1 reads the centre crop; more average the relative poses predicted from that
+/// many crops spaced evenly along the frames' long side (PoseNet's dense test-time
+/// cropping: a centre crop of a wide frame sees half of it). A model trained with
+/// crop-turned labels (`--crop-rotation`) predicts the pose between the cameras that look
+/// through the crops: given `crop_focals`, each prediction is turned back to the frames'
+/// cameras before the average. `progress(done, total)` counts pairs times crops.
+#[allow(clippy::too_many_arguments)]
+pub fn estimate(
+    model: &Model,
+    scene_root: &Path,
+    pairs: &[PairRecord],
+    mean: &MeanImage,
+    short_side: u32,
+    crops: usize,
+    crop_focals: Option<&CropFocals>,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Vec<(DVec3, DQuat)>> {
     let crops = crops.max(1);
     let mut predictions: Vec<Vec<(DVec3, DQuat)>> = vec![Vec::with_capacity(crops); pairs.len()];
     // One decode per frame for all crop positions.
@@ -90,15 +119,7 @@ pub fn evaluate(
             progress(c * pairs.len() + done, crops * pairs.len());
         })?;
     }
-    Ok(predictions
-        .iter()
-        .zip(pairs)
-        .map(|(poses, pair)| {
-            let (t_hat, q_hat) = average_pose(poses);
-            let (t, q) = pair.relative();
-            PairErrors::of(t_hat, q_hat, t, q)
-        })
-        .collect())
+    Ok(predictions.iter().map(|poses| average_pose(poses)).collect())
 }
 
 /// Predicts every pair from crops at `at` along the long side, in the list's order.

@@ -48,7 +48,7 @@ pub fn evaluate_split(pairs: &ScenePairs, split: &str, kind: FeatureKind, cfg: &
         cfg.threshold,
         if cfg.refine { ", refined on the inliers" } else { "" }
     );
-    let mut eval = Evaluation::new(&label, &pairs.scene.name(), split, &source, list, &errors);
+    let mut eval = Evaluation::new(&label, &pairs.scene.name(), split, &source, list, &errors).with_estimates(outcomes.iter().map(|o| o.estimate));
     for (p, o) in eval.pairs.iter_mut().zip(&outcomes) {
         p.failure = o.failure.clone();
         p.correct_share = o.correct_share.map(|s| s.0);

@@ -31,6 +31,26 @@ pub struct PairResult {
     pub true_distance_m: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub true_rotation_deg: Option<f64>,
+    /// The true relative pose, and the one the method gave (none for a failure). Older
+    /// results lack them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth: Option<RelativePose>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimate: Option<RelativePose>,
+}
+
+/// A relative pose as results hold it: camera B from camera A, x_B = R x_A + T, T in metres
+/// in B's frame, R as a unit quaternion (w, x, y, z).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RelativePose {
+    pub translation_m: [f64; 3],
+    pub rotation_wxyz: [f64; 4],
+}
+
+impl RelativePose {
+    pub fn of(t: glam::DVec3, q: glam::DQuat) -> RelativePose {
+        RelativePose { translation_m: t.to_array(), rotation_wxyz: crate::geometry::wxyz(q) }
+    }
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -71,11 +91,51 @@ impl Evaluation {
                         correct_share_kept: None,
                         true_distance_m: Some(t.length()),
                         true_rotation_deg: Some(crate::geometry::rotation_angle_deg(q)),
+                        truth: Some(RelativePose::of(t, q)),
+                        estimate: None,
                     }
                 })
                 .collect(),
             seconds_per_pair: None,
         }
+    }
+
+    /// Each pair's estimated relative pose (none where the method gave none), in order.
+    pub fn with_estimates(mut self, estimates: impl IntoIterator<Item = Option<(glam::DVec3, glam::DQuat)>>) -> Evaluation {
+        for (p, e) in self.pairs.iter_mut().zip(estimates) {
+            p.estimate = e.map(|(t, q)| RelativePose::of(t, q));
+        }
+        self
+    }
+
+    /// One line per pair, for a spreadsheet or a plot: the frames, the true and estimated
+    /// relative poses (blank where there is none) and the errors.
+    pub fn pairs_csv(&self) -> String {
+        let mut out = String::from(
+            "image_a,image_b,true_tx_m,true_ty_m,true_tz_m,true_qw,true_qx,true_qy,true_qz,tx_m,ty_m,tz_m,qw,qx,qy,qz,translation_error_m,rotation_error_deg,direction_error_deg,failed,failure\n",
+        );
+        let pose = |p: &Option<RelativePose>| match p {
+            Some(p) => p.translation_m.iter().chain(&p.rotation_wxyz).map(|v| format!("{v:.6}")).collect::<Vec<_>>().join(","),
+            None => ",,,,,,".into(),
+        };
+        for p in &self.pairs {
+            let e = &p.errors;
+            // A failure's reason may hold commas: quoted, quotes doubled (RFC 4180).
+            let failure = p.failure.as_deref().map_or(String::new(), |f| format!("\"{}\"", f.replace('"', "\"\"")));
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{:.6},{:.6},{:.6},{},{failure}",
+                p.image_a,
+                p.image_b,
+                pose(&p.truth),
+                pose(&p.estimate),
+                e.translation_m,
+                e.rotation_deg,
+                e.direction_deg,
+                e.failed
+            );
+        }
+        out
     }
 
     pub fn errors(&self) -> Vec<PairErrors> {
@@ -174,12 +234,14 @@ pub fn cumulative_plots(dir: &Path, prefix: &str, evals: &[&Evaluation]) -> Resu
     Ok(written)
 }
 
-/// Writes `<prefix>results.json`, `<prefix>results.txt` and the cumulative plots of one
-/// evaluation into `dir`; returns the paths of the JSON file and the plots.
+/// Writes `<prefix>results.json`, `<prefix>results.txt`, `<prefix>pairs.csv` and the
+/// cumulative plots of one evaluation into `dir`; returns the paths of the JSON file and
+/// the plots.
 pub fn write_evaluation(dir: &Path, prefix: &str, eval: &Evaluation) -> Result<(PathBuf, Vec<PathBuf>)> {
     let json = dir.join(format!("{prefix}results.json"));
     crate::fsutil::write_atomic(&json, serde_json::to_string_pretty(eval).expect("results serialise").as_bytes())?;
     crate::fsutil::write_atomic(&dir.join(format!("{prefix}results.txt")), eval.table().as_bytes())?;
+    crate::fsutil::write_atomic(&dir.join(format!("{prefix}pairs.csv")), eval.pairs_csv().as_bytes())?;
     let plots = cumulative_plots(dir, prefix, &[eval])?;
     Ok((json, plots))
 }
@@ -218,4 +280,39 @@ pub fn compare(evals: &[Evaluation], out: &Path) -> Result<(String, Vec<PathBuf>
     }
     crate::fsutil::write_atomic(&out.join("report.txt"), table.as_bytes())?;
     Ok((table, files))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Pose;
+    use glam::{DQuat, DVec3};
+
+    /// A pair with an estimate gives both poses; a failure blanks its estimate and quotes
+    /// its reason (commas and quotes in it kept by RFC 4180's doubling).
+    #[test]
+    fn the_pairs_csv_holds_both_poses_and_quotes_a_failures_reason() {
+        let frame = |x: f64| Pose::new(DVec3::new(x, 0.0, 0.0), DQuat::IDENTITY);
+        let pairs = vec![
+            PairRecord { image_a: "seq1/frame00001.png".into(), pose_a: frame(0.0), image_b: "seq1/frame00007.png".into(), pose_b: frame(2.0), source: None },
+            PairRecord { image_a: "seq1/frame00002.png".into(), pose_a: frame(0.0), image_b: "seq1/frame00009.png".into(), pose_b: frame(3.0), source: None },
+        ];
+        let (t, q) = pairs[0].relative();
+        let t_hat = t + DVec3::new(0.0, 0.5, 0.0);
+        let errors = [PairErrors::of(t_hat, q, t, q), PairErrors::failure(pairs[1].relative().0)];
+        let mut eval = Evaluation::new("m", "scene", "test", "src", &pairs, &errors).with_estimates([Some((t_hat, q)), None]);
+        eval.pairs[1].failure = Some("too few matches, \"2\" of 5".into());
+        let csv = eval.pairs_csv();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 3, "{csv}");
+        let first: Vec<&str> = lines[1].split(',').collect();
+        assert_eq!(first.len(), 21, "{csv}");
+        assert_eq!(first[..2], ["seq1/frame00001.png", "seq1/frame00007.png"]);
+        let true_t: Vec<f64> = first[2..5].iter().map(|v| v.parse().unwrap()).collect();
+        assert_eq!(true_t, t.to_array());
+        assert_eq!(first[10].parse::<f64>().unwrap(), t_hat.y);
+        assert_eq!(first[16], "0.500000");
+        assert_eq!((first[19], first[20]), ("false", ""));
+        assert!(lines[2].ends_with(",,,,,,,6.000000,180.000000,180.000000,true,\"too few matches, \"\"2\"\" of 5\""), "{}", lines[2]);
+    }
 }
