@@ -174,6 +174,7 @@ fn import_writes_a_scene_or_fails_in_one_line() {
     assert_eq!(code, 0, "{stdout}{err}");
     assert!(stdout.contains("4 training frames, 2 test frames") && stdout.contains("next: rpnet-gpu train --scene"), "{stdout}");
     assert!(err.contains("warning: camera 3 (SIMPLE_RADIAL) has radial distortion"), "{err}");
+    assert!(err.contains("copying 6/6 ["), "progress is shown: {err}");
     // The written scene is one every command reads: its pair lists.
     let (code, stdout, err) = run(&["pairs", "--scene", o]);
     assert_eq!(code, 0, "{stdout}{err}");

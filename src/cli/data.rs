@@ -390,7 +390,15 @@ pub fn import(a: ImportArgs) -> Outcome {
         None => return Err(usage(format!("--test-fraction {} must lie strictly between 0 and 1", a.test_fraction))),
     };
     let cfg = ImportConfig { model: a.colmap, images: a.images, out: a.out, scale, test, link: a.link, sequence_length: a.sequence_length.map(|n| n as usize) };
-    let summary = import::import(&cfg)?;
+    let verb = if a.link { "linking" } else { "copying" };
+    let mut bar: Option<Progress> = None;
+    let summary = import::import(&cfg, |done, total| {
+        let bar = bar.get_or_insert_with(|| Progress::new(verb, 0, total as u64, false));
+        bar.update(done as u64, "frames");
+        if done == total {
+            bar.finish();
+        }
+    })?;
     for w in &summary.warnings {
         eprintln!("warning: {w}");
     }

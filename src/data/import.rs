@@ -77,7 +77,7 @@ struct Planned<'a> {
 
 /// Reads the model, checks every image, and writes the scene. Nothing is written unless
 /// all of the model and every image listed are sound.
-pub fn import(cfg: &ImportConfig) -> Result<ImportSummary> {
+pub fn import(cfg: &ImportConfig, mut progress: impl FnMut(usize, usize)) -> Result<ImportSummary> {
     let model = colmap::read_model(&cfg.model)?;
     if cfg.out.join("dataset_train.txt").exists() || cfg.out.join("dataset_test.txt").exists() {
         return Err(input_err(&cfg.out, None, "already holds a scene (dataset_*.txt); import into a new folder"));
@@ -180,8 +180,10 @@ pub fn import(cfg: &ImportConfig) -> Result<ImportSummary> {
         let dir = cfg.out.join(seq);
         std::fs::create_dir_all(&dir).map_err(|e| input_err(&dir, None, format!("cannot create: {e}")))?;
     }
-    for p in &planned {
+    // The pose files come last: an import cut short leaves none, so it can be run again.
+    for (i, p) in planned.iter().enumerate() {
         place_frame(&p.source, &cfg.out.join(&p.frame), cfg.link)?;
+        progress(i + 1, planned.len());
     }
     let poses: Vec<Pose> = planned.iter().map(|p| scaled(p.image.pose(), scale)).collect();
     let pick = |want_test: bool| -> Vec<(&str, Pose)> { (0..planned.len()).filter(|i| test[*i] == want_test).map(|i| (planned[i].frame.as_str(), poses[i])).collect() };
