@@ -1,15 +1,49 @@
 //! Ctrl-C (or SIGTERM) during training: the run keeps its place. While a stoppable section
-//! runs (`Stoppable`, around the training loop), the binary's signal handler (main.rs)
-//! only asks for a stop (`take_signal`); the loop sees it between steps (`requested`),
-//! writes a checkpoint at the step it reached and returns `Error::Interrupted`. Outside
-//! such a section the signal ends the process as it always would (a render or a keypoint
-//! row has nothing to save). A second signal ends the process at once.
+//! runs (`Stoppable`, the training loop from the end of its first step), the binary's
+//! signal handler (main.rs) only asks for a stop (`take_signal`); the loop sees it between
+//! steps (`requested`), writes a checkpoint at the step it reached and returns
+//! `Error::Interrupted`. During a start's first step (`FirstStep`: on a new machine a
+//! minute of compiling) a stop would keep nothing that is not kept already (the run's last
+//! checkpoint is where the step began; the kernels compiled so far are in the shader
+//! cache), so the process ends at once, saying so. Outside both the signal ends the process
+//! as it always would (a render or a keypoint row has nothing to save). A second signal
+//! ends the process at once.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-/// Stoppable sections running now (the replicas' threads share their trainer's).
+/// Stoppable sections running now (the replicas' threads share their trainer's), and
+/// training loops still in their first step.
 static SECTIONS: AtomicUsize = AtomicUsize::new(0);
+static FIRST_STEPS: AtomicUsize = AtomicUsize::new(0);
 static REQUESTED: AtomicBool = AtomicBool::new(false);
+
+/// Marks a training loop's first step while it lives.
+pub struct FirstStep(());
+
+impl FirstStep {
+    #[allow(clippy::new_without_default)]
+    pub fn new() -> FirstStep {
+        FIRST_STEPS.fetch_add(1, Ordering::SeqCst);
+        FirstStep(())
+    }
+}
+
+impl Drop for FirstStep {
+    fn drop(&mut self) {
+        FIRST_STEPS.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+/// What a Ctrl-C or SIGTERM means now.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Signal {
+    /// Taken as a stop request: training stops after the step under way.
+    Stop,
+    /// A training start's first step: ending now loses nothing (say so, then end).
+    NothingToKeep,
+    /// No training: the signal's default.
+    Default,
+}
 
 /// Marks a stoppable section while it lives.
 pub struct Stoppable(());
@@ -28,15 +62,17 @@ impl Drop for Stoppable {
     }
 }
 
-/// For the signal handler (async-signal-safe: two atomics): true when a stoppable section
-/// takes the signal as a stop request, false when the process should end as the signal's
-/// default would.
-pub fn take_signal() -> bool {
-    if SECTIONS.load(Ordering::SeqCst) == 0 {
-        return false;
+/// For the signal handler (async-signal-safe: atomics only): a stop request where a
+/// stoppable section takes one (then recorded), else whether ending loses anything.
+pub fn take_signal() -> Signal {
+    if SECTIONS.load(Ordering::SeqCst) > 0 {
+        REQUESTED.store(true, Ordering::SeqCst);
+        return Signal::Stop;
     }
-    REQUESTED.store(true, Ordering::SeqCst);
-    true
+    if FIRST_STEPS.load(Ordering::SeqCst) > 0 {
+        return Signal::NothingToKeep;
+    }
+    Signal::Default
 }
 
 /// Whether a stop was asked for; the request is consumed.

@@ -27,15 +27,24 @@ fn main() -> ExitCode {
 /// default. Either way the next such signal gets the default (ends the process at once).
 #[cfg(unix)]
 extern "C" fn on_stop_signal(sig: libc::c_int) {
-    // Only async-signal-safe calls: atomics, signal(), raise().
+    use rpnet_gpu::interrupt::Signal;
+    // Only async-signal-safe calls: atomics, signal(), write(), raise().
     unsafe {
         libc::signal(sig, libc::SIG_DFL);
-        if rpnet_gpu::interrupt::take_signal() {
-            // A step can take a while (the first compiles the kernels): say it was heard.
-            const HEARD: &[u8] = b"\nstopping after this step with a checkpoint (Ctrl-C again stops at once, losing the steps since the last one)\n";
-            libc::write(2, HEARD.as_ptr().cast(), HEARD.len());
-        } else {
-            libc::raise(sig);
+        match rpnet_gpu::interrupt::take_signal() {
+            Signal::Stop => {
+                // A step can take a while: say it was heard.
+                const HEARD: &[u8] = b"\nstopping after this step with a checkpoint (Ctrl-C again stops at once, losing the steps since the last one)\n";
+                libc::write(2, HEARD.as_ptr().cast(), HEARD.len());
+            }
+            Signal::NothingToKeep => {
+                const ENDED: &[u8] = b"\nstopped in this start's first step: no step is lost (the run goes on from its last checkpoint, or starts again with none) and the kernels compiled so far stay in the shader cache\n";
+                libc::write(2, ENDED.as_ptr().cast(), ENDED.len());
+                libc::raise(sig);
+            }
+            Signal::Default => {
+                libc::raise(sig);
+            }
         }
     }
 }

@@ -391,6 +391,13 @@ fn the_built_in_job_cut_short_resumes_when_run_again() {
     // Done (its comparison written), it is nobody's to resume.
     assert!(first.join("comparison/comparison.json").exists());
     assert!(builtin::unfinished_run(&runs, "rpnet", &wanted(4, 1)).is_none());
+    // Stopped in its first step (Ctrl-C then ends it at once, before any checkpoint), a
+    // job's run is taken up at step 0.
+    let stub = runs.join("rpnet-7");
+    std::fs::create_dir_all(&stub).unwrap();
+    std::fs::copy(first.join("config.json"), stub.join("config.json")).unwrap();
+    assert_eq!(builtin::unfinished_run(&runs, "rpnet", &wanted(4, 1)).map(|(r, step)| (r.0, step)), Some((stub.clone(), 0)));
+    std::fs::remove_dir_all(&stub).unwrap();
     // Resumed by hand, a job's run ends with the job's comparison too, here one stopped
     // after training (cut short in its evaluation or keypoint rows): nothing to train.
     let (code, stdout, stderr) = job("2", &["--no-eval", "--seed", "3"]);

@@ -101,6 +101,34 @@ fn ctrl_c_stops_a_run_with_a_checkpoint_at_its_step() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Ctrl-C in a start's first step (its kernels set up: seconds here, a minute on a new
+/// machine) ends the process at once, saying that nothing is lost; the run then starts
+/// again in its folder.
+#[test]
+fn ctrl_c_in_the_first_step_ends_at_once_losing_nothing() {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = scratch("ctrl-c-first");
+    let r = dir.join("run");
+    let args = [train_args(r.to_str().unwrap(), "5000"), vec!["--no-eval", "--validate-every", "0"]].concat();
+    let child = command().args(&args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let log = || std::fs::read_to_string(r.join("train.log")).unwrap_or_default();
+    let waited = std::time::Instant::now();
+    while !log().contains("the first step compiles the kernels") {
+        assert!(waited.elapsed().as_secs() < 300, "the run did not start in 300 s");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) }, 0);
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.signal(), Some(libc::SIGINT), "ended by the signal: {err}");
+    assert!(err.contains("stopped in this start's first step: no step is lost"), "{err}");
+    assert!(!r.join("last.safetensors").exists() && std::fs::read_to_string(r.join("metrics.jsonl")).unwrap_or_default().is_empty(), "no step was taken");
+    let (code, out, err) = run(&["train", "--resume", r.to_str().unwrap(), "--steps", "2", "--quiet", "--no-eval"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert_eq!(metrics_steps(&r), [0, 1]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A stop asked for during a run's last step (here before it, taken when that step ends)
 /// still stops it, after the step's checkpoint, instead of going on to what follows
 /// training; a request outside training is no stop request at all.
@@ -109,7 +137,7 @@ fn a_stop_asked_during_the_last_step_is_still_a_stop() {
     use rpnet_gpu::experiment::config::TrainConfig;
     use rpnet_gpu::experiment::train::{self, RunDir, TrainOptions};
     use rpnet_gpu::interrupt;
-    assert!(!interrupt::take_signal(), "no training: the signal keeps its default");
+    assert_eq!(interrupt::take_signal(), interrupt::Signal::Default, "no training: the signal keeps its default");
     let dir = scratch("stop-last");
     let run = RunDir(dir.join("run"));
     let mut cfg = TrainConfig::quick(rpnet_gpu::nn::googlenet::Variant::RpNet, scene(), true);

@@ -85,7 +85,8 @@ pub fn unfinished_run(runs: &Path, stem: &str, cfg: &TrainConfig) -> Option<(Run
         if (TrainConfig { history: Vec::new(), steps: 0, pairs_fingerprint: None, ..saved } != wanted) || run.0.join("comparison").join("comparison.json").exists() {
             return None;
         }
-        let step: u64 = crate::checkpoint::read_safetensors(&run.last()).ok()?.metadata.get("step")?.parse().ok()?;
+        // No checkpoint: stopped in its first step (it starts again in its folder).
+        let step: u64 = if run.last().exists() { crate::checkpoint::read_safetensors(&run.last()).ok()?.metadata.get("step")?.parse().ok()? } else { 0 };
         // Held by a trainer that is still running: not this job's to take.
         let free = run.lock().is_ok();
         (free && step <= cfg.steps).then_some((run, step))

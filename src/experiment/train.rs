@@ -395,6 +395,9 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     let a = gpu.adapter();
     cfg.history.push(crate::experiment::config::Invocation::now(opts.command.clone(), format!("{} ({}, {})", a.name, a.backend, a.device_type), start));
     cfg.save(&run.config())?;
+    // Ctrl-C from here to the end of this start's first step ends the process (nothing to
+    // keep), from then on it stops between steps with a checkpoint (crate::interrupt).
+    let mut first_step = Some(crate::interrupt::FirstStep::new());
     let mut replicas = Replicas::new(Replica { gpu: gpu.clone(), model, opt }, opts.replicas.max(1))?;
     truncate_log(&run.metrics(), start)?;
     truncate_log(&run.validation(), start)?;
@@ -446,8 +449,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     let mut last_loss = f32::NAN;
     let mut last_saved = start;
     let mut first_step_seconds = None;
-    // Ctrl-C from here on stops between steps with a checkpoint (crate::interrupt).
-    let stoppable = crate::interrupt::Stoppable::new();
+    let mut stoppable = None;
     let stopped = |step: u64, progress: &mut Progress| {
         progress.finish();
         let stop = Error::Interrupted { run: run.0.clone(), step, steps: cfg.steps };
@@ -469,6 +471,10 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
             Error::TooLarge { .. } => Error::Training(format!("{e}; try a smaller --batch")),
             e => e,
         })?;
+        if first_step.is_some() {
+            stoppable = Some(crate::interrupt::Stoppable::new());
+            first_step = None;
+        }
         // Every checkpoint written is verified finite (checkpoint::save refuses others), so
         // the one named here is one a resume or an eval can use.
         let diverged = |what: String, progress: &mut Progress| {
@@ -539,7 +545,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
             return Err(stopped(done, &mut progress));
         }
     }
-    drop(stoppable);
+    drop((first_step, stoppable));
     // A signal between the last step's check and the end of the section: still a stop
     // (the last step's checkpoint is written).
     if crate::interrupt::requested() {
