@@ -392,7 +392,7 @@ pub fn import(a: ImportArgs) -> Outcome {
     let cfg = ImportConfig { model: a.colmap, images: a.images, out: a.out, scale, test, link: a.link, sequence_length: a.sequence_length.map(|n| n as usize) };
     let verb = if a.link { "linking" } else { "copying" };
     let mut bar: Option<Progress> = None;
-    let summary = import::import(&cfg, |done, total| {
+    let summary = import::import_with_progress(&cfg, |done, total| {
         let bar = bar.get_or_insert_with(|| Progress::new(verb, 0, total as u64, false));
         bar.update(done as u64, "frames");
         if done == total {

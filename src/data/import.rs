@@ -77,7 +77,12 @@ struct Planned<'a> {
 
 /// Reads the model, checks every image, and writes the scene. Nothing is written unless
 /// all of the model and every image listed are sound.
-pub fn import(cfg: &ImportConfig, mut progress: impl FnMut(usize, usize)) -> Result<ImportSummary> {
+pub fn import(cfg: &ImportConfig) -> Result<ImportSummary> {
+    import_with_progress(cfg, |_, _| {})
+}
+
+/// `import`, reporting `progress(done, total)` frames as they are copied or linked.
+pub fn import_with_progress(cfg: &ImportConfig, mut progress: impl FnMut(usize, usize)) -> Result<ImportSummary> {
     let model = colmap::read_model(&cfg.model)?;
     if cfg.out.join("dataset_train.txt").exists() || cfg.out.join("dataset_test.txt").exists() {
         return Err(input_err(&cfg.out, None, "already holds a scene (dataset_*.txt); import into a new folder"));
