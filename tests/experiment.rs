@@ -621,6 +621,23 @@ fn the_experiment_command_compares_every_variant_with_the_keypoints() {
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("comparison.json")).unwrap()).unwrap();
     assert_eq!(json["summaries"].as_array().unwrap().len(), 6);
     assert!(!json["by_kind"].as_array().unwrap().is_empty(), "the tiny scene's pairs have kinds");
+    // Pair by pair, every method's errors side by side with the pair's kind: the columns
+    // are each method's own results.
+    let csv = std::fs::read_to_string(out.join("pairs.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
+    let header = &rows[0];
+    assert_eq!(header[..5], ["image_a", "image_b", "kind", "true_distance_m", "true_rotation_deg"]);
+    for m in ["posenet", "rpnet", "rpnetp", "rpnetfc", "surfsmall", "surffull"] {
+        assert!(header.contains(&format!("{m}_rotation_error_deg").as_str()), "{m}: {:?}", header);
+    }
+    assert_eq!(rows.len() as u64, json["pairs"].as_u64().unwrap() + 1);
+    let rpnet: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("rpnet/test_results.json")).unwrap()).unwrap();
+    let column = header.iter().position(|h| *h == "rpnet_translation_error_m").unwrap();
+    for (row, pair) in rows[1..].iter().zip(rpnet["pairs"].as_array().unwrap()) {
+        assert_eq!((row[0], row[1]), (pair["image_a"].as_str().unwrap(), pair["image_b"].as_str().unwrap()));
+        assert!((row[column].parse::<f64>().unwrap() - pair["errors"]["translation_m"].as_f64().unwrap()).abs() < 1e-6, "{row:?}");
+        assert!(!row[2].is_empty(), "a pair without its kind: {row:?}");
+    }
     // Where the time went: each variant, each keypoint row, the comparison.
     let names = ["PoseNet (trained, evaluated)", "RPNet (trained, evaluated)", "RPNet+ (trained, evaluated)", "RPNetFC (trained, evaluated)", "SURFSmall (classical)", "SURFFull (classical)", "comparison"];
     assert_eq!(stage_names(&out), names);

@@ -17,7 +17,8 @@ pub struct ExperimentArgs {
     /// The scene folder (Cambridge layout).
     #[arg(long)]
     scene: PathBuf,
-    /// Each variant's quick config (minutes on a CPU) instead of the authors' settings.
+    /// Each variant's quick config (minutes on a CPU) instead of the authors' settings (`train
+    /// --help` lists both configs' values).
     #[arg(long)]
     quick: bool,
     /// The report's folder, with each run's [default: experiments/SCENE-quick or -paper].

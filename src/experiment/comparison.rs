@@ -25,8 +25,8 @@ fn keypoint_reference(evals: &[Evaluation]) -> Option<&Evaluation> {
 }
 
 /// Writes the comparison of `evals` (same pairs, same order) into `dir`: report.txt (the
-/// text), comparison.json, median_{rotation,translation,direction}.png (Fig. 2) and
-/// cdf_*.png with CSVs (Fig. 3). Pair kinds come from the scene's pair_kinds.txt, if any.
+/// text), comparison.json, pairs.csv (every method's errors pair by pair),
+/// median_{rotation,translation,direction}.png (Fig. 2) and cdf_*.png with CSVs (Fig. 3). Pair kinds come from the scene's pair_kinds.txt, if any.
 pub fn write(evals: &[Evaluation], scene: &Path, dir: &Path) -> Result<Comparison> {
     let first = evals.first().ok_or_else(|| Error::Training("nothing to compare".into()))?;
     for e in evals {
@@ -55,7 +55,39 @@ pub fn write(evals: &[Evaluation], scene: &Path, dir: &Path) -> Result<Compariso
         "keypoint_reference": split.reference,
     });
     crate::fsutil::write_atomic(&json, serde_json::to_string_pretty(&value).expect("serialises").as_bytes())?;
+    let csv = dir.join("pairs.csv");
+    crate::fsutil::write_atomic(&csv, pairs_csv(evals, kinds.as_ref()).as_bytes())?;
     files.push(report);
     files.push(json);
+    files.push(csv);
     Ok(Comparison { text, split, files })
+}
+
+/// A method's name as a column prefix: "SURFFull (classical)" -> "surffull".
+fn column_prefix(method: &str) -> String {
+    let name = method.split(" (").next().unwrap_or(method);
+    name.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else if c == '+' { 'p' } else { '_' }).collect()
+}
+
+/// One line per pair with every method's errors side by side, its kind and the size of its
+/// true pose (the floor's errors): where one method fails and another holds, pair by pair.
+fn pairs_csv(evals: &[Evaluation], kinds: Option<&std::collections::HashMap<(String, String), kinds::PairKind>>) -> String {
+    use std::fmt::Write as _;
+    let mut out = String::from("image_a,image_b,kind,true_distance_m,true_rotation_deg");
+    for e in evals {
+        let m = column_prefix(&e.method);
+        let _ = write!(out, ",{m}_translation_error_m,{m}_rotation_error_deg,{m}_direction_error_deg,{m}_failed");
+    }
+    out.push('\n');
+    let number = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
+    for (i, p) in evals[0].pairs.iter().enumerate() {
+        let kind = kinds.and_then(|k| k.get(&(p.image_a.clone(), p.image_b.clone()))).map_or("", |k| k.name());
+        let _ = write!(out, "{},{},{kind},{},{}", p.image_a, p.image_b, number(p.true_distance_m), number(p.true_rotation_deg));
+        for e in evals {
+            let x = &e.pairs[i].errors;
+            let _ = write!(out, ",{:.6},{:.6},{:.6},{}", x.translation_m, x.rotation_deg, x.direction_deg, x.failed);
+        }
+        out.push('\n');
+    }
+    out
 }
