@@ -67,6 +67,7 @@ fn train_resume_eval_predict_report() {
     }
     // Each pair's true and estimated relative poses beside its errors, one CSV line each:
     // the errors follow from the two poses, and `predict` on the pair gives the estimate.
+    assert_eq!(v["pairs_csv"].as_str().map(Path::new), Some(run_dir.join("eval_last_test_pairs.csv").as_path()), "{out}");
     let pairs_csv = std::fs::read_to_string(run_dir.join("eval_last_test_pairs.csv")).unwrap();
     let rows: Vec<Vec<&str>> = pairs_csv.lines().map(|l| l.split(',').collect()).collect();
     assert_eq!(rows.len() as u64, v["summary"]["pairs"].as_u64().unwrap() + 1, "{pairs_csv}");
@@ -224,6 +225,9 @@ fn train_resume_eval_predict_report() {
     let (code, out, err) = run(&["report", r, "--baseline", bl_json.to_str().unwrap(), "--out", report_dir.to_str().unwrap()]);
     assert_eq!(code, 0, "{out}{err}");
     assert!(out.contains("RPNet (run)") && out.contains("SURFFull (classical)"), "{out}");
+    // Of the same test pairs: their errors side by side.
+    let side_by_side = std::fs::read_to_string(report_dir.join("pairs.csv")).unwrap();
+    assert!(side_by_side.lines().next().unwrap().contains(",rpnet_translation_error_m,") && side_by_side.contains(",surffull_rotation_error_deg,"), "{side_by_side}");
     for f in ["median_rotation.png", "median_translation.png", "median_direction.png", "cdf_rotation.png", "cdf_translation.png"] {
         assert_png(&report_dir.join(f));
     }

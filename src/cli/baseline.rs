@@ -87,13 +87,18 @@ pub fn baseline(a: BaselineArgs) -> Outcome {
     // A folder of their own, as runs have runs/: eight files would litter the working directory.
     let out = a.out.clone().unwrap_or_else(|| Path::new("baselines").join(a.scene.canonicalize().ok().and_then(|p| p.file_name().map(|n| n.to_owned())).unwrap_or_else(|| "scene".into())));
     std::fs::create_dir_all(&out).map_err(|e| rpnet_gpu::error::input_err(&out, None, format!("cannot create: {e}")))?;
-    let (json, plots) = report::write_evaluation(&out, &prefix, &eval)?;
+    let written = report::write_evaluation(&out, &prefix, &eval)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "summary": eval.summary, "floor": eval.floor, "seconds_per_pair": eval.seconds_per_pair, "results": json, "plots": plots })).expect("serialises"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "summary": eval.summary, "floor": eval.floor, "seconds_per_pair": eval.seconds_per_pair, "results": written.results, "pairs_csv": written.pairs, "plots": written.plots }))
+                .expect("serialises")
+        );
     } else {
         print!("{}", eval.table());
-        println!("{:.3} s per pair; results: {}", eval.seconds_per_pair.unwrap_or(0.0), json.display());
-        for p in plots {
+        println!("{:.3} s per pair; results: {}", eval.seconds_per_pair.unwrap_or(0.0), written.results.display());
+        println!("pairs: {}", written.pairs.display());
+        for p in &written.plots {
             println!("plot: {}", p.display());
         }
     }

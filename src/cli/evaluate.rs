@@ -7,7 +7,7 @@ use glam::{DQuat, DVec3};
 use rpnet_gpu::checkpoint;
 use rpnet_gpu::data::pairs::scene_relative;
 use rpnet_gpu::data::preprocess;
-use rpnet_gpu::experiment::assess;
+use rpnet_gpu::experiment::{assess, comparison};
 use rpnet_gpu::experiment::evaluate::predict_relative;
 use rpnet_gpu::experiment::report::{self, Evaluation};
 use rpnet_gpu::experiment::train::{mean_from_checkpoint, short_side_from_checkpoint};
@@ -54,13 +54,14 @@ pub fn eval(a: EvalArgs) -> Outcome {
     let eval = assess::evaluate_checkpoint(&gpu, &a.checkpoint, a.scene.as_deref(), &a.split, a.crops as usize, a.quiet || a.json)?;
     let out = a.out.clone().unwrap_or_else(|| a.checkpoint.parent().map(Path::to_path_buf).unwrap_or_default());
     let stem = a.checkpoint.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let (json, plots) = report::write_evaluation(&out, &format!("eval_{stem}_{}_", a.split), &eval)?;
+    let written = report::write_evaluation(&out, &format!("eval_{stem}_{}_", a.split), &eval)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "summary": eval.summary, "floor": eval.floor, "results": json, "plots": plots })).expect("serialises"));
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "summary": eval.summary, "floor": eval.floor, "results": written.results, "pairs_csv": written.pairs, "plots": written.plots })).expect("serialises"));
     } else {
         print!("{}", eval.table());
-        println!("results: {}", json.display());
-        for p in plots {
+        println!("results: {}", written.results.display());
+        println!("pairs: {}", written.pairs.display());
+        for p in &written.plots {
             println!("plot: {}", p.display());
         }
     }
@@ -332,7 +333,13 @@ pub fn report(a: ReportArgs) -> Outcome {
     for file in &a.baseline {
         evals.push(Evaluation::load(file)?);
     }
-    let (table, files) = report::compare(&evals, &a.out)?;
+    let (table, mut files) = report::compare(&evals, &a.out)?;
+    // Of the same pairs (one scene's split): their errors side by side, pair by pair.
+    if evals.iter().all(|e| comparison::same_pairs(&evals[0], e)) {
+        let csv = a.out.join("pairs.csv");
+        rpnet_gpu::fsutil::write_atomic(&csv, comparison::pairs_csv(&evals, None).as_bytes())?;
+        files.push(csv);
+    }
     print!("{table}");
     println!("written to {}: {}", a.out.display(), files.iter().filter_map(|f| f.file_name()).map(|f| f.to_string_lossy()).collect::<Vec<_>>().join(", "));
     Ok(ExitCode::SUCCESS)

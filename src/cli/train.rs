@@ -512,16 +512,16 @@ pub fn train(a: TrainArgs) -> Outcome {
     }
     let checkpoint = run.final_checkpoint(cfg.test_checkpoint);
     let eval = assess::evaluate_checkpoint(&gpu, &checkpoint, Some(&cfg.scene), "test", 1, quiet)?;
-    let (json, plots) = report::write_evaluation(&run.0, "test_", &eval)?;
+    let written = report::write_evaluation(&run.0, "test_", &eval)?;
     stages.end("evaluation");
     if builtin {
-        return builtin_comparison(eval, &cfg, &run, &json, quiet, stages);
+        return builtin_comparison(eval, &cfg, &run, &written.results, quiet, stages);
     }
     println!("{} test pairs of {} ({})", eval.summary.pairs, eval.scene, eval.source);
     println!("{}", table_header());
     println!("{}", table_row(&eval.summary));
     println!("{}", table_row(&eval.floor));
-    println!("results: {} (plots: {})", json.display(), plots.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+    println!("{}", written.describe());
     Ok(ExitCode::SUCCESS)
 }
 

@@ -29,11 +29,8 @@ fn keypoint_reference(evals: &[Evaluation]) -> Option<&Evaluation> {
 /// median_{rotation,translation,direction}.png (Fig. 2) and cdf_*.png with CSVs (Fig. 3). Pair kinds come from the scene's pair_kinds.txt, if any.
 pub fn write(evals: &[Evaluation], scene: &Path, dir: &Path) -> Result<Comparison> {
     let first = evals.first().ok_or_else(|| Error::Training("nothing to compare".into()))?;
-    for e in evals {
-        let same = e.pairs.len() == first.pairs.len() && e.pairs.iter().zip(&first.pairs).all(|(a, b)| a.image_a == b.image_a && a.image_b == b.image_b);
-        if !same {
-            return Err(Error::Training(format!("{} and {} were evaluated on different pairs; compare them on the same split", first.method, e.method)));
-        }
+    if let Some(e) = evals.iter().find(|e| !same_pairs(first, e)) {
+        return Err(Error::Training(format!("{} and {} were evaluated on different pairs; compare them on the same split", first.method, e.method)));
     }
     std::fs::create_dir_all(dir).map_err(|e| crate::error::input_err(dir, None, format!("cannot create: {e}")))?;
     let (table, mut files) = compare(evals, dir)?;
@@ -63,19 +60,29 @@ pub fn write(evals: &[Evaluation], scene: &Path, dir: &Path) -> Result<Compariso
     Ok(Comparison { text, split, files })
 }
 
-/// A method's name as a column prefix: "SURFFull (classical)" -> "surffull".
-fn column_prefix(method: &str) -> String {
-    let name = method.split(" (").next().unwrap_or(method);
-    name.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else if c == '+' { 'p' } else { '_' }).collect()
+/// Whether two evaluations are of the same pairs in the same order.
+pub fn same_pairs(a: &Evaluation, b: &Evaluation) -> bool {
+    a.pairs.len() == b.pairs.len() && a.pairs.iter().zip(&b.pairs).all(|(x, y)| x.image_a == y.image_a && x.image_b == y.image_b)
 }
 
-/// One line per pair with every method's errors side by side, its kind and the size of its
-/// true pose (the floor's errors): where one method fails and another holds, pair by pair.
-fn pairs_csv(evals: &[Evaluation], kinds: Option<&std::collections::HashMap<(String, String), kinds::PairKind>>) -> String {
+/// The methods' names as column prefixes: "SURFFull (classical)" -> "surffull", "RPNet+"
+/// -> "rpnetp"; where two would share one (runs of one variant), their whole names.
+fn column_prefixes(evals: &[Evaluation]) -> Vec<String> {
+    let clean = |name: &str| -> String {
+        let s: String = name.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else if c == '+' { 'p' } else { '_' }).collect();
+        s.split('_').filter(|w| !w.is_empty()).collect::<Vec<_>>().join("_")
+    };
+    let short: Vec<String> = evals.iter().map(|e| clean(e.method.split(" (").next().unwrap_or(&e.method))).collect();
+    short.iter().zip(evals).map(|(s, e)| if short.iter().filter(|o| *o == s).count() > 1 { clean(&e.method) } else { s.clone() }).collect()
+}
+
+/// One line per pair with every method's errors side by side, its kind (when known) and
+/// the size of its true pose (the floor's errors): where one method fails and another
+/// holds, pair by pair. The evaluations must be of the same pairs in the same order.
+pub fn pairs_csv(evals: &[Evaluation], kinds: Option<&std::collections::HashMap<(String, String), kinds::PairKind>>) -> String {
     use std::fmt::Write as _;
     let mut out = String::from("image_a,image_b,kind,true_distance_m,true_rotation_deg");
-    for e in evals {
-        let m = column_prefix(&e.method);
+    for m in column_prefixes(evals) {
         let _ = write!(out, ",{m}_translation_error_m,{m}_rotation_error_deg,{m}_direction_error_deg,{m}_failed");
     }
     out.push('\n');
@@ -90,4 +97,17 @@ fn pairs_csv(evals: &[Evaluation], kinds: Option<&std::collections::HashMap<(Str
         out.push('\n');
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Names become column prefixes; two runs of one variant keep their whole names apart.
+    #[test]
+    fn column_prefixes_are_short_and_distinct() {
+        let eval = |method: &str| Evaluation::new(method, "scene", "test", "src", &[], &[]);
+        let evals: Vec<Evaluation> = ["RPNet (rpnet-1)", "RPNet (rpnet-2)", "RPNet+ (quick)", "SURFFull (classical)"].iter().map(|m| eval(m)).collect();
+        assert_eq!(column_prefixes(&evals), ["rpnet_rpnet_1", "rpnet_rpnet_2", "rpnetp", "surffull"]);
+    }
 }

@@ -234,16 +234,34 @@ pub fn cumulative_plots(dir: &Path, prefix: &str, evals: &[&Evaluation]) -> Resu
     Ok(written)
 }
 
+/// The files `write_evaluation` wrote.
+pub struct Written {
+    /// `<prefix>results.json`: everything, pair by pair.
+    pub results: PathBuf,
+    /// `<prefix>pairs.csv`: a line per pair.
+    pub pairs: PathBuf,
+    /// The cumulative plots (PNG; their CSVs beside them).
+    pub plots: Vec<PathBuf>,
+}
+
+impl Written {
+    /// "results: R, pairs: P (plots: ...)" for a command's last lines.
+    pub fn describe(&self) -> String {
+        let plots: Vec<String> = self.plots.iter().map(|p| p.display().to_string()).collect();
+        format!("results: {}, pairs: {} (plots: {})", self.results.display(), self.pairs.display(), plots.join(", "))
+    }
+}
+
 /// Writes `<prefix>results.json`, `<prefix>results.txt`, `<prefix>pairs.csv` and the
-/// cumulative plots of one evaluation into `dir`; returns the paths of the JSON file and
-/// the plots.
-pub fn write_evaluation(dir: &Path, prefix: &str, eval: &Evaluation) -> Result<(PathBuf, Vec<PathBuf>)> {
-    let json = dir.join(format!("{prefix}results.json"));
-    crate::fsutil::write_atomic(&json, serde_json::to_string_pretty(eval).expect("results serialise").as_bytes())?;
+/// cumulative plots of one evaluation into `dir`.
+pub fn write_evaluation(dir: &Path, prefix: &str, eval: &Evaluation) -> Result<Written> {
+    let results = dir.join(format!("{prefix}results.json"));
+    crate::fsutil::write_atomic(&results, serde_json::to_string_pretty(eval).expect("results serialise").as_bytes())?;
     crate::fsutil::write_atomic(&dir.join(format!("{prefix}results.txt")), eval.table().as_bytes())?;
-    crate::fsutil::write_atomic(&dir.join(format!("{prefix}pairs.csv")), eval.pairs_csv().as_bytes())?;
+    let pairs = dir.join(format!("{prefix}pairs.csv"));
+    crate::fsutil::write_atomic(&pairs, eval.pairs_csv().as_bytes())?;
     let plots = cumulative_plots(dir, prefix, &[eval])?;
-    Ok((json, plots))
+    Ok(Written { results, pairs, plots })
 }
 
 /// Several evaluations side by side: the table (medians, then shares under thresholds) and,
