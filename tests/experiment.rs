@@ -89,6 +89,34 @@ fn train_resume_eval_predict_report() {
     for (got, want) in as_f64("translation_m").iter().chain(&as_f64("rotation_wxyz")).zip(numbers(&rows[1], 9, 7)) {
         assert!((got - want).abs() < 1e-3, "predict {got} against eval's {want}: {out}");
     }
+    // A list in the authors' format carries the cameras' poses: `predict` then judges each
+    // pair as eval did, and gives the medians beside the floors.
+    let poses: std::collections::HashMap<String, String> = std::fs::read_to_string(scene().join("dataset_test.txt"))
+        .unwrap()
+        .lines()
+        .skip(3)
+        .filter_map(|l| l.split_once(' ').map(|(name, pose)| (name.to_string(), pose.to_string())))
+        .collect();
+    let authors_list = dir.join("authors_pairs.txt");
+    let mut text = String::from("Visual Landmark Dataset V1\nImageFile, Camera Position [X Y Z W P Q R] ImageFile, Camera Position [X Y Z W P Q R]\n\n");
+    for row in &rows[1..3] {
+        text += &format!("{} {} {} {}\n", scene().join(row[0]).display(), poses[row[0]], scene().join(row[1]).display(), poses[row[1]]);
+    }
+    std::fs::write(&authors_list, text).unwrap();
+    let judged = dir.join("judged.json");
+    let (code, out, err) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), "--pairs", authors_list.to_str().unwrap(), "--out", judged.to_str().unwrap()]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(err.contains("against the list's poses (2 of 2 pairs):") && err.contains("floor (T = 0, identity R)"), "{err}");
+    let judged: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&judged).unwrap()).unwrap();
+    assert_eq!(judged["summary"]["pairs"], 2, "{judged}");
+    for (k, row) in rows[1..3].iter().enumerate() {
+        let e = &judged["pairs"][k]["errors"];
+        assert!((e["translation_m"].as_f64().unwrap() - row[16].parse::<f64>().unwrap()).abs() < 1e-3, "{e} against {row:?}");
+        assert!((e["rotation_deg"].as_f64().unwrap() - row[17].parse::<f64>().unwrap()).abs() < 0.01, "{e} against {row:?}");
+    }
+    let (code, out, _) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), "--pairs", authors_list.to_str().unwrap()]);
+    assert_eq!(code, 0);
+    assert!(out.lines().next().unwrap().ends_with(",translation_error_m,rotation_error_deg,direction_error_deg") && out.lines().nth(1).unwrap().split(',').count() == 14, "{out}");
     // Another scene, its frames of another shape: judged all the same (each crop minus the
     // mean's centre, as `predict` does), and said to be unlike the training frames.
     let other = dir.join("other_scene");
@@ -551,6 +579,9 @@ fn bad_input_fails_in_one_line() {
     let no_focals = dir.join("no-focals");
     copy_scene(scene(), &no_focals);
     std::fs::remove_file(no_focals.join("reconstruction.nvm")).unwrap();
+    let bad_pose_list = dir.join("bad_poses.txt");
+    std::fs::write(&bad_pose_list, "Visual Landmark Dataset V1\nImageFile, Camera Position [X Y Z W P Q R]\n\nseq1/frame00001.png 1 2 x 1 0 0 0 seq1/frame00002.png 1 2 3 1 0 0 0\n").unwrap();
+    let bad_pose = format!("{}:4: field Z is not a number: \"x\"", bad_pose_list.display());
     let junk_is_a_file = format!("junk.safetensors: is a file: --resume takes the run folder ({} holds this one)", dir.display());
     // Wrong arguments exit with 2, failures while running (a file, the device) with 1.
     let cases: Vec<(Vec<&str>, i32, &str)> = vec![
@@ -575,6 +606,7 @@ fn bad_input_fails_in_one_line() {
         (vec!["train", "--resume", junk.to_str().unwrap()], 1, &junk_is_a_file),
         (vec!["train", "--resume", dir.to_str().unwrap()], 1, "holds no run to resume (no config.json)"),
         (vec!["eval", "--checkpoint", dir.to_str().unwrap()], 1, "is a folder, not a checkpoint file (it holds junk.safetensors)"),
+        (vec!["predict", "--checkpoint", junk.to_str().unwrap(), "--pairs", bad_pose_list.to_str().unwrap()], 1, &bad_pose),
         (vec!["report", missing.to_str().unwrap()], 1, "train writes it when a run ends"),
         (vec!["baseline", "--scene", scene().to_str().unwrap(), "--features", "orb"], 2, "invalid value 'orb' for '--features"),
         (vec!["baseline", "--scene", no_focals.to_str().unwrap(), "--out", dir.to_str().unwrap()], 1, "reconstruction.nvm: cannot read: No such file or directory (os error 2) (the keypoint baseline takes each frame's focal length from it"),

@@ -5,13 +5,15 @@ use super::{open_gpu, usage, Failure, Outcome};
 use clap::Args;
 use glam::{DQuat, DVec3};
 use rpnet_gpu::checkpoint;
+use rpnet_gpu::data::cambridge::parse_pose;
 use rpnet_gpu::data::pairs::scene_relative;
 use rpnet_gpu::data::preprocess;
 use rpnet_gpu::experiment::{assess, comparison};
 use rpnet_gpu::experiment::evaluate::predict_relative;
 use rpnet_gpu::experiment::report::{self, Evaluation};
 use rpnet_gpu::experiment::train::{mean_from_checkpoint, short_side_from_checkpoint};
-use rpnet_gpu::geometry::{rotation_angle_deg, wxyz};
+use rpnet_gpu::geometry::{relative_pose, rotation_angle_deg, wxyz};
+use rpnet_gpu::metrics::{floor_summary, table_header, table_row, PairErrors, Summary};
 use rpnet_gpu::tensor::Tensor;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -72,7 +74,8 @@ pub fn eval(a: EvalArgs) -> Outcome {
 #[command(after_help = "Give two photos, or --pairs with a list. A list holds one pair a line: two image paths, or the \
     authors' 16-column format (path and 7 pose numbers, twice; its three header lines are skipped). Relative paths are \
     taken from the list's folder; a 16-column path that is not found there is looked up as its trailing seqN/frame.png. \
-    Results go to --out (.json: JSON, else CSV) or, as CSV, to stdout. A photo unlike the training frames (another \
+    With the cameras' poses (16 columns) each pair also gets its errors, and their medians beside the no-image floors go \
+    to stderr (and to the JSON's `summary` and `floor`). Results go to --out (.json: JSON, else CSV) or, as CSV, to stdout. A photo unlike the training frames (another \
     orientation or shape, or smaller than the network reads) is still predicted, with a warning on stderr and in the \
     JSON's `warnings`: the network knows only its training camera.")]
 pub struct PredictArgs {
@@ -108,21 +111,29 @@ struct Prediction {
     q: DQuat,
     /// What makes the pair unlike the training pairs (`pair_warnings`).
     warnings: Vec<String>,
+    /// Against the list's poses, where it gives them.
+    errors: Option<PairErrors>,
 }
 
 impl Prediction {
     fn json(&self) -> serde_json::Value {
         let dir = if self.t.length() > 0.0 { self.t / self.t.length() } else { self.t };
-        serde_json::json!({
+        let mut v = serde_json::json!({
             "image_a": self.a, "image_b": self.b,
             "rotation_wxyz": wxyz(self.q), "rotation_deg": rotation_angle_deg(self.q),
             "translation_m": self.t.to_array(), "distance_m": self.t.length(), "direction": dir.to_array(),
             "warnings": self.warnings,
-        })
+        });
+        if let Some(e) = &self.errors {
+            v["errors"] = serde_json::json!(e);
+        }
+        v
     }
 }
 
 const CSV_HEADER: &str = "image_a,image_b,qw,qx,qy,qz,rotation_deg,tx_m,ty_m,tz_m,distance_m";
+/// Added when the list gives the cameras' poses.
+const CSV_ERRORS: &str = ",translation_error_m,rotation_error_deg,direction_error_deg";
 
 fn csv_field(p: &Path) -> String {
     let s = p.display().to_string();
@@ -164,9 +175,9 @@ fn report_warnings(results: &[Prediction], to_json: bool) {
 }
 
 pub fn predict(a: PredictArgs) -> Outcome {
-    let pairs: Vec<(PathBuf, PathBuf)> = match (&a.pairs, a.images.as_slice()) {
+    let pairs: Vec<ListedPair> = match (&a.pairs, a.images.as_slice()) {
         (Some(list), _) => read_image_pairs(list)?,
-        (None, [x, y]) => vec![(x.clone(), y.clone())],
+        (None, [x, y]) => vec![ListedPair { a: x.clone(), b: y.clone(), truth: None }],
         (None, other) => return Err(usage(format!("predict needs two images (A.png B.png) or --pairs LIST, got {} image(s)", other.len()))),
     };
     if pairs.is_empty() {
@@ -184,7 +195,7 @@ pub fn predict(a: PredictArgs) -> Outcome {
         let n = chunk.len();
         let mut input = vec![0.0f32; 2 * n * per_image];
         let mut warnings = Vec::with_capacity(n);
-        for (i, (x, y)) in chunk.iter().enumerate() {
+        for (i, ListedPair { a: x, b: y, .. }) in chunk.iter().enumerate() {
             let mut sizes = [(0, 0); 2];
             // First images, then second ones: the Siamese batch layout.
             for (side, (slot, path)) in [(i, x), (n + i, y)].into_iter().enumerate() {
@@ -197,12 +208,19 @@ pub fn predict(a: PredictArgs) -> Outcome {
             warnings.push(pair_warnings((x, y), sizes, &mean, short));
         }
         let tensor = Tensor::from_slice(&gpu, &[2 * n, 3, crop, crop], &input)?;
-        for (((x, y), (t, q)), warnings) in chunk.iter().zip(predict_relative(&loaded.model, &tensor)?).zip(warnings) {
+        for ((pair, (t, q)), warnings) in chunk.iter().zip(predict_relative(&loaded.model, &tensor)?).zip(warnings) {
             let q = rpnet_gpu::geometry::w_positive(q);
-            results.push(Prediction { a: x.clone(), b: y.clone(), t, q, warnings });
+            let errors = pair.truth.map(|(t_true, q_true)| PairErrors::of(t, q, t_true, q_true));
+            results.push(Prediction { a: pair.a.clone(), b: pair.b.clone(), t, q, warnings, errors });
         }
     }
     report_warnings(&results, a.out.as_ref().is_some_and(|o| is_json(o)));
+    // A list with the cameras' poses is a test: its medians beside the no-image floors.
+    let judged: Vec<PairErrors> = results.iter().filter_map(|p| p.errors).collect();
+    let summary = (!judged.is_empty()).then(|| {
+        let floor = floor_summary(pairs.iter().filter_map(|p| p.truth));
+        (Summary::of(loaded.model.config.variant.paper_name(), &judged), floor)
+    });
     let seconds = started.elapsed().as_secs_f64();
     if a.pairs.is_none() {
         let p = &results[0];
@@ -222,14 +240,19 @@ pub fn predict(a: PredictArgs) -> Outcome {
     }
     let text = match &a.out {
         Some(out) if is_json(out) => {
-            let v = serde_json::json!({ "checkpoint": a.checkpoint, "pairs": results.iter().map(Prediction::json).collect::<Vec<_>>() });
+            let mut v = serde_json::json!({ "checkpoint": a.checkpoint, "pairs": results.iter().map(Prediction::json).collect::<Vec<_>>() });
+            if let Some((summary, floor)) = &summary {
+                v["summary"] = serde_json::json!(summary);
+                v["floor"] = serde_json::json!(floor);
+            }
             serde_json::to_string_pretty(&v).expect("serialises") + "\n"
         }
         _ => {
-            let mut s = format!("{CSV_HEADER}\n");
+            let with_errors = summary.is_some();
+            let mut s = format!("{CSV_HEADER}{}\n", if with_errors { CSV_ERRORS } else { "" });
             for p in &results {
                 let w = wxyz(p.q);
-                let _ = writeln!(
+                let _ = write!(
                     s,
                     "{},{},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.4},{:.4}",
                     csv_field(&p.a),
@@ -244,6 +267,14 @@ pub fn predict(a: PredictArgs) -> Outcome {
                     p.t.z,
                     p.t.length()
                 );
+                match (&p.errors, with_errors) {
+                    (Some(e), _) => {
+                        let _ = write!(s, ",{:.4},{:.4},{:.4}", e.translation_m, e.rotation_deg, e.direction_deg);
+                    }
+                    (None, true) => s.push_str(",,,"),
+                    (None, false) => {}
+                }
+                s.push('\n');
             }
             s
         }
@@ -251,6 +282,9 @@ pub fn predict(a: PredictArgs) -> Outcome {
     match &a.out {
         Some(out) => rpnet_gpu::fsutil::write_atomic(out, text.as_bytes())?,
         None => print!("{text}"),
+    }
+    if let Some((summary, floor)) = &summary {
+        eprintln!("against the list's poses ({} of {} pairs):\n{}\n{}\n{}", summary.pairs, results.len(), table_header(), table_row(summary), table_row(floor));
     }
     eprintln!(
         "{} pairs in {:.1} s ({:.1} pairs/s){}",
@@ -262,8 +296,16 @@ pub fn predict(a: PredictArgs) -> Outcome {
     Ok(ExitCode::SUCCESS)
 }
 
+/// A pair of a list: its two photos, and their true relative pose where the list gives
+/// the cameras' poses (the authors' 16-column format).
+struct ListedPair {
+    a: PathBuf,
+    b: PathBuf,
+    truth: Option<(DVec3, DQuat)>,
+}
+
 /// A list of image pairs: two paths a line, or the authors' 16-column format.
-fn read_image_pairs(list: &Path) -> Result<Vec<(PathBuf, PathBuf)>, Failure> {
+fn read_image_pairs(list: &Path) -> Result<Vec<ListedPair>, Failure> {
     let text = std::fs::read_to_string(list).map_err(|e| Failure::Runtime(format!("{}: cannot read: {e}", list.display())))?;
     let base = list.parent().unwrap_or(Path::new(""));
     let authors = text.starts_with("Visual Landmark Dataset");
@@ -283,8 +325,11 @@ fn read_image_pairs(list: &Path) -> Result<Vec<(PathBuf, PathBuf)>, Failure> {
             p
         };
         match fields.len() {
-            2 => pairs.push((resolve(fields[0], false), resolve(fields[1], false))),
-            16 => pairs.push((resolve(fields[0], true), resolve(fields[8], true))),
+            2 => pairs.push(ListedPair { a: resolve(fields[0], false), b: resolve(fields[1], false), truth: None }),
+            16 => {
+                let (pose_a, pose_b) = (parse_pose(&fields[1..8], list, i + 1)?, parse_pose(&fields[9..16], list, i + 1)?);
+                pairs.push(ListedPair { a: resolve(fields[0], true), b: resolve(fields[8], true), truth: Some(relative_pose(&pose_a, &pose_b)) });
+            }
             n => {
                 return Err(Failure::Runtime(format!(
                     "{}:{}: expected two image paths or the 16-column format, found {n} fields",

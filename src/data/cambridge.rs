@@ -97,7 +97,7 @@ pub fn sequence_of(image: &str) -> Option<&str> {
 
 /// Parses one `X Y Z W P Q R` pose from seven fields; the quaternion is normalised (real
 /// files hold rows with |q| up to 2).
-pub(crate) fn parse_pose(fields: &[&str], file: &Path, line: usize) -> Result<Pose> {
+pub fn parse_pose(fields: &[&str], file: &Path, line: usize) -> Result<Pose> {
     let mut v = [0.0f64; 7];
     for (i, (slot, text)) in v.iter_mut().zip(fields).enumerate() {
         *slot = text.parse::<f64>().map_err(|_| {
