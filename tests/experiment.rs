@@ -654,6 +654,9 @@ fn the_experiment_command_compares_every_variant_with_the_keypoints() {
         assert_png(&out.join(format!("median_{m}.png")));
         assert_png(&out.join(format!("cdf_{m}.png")));
     }
+    // The networks' errors against the keypoints', a dot per pair.
+    assert_png(&out.join("pairs_rotation.png"));
+    assert_png(&out.join("pairs_translation.png"));
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("comparison.json")).unwrap()).unwrap();
     assert_eq!(json["summaries"].as_array().unwrap().len(), 6);
     assert!(!json["by_kind"].as_array().unwrap().is_empty(), "the tiny scene's pairs have kinds");

@@ -74,7 +74,7 @@ pub fn experiment(a: ExperimentArgs) -> Outcome {
     })
     .map_err(|e| super::go_on_with(e, "the same `rpnet-gpu experiment` command again"))?;
     print!("{}", comparison.text);
-    println!("report: {} (Fig. 2: median_*.png, Fig. 3: cdf_*.png, report.txt, comparison.json; each run's folder beside them)", out.display());
+    println!("report: {} (Fig. 2: median_*.png, Fig. 3: cdf_*.png, pair by pair: pairs.csv, pairs_*.png; report.txt, comparison.json; each run's folder beside them)", out.display());
     println!("{}", stages.line());
     Ok(ExitCode::SUCCESS)
 }

@@ -533,7 +533,7 @@ fn builtin_comparison(eval: Evaluation, cfg: &TrainConfig, run: &RunDir, json: &
     stages.end("keypoint rows and comparison");
     stages.save(&run.0.join("times.json"))?;
     print!("{}", comparison.text);
-    println!("comparison: {} (Fig. 2: median_*.png, Fig. 3: cdf_*.png, report.txt, comparison.json); RPNet's results: {}", dir.display(), json.display());
+    println!("comparison: {} (Fig. 2: median_*.png, Fig. 3: cdf_*.png, pair by pair: pairs.csv, pairs_*.png; report.txt, comparison.json); RPNet's results: {}", dir.display(), json.display());
     println!("{}", verdict.line(cfg.model.variant.paper_name(), cfg.seed));
     println!("{}", stages.line());
     Ok(ExitCode::SUCCESS)

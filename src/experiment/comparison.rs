@@ -25,7 +25,8 @@ fn keypoint_reference(evals: &[Evaluation]) -> Option<&Evaluation> {
 }
 
 /// Writes the comparison of `evals` (same pairs, same order) into `dir`: report.txt (the
-/// text), comparison.json, pairs.csv (every method's errors pair by pair),
+/// text), comparison.json, pairs.csv (every method's errors pair by pair) and
+/// pairs_{rotation,translation}.png (the networks' against the keypoints', pair by pair),
 /// median_{rotation,translation,direction}.png (Fig. 2) and cdf_*.png with CSVs (Fig. 3). Pair kinds come from the scene's pair_kinds.txt, if any.
 pub fn write(evals: &[Evaluation], scene: &Path, dir: &Path) -> Result<Comparison> {
     let first = evals.first().ok_or_else(|| Error::Training("nothing to compare".into()))?;
@@ -54,10 +55,55 @@ pub fn write(evals: &[Evaluation], scene: &Path, dir: &Path) -> Result<Compariso
     crate::fsutil::write_atomic(&json, serde_json::to_string_pretty(&value).expect("serialises").as_bytes())?;
     let csv = dir.join("pairs.csv");
     crate::fsutil::write_atomic(&csv, pairs_csv(evals, kinds.as_ref()).as_bytes())?;
+    if let Some(reference) = keypoint_reference(evals) {
+        files.extend(pair_scatter_plots(evals, reference, dir)?);
+    }
     files.push(report);
     files.push(json);
     files.push(csv);
     Ok(Comparison { text, split, files })
+}
+
+/// `pairs_{rotation,translation}.png`: a dot per pair, each network's error (up) against
+/// the keypoint reference's (across), with the diagonal where they are equal: the pairs
+/// left of it are where keypoints did better, those below it where the network did, and
+/// the keypoints' failures line the right edge (values past the axes sit on them).
+fn pair_scatter_plots(evals: &[Evaluation], reference: &Evaluation, dir: &Path) -> Result<Vec<PathBuf>> {
+    use super::plot::{LinePlot, Series};
+    type Value = fn(&crate::metrics::PairErrors) -> f64;
+    let networks: Vec<&Evaluation> = evals.iter().filter(|e| !e.method.contains("(classical)")).collect();
+    if networks.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut written = Vec::new();
+    let metrics: [(&str, &str, Value, f64); 2] = [("rotation", "deg", |e| e.rotation_deg, 5.0), ("translation", "m", |e| e.translation_m, 1.0)];
+    for (stem, unit, value, min_range) in metrics {
+        let all = networks.iter().chain(std::iter::once(&reference)).flat_map(|e| e.pairs.iter().map(|p| value(&p.errors)));
+        let max = super::report::plot_max(all, min_range);
+        let max = if stem == "rotation" { max.min(180.0) } else { max };
+        let mut series: Vec<Series> = networks
+            .iter()
+            .map(|n| Series {
+                label: n.method.clone(),
+                points: reference.pairs.iter().zip(&n.pairs).map(|(k, p)| (value(&k.errors), value(&p.errors))).collect(),
+                past_axis: None,
+                dots: true,
+            })
+            .collect();
+        series.push(Series { label: "equal errors".into(), points: vec![(0.0, 0.0), (max, max)], past_axis: None, dots: false });
+        let plot = LinePlot {
+            title: format!("{stem} error per pair, {} {} pairs", reference.scene, reference.split),
+            x_label: format!("{} ({unit})", reference.method),
+            y_label: format!("network ({unit})"),
+            x_range: (0.0, max),
+            y_range: (0.0, max),
+            series,
+        };
+        let png = dir.join(format!("pairs_{stem}.png"));
+        plot.save(&png)?;
+        written.push(png);
+    }
+    Ok(written)
 }
 
 /// Whether two evaluations are of the same pairs in the same order.

@@ -14,6 +14,9 @@ pub struct Series {
     /// The share of the values past the x axis's end (a cumulative histogram that has not
     /// reached 1 there): marked at the right edge, so clipped errors are not hidden.
     pub past_axis: Option<f64>,
+    /// A dot per point (a scatter plot; points past an axis sit on its edge) instead of a
+    /// line through them.
+    pub dots: bool,
 }
 
 pub struct LinePlot {
@@ -177,9 +180,16 @@ impl LinePlot {
         text(&mut img, 8, TOP - 16, &self.y_label, ink);
         for (i, s) in self.series.iter().enumerate() {
             let c = PALETTE[i % PALETTE.len()];
-            for w in s.points.windows(2) {
-                if w.iter().all(|p| p.0.is_finite() && p.1.is_finite()) {
-                    line(&mut img, to_px(w[0].0, w[0].1), to_px(w[1].0, w[1].1), c, 2);
+            if s.dots {
+                for &(x, y) in s.points.iter().filter(|p| p.0.is_finite() && p.1.is_finite()) {
+                    let at = to_px(x, y);
+                    line(&mut img, at, at, c, 4);
+                }
+            } else {
+                for w in s.points.windows(2) {
+                    if w.iter().all(|p| p.0.is_finite() && p.1.is_finite()) {
+                        line(&mut img, to_px(w[0].0, w[0].1), to_px(w[1].0, w[1].1), c, 2);
+                    }
                 }
             }
             if let (Some(share), Some(&(_, last_y))) = (s.past_axis.filter(|p| *p > 0.0), s.points.last()) {
@@ -301,9 +311,34 @@ mod tests {
         }
     }
 
+    /// A dotted series draws each point where it lies, one past the axes on their edge; a
+    /// line through the same points draws the segment between them instead.
+    #[test]
+    fn dots_sit_at_their_points_and_past_the_axes_on_the_edge() {
+        let points = vec![(1.0, 1.0), (5.0, 0.5)];
+        let plot = |dots| LinePlot {
+            title: "t".into(),
+            x_label: "x".into(),
+            y_label: "y".into(),
+            x_range: (0.0, 2.0),
+            y_range: (0.0, 2.0),
+            series: vec![Series { label: String::new(), points: points.clone(), past_axis: None, dots }],
+        };
+        let (dots, lines) = (plot(true).render(), plot(false).render());
+        let (pw, ph) = (WIDTH as i64 - LEFT - RIGHT, HEIGHT as i64 - TOP - BOTTOM);
+        let at = |img: &RgbImage, x: i64, y: i64| img.get_pixel(x as u32, y as u32).0;
+        let (centre, edge) = ((LEFT + pw / 2, TOP + ph / 2), (LEFT + pw, TOP + ph - ph / 4));
+        assert_eq!(at(&dots, centre.0, centre.1), PALETTE[0]);
+        assert_eq!(at(&dots, edge.0 - 1, edge.1), PALETTE[0], "the point past the x axis sits on its edge");
+        // Halfway between them: the line passes, the dots leave it blank.
+        let between = ((centre.0 + edge.0) / 2, (centre.1 + edge.1) / 2);
+        assert_eq!(at(&lines, between.0, between.1), PALETTE[0]);
+        assert_ne!(at(&dots, between.0, between.1), PALETTE[0]);
+    }
+
     #[test]
     fn values_past_the_axis_are_marked() {
-        let series = |past| Series { label: "m".into(), points: vec![(0.0, 0.0), (10.0, 0.6)], past_axis: past };
+        let series = |past| Series { label: "m".into(), points: vec![(0.0, 0.0), (10.0, 0.6)], past_axis: past, dots: false };
         let plot = |past| LinePlot { title: "t".into(), x_label: "x".into(), y_label: "y".into(), x_range: (0.0, 10.0), y_range: (0.0, 1.0), series: vec![series(past)] };
         let (marked, plain) = (plot(Some(0.4)).render(), plot(None).render());
         let near_end = (WIDTH as i64 - RIGHT - 80) as u32..(WIDTH as i64 - RIGHT) as u32;

@@ -179,7 +179,7 @@ impl Evaluation {
 
 /// The range a cumulative plot of `values` spans: to the 95th percentile, rounded up, so a
 /// few huge errors do not squash the curve.
-fn plot_max(values: impl Iterator<Item = f64>, floor: f64) -> f64 {
+pub(super) fn plot_max(values: impl Iterator<Item = f64>, floor: f64) -> f64 {
     let mut v: Vec<f64> = values.filter(|x| x.is_finite()).collect();
     v.sort_by(f64::total_cmp);
     let p95 = v.get(((v.len() as f64 * 0.95) as usize).min(v.len().saturating_sub(1))).copied().unwrap_or(1.0);
@@ -209,7 +209,7 @@ pub fn cumulative_plots(dir: &Path, prefix: &str, evals: &[&Evaluation]) -> Resu
             .map(|e| {
                 let points = cumulative(&e.pairs.iter().map(|p| value(&p.errors)).collect::<Vec<_>>(), max, 200);
                 let past_axis = points.last().map(|p| 1.0 - p.1);
-                Series { label: e.method.clone(), points, past_axis }
+                Series { label: e.method.clone(), points, past_axis, dots: false }
             })
             .collect();
         let mut csv = String::from("threshold");

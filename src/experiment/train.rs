@@ -594,7 +594,7 @@ pub fn write_curves(run: &RunDir) -> Result<Vec<PathBuf>> {
             y_label: "loss".into(),
             x_range: (0.0, last.max(1.0)),
             y_range: (0.0, top),
-            series: vec![Series { label: "training loss".into(), points: points.clone(), past_axis: None }],
+            series: vec![Series { label: "training loss".into(), points: points.clone(), past_axis: None, dots: false }],
         };
         let png = run.0.join("curve_loss.png");
         plot.save(&png)?;
@@ -616,8 +616,8 @@ pub fn write_curves(run: &RunDir) -> Result<Vec<PathBuf>> {
             x_range: (0.0, last.max(1.0)),
             y_range: (0.0, top),
             series: vec![
-                Series { label: "translation (m)".into(), points: validation.iter().map(|v| (v.0, v.1)).collect(), past_axis: None },
-                Series { label: "rotation (deg)".into(), points: validation.iter().map(|v| (v.0, v.2)).collect(), past_axis: None },
+                Series { label: "translation (m)".into(), points: validation.iter().map(|v| (v.0, v.1)).collect(), past_axis: None, dots: false },
+                Series { label: "rotation (deg)".into(), points: validation.iter().map(|v| (v.0, v.2)).collect(), past_axis: None, dots: false },
             ],
         };
         let png = run.0.join("curve_validation.png");
