@@ -92,6 +92,7 @@ fn the_authors_pair_lists_are_the_scenes_split_when_present() {
     }
     let with_ours = ScenePairs::load(&dir, 1).unwrap();
     assert_eq!([with_ours.train.len(), with_ours.validation.len(), with_ours.test.len()], [7, 3, 5]);
+    assert!(with_ours.source.ends_with("; the authors' split beside them (train_set.txt, validation_set.txt, test_set.txt) is not used"), "{}", with_ours.source);
     assert_ne!(with_ours.fingerprint(), pairs.fingerprint());
     for name in ["pairs_train.txt", "pairs_validation.txt", "pairs_test.txt"] {
         std::fs::remove_file(dir.join(name)).unwrap();

@@ -47,7 +47,13 @@ impl ScenePairs {
             for (list, split) in [(&train, Split::Train), (&validation, Split::Train), (&test, Split::Test)] {
                 check_pairs_against_poses(list, &scene, split)?;
             }
-            return Ok(ScenePairs { train, validation, test, scene, source: format!("{what} {} in {}", names.join(", "), scene_root.display()) });
+            let mut source = format!("{what} {} in {}", names.join(", "), scene_root.display());
+            // Ours in front of the authors' split: say so, in case they were not meant to be.
+            let (_, authors) = PAIR_LISTS[1];
+            if names != authors && authors.iter().all(|f| scene_root.join(f).exists()) {
+                source += &format!("; the authors' split beside them ({}) is not used", authors.join(", "));
+            }
+            return Ok(ScenePairs { train, validation, test, scene, source });
         }
         let [train, validation, test] = scene_splits(&scene, seed).map(|s| s.pairs);
         Ok(ScenePairs { scene, train, validation, test, source: format!("pairs generated with seed {seed}") })
