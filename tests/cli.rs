@@ -112,6 +112,16 @@ fn pairs_works_on_a_scene_with_only_pose_files() {
     assert_eq!(v["scene"], "ShopFacade");
     assert_eq!(v["splits"][0]["images"], 185);
     assert!(out.join("pairs_train.txt").exists());
+    // What train would take there: the authors' split, shown, nothing written.
+    let (code, stdout, err) = run(&["pairs", "--scene", shop.to_str().unwrap(), "--show", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let counts: Vec<u64> = (0..3).map(|i| v["splits"][i]["stats"]["pairs"].as_u64().unwrap()).collect();
+    assert_eq!(counts, [1385, 258, 607]);
+    assert!(v["splits"][2]["file"].as_str().unwrap().ends_with("test_set.txt") && v["source"].as_str().unwrap().starts_with("the authors' pair lists"), "{v}");
+    assert!(!shop.join("pairs_train.txt").exists(), "--show wrote into the scene");
+    let (code, _, err) = run(&["pairs", "--scene", shop.to_str().unwrap(), "--show", "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
 }
 
 #[test]

@@ -32,6 +32,10 @@ pub struct PairsArgs {
     /// resume).
     #[arg(long)]
     force: bool,
+    /// Write nothing: the statistics of the pairs train would use (the scene's lists, ours
+    /// or the authors', else the rule's with --seed).
+    #[arg(long, conflicts_with_all = ["out", "force"])]
+    show: bool,
     /// Print the statistics as JSON.
     #[arg(long)]
     json: bool,
@@ -49,12 +53,14 @@ struct SplitReport {
 struct PairsReport {
     scene: String,
     seed: u64,
+    /// Where the pairs came from (`--show`: the scene's lists, or the rule's).
+    source: String,
     splits: Vec<SplitReport>,
 }
 
 pub fn pairs(a: PairsArgs) -> Outcome {
     let out = a.out.clone().unwrap_or_else(|| a.scene.clone());
-    let report = write_pairs(&a.scene, &out, a.seed, a.force)?;
+    let report = if a.show { show_pairs(&a.scene, a.seed)? } else { write_pairs(&a.scene, &out, a.seed, a.force)? };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report).expect("serialises"));
     } else {
@@ -77,7 +83,21 @@ fn write_pairs(scene_dir: &Path, out: &Path, seed: u64, force: bool) -> rpnet_gp
         write_pair_list(&file, &split.pairs)?;
         reports.push(SplitReport { split: name, file: file.display().to_string(), images: split.images, stats: pair_stats(&split.pairs) });
     }
-    Ok(PairsReport { scene: scene.name(), seed, splits: reports })
+    Ok(PairsReport { scene: scene.name(), seed, source: format!("pairs generated with seed {seed}"), splits: reports })
+}
+
+/// The statistics of the pairs a run on the scene would take (`ScenePairs::load`).
+fn show_pairs(scene_dir: &Path, seed: u64) -> rpnet_gpu::Result<PairsReport> {
+    let pairs = rpnet_gpu::data::scene_pairs::ScenePairs::load(scene_dir, seed)?;
+    let splits = [("train", &pairs.train), ("validation", &pairs.validation), ("test", &pairs.test)]
+        .into_iter()
+        .map(|(name, list)| {
+            let images: std::collections::HashSet<&str> = list.iter().flat_map(|p| [p.image_a.as_str(), p.image_b.as_str()]).collect();
+            let file = list.first().and_then(|p| p.source.as_ref()).map_or_else(|| pairs.source.clone(), |(f, _)| f.display().to_string());
+            SplitReport { split: name, file, images: images.len(), stats: pair_stats(list) }
+        })
+        .collect();
+    Ok(PairsReport { scene: pairs.scene.name(), seed, source: pairs.source, splits })
 }
 
 /// Lists are written over only where nothing is lost: the same pairs again, or none there.
@@ -111,7 +131,7 @@ fn refuse_to_replace(scene_dir: &Path, out: &Path, seed: u64, files: &[PathBuf],
 }
 
 fn pairs_table(r: &PairsReport) -> String {
-    let mut s = format!("scene {} (seed {})\n\n", r.scene, r.seed);
+    let mut s = format!("scene {} ({})\n\n", r.scene, r.source);
     let _ = writeln!(s, "{:<11} {:>7} {:>7}   file", "split", "images", "pairs");
     for sp in &r.splits {
         let _ = writeln!(s, "{:<11} {:>7} {:>7}   {}", sp.split, sp.images, sp.stats.as_ref().map_or(0, |st| st.pairs), sp.file);
