@@ -122,6 +122,20 @@ fn pairs_works_on_a_scene_with_only_pose_files() {
     assert!(!shop.join("pairs_train.txt").exists(), "--show wrote into the scene");
     let (code, _, err) = run(&["pairs", "--scene", shop.to_str().unwrap(), "--show", "--out", out.to_str().unwrap()]);
     assert_eq!(code, 2, "{err}");
+    // Lists of ours written into a scene with the authors' split would take its place.
+    let copy = scratch("shop-copy");
+    std::fs::create_dir_all(&copy).unwrap();
+    for f in ["dataset_train.txt", "dataset_test.txt", "train_set.txt", "validation_set.txt", "test_set.txt"] {
+        std::fs::copy(shop.join(f), copy.join(f)).unwrap();
+    }
+    let (code, _, err) = run(&["pairs", "--scene", copy.to_str().unwrap()]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("holds the authors' split (train_set.txt, validation_set.txt, test_set.txt), which train uses") && err.contains("--show"), "{err}");
+    assert!(!copy.join("pairs_train.txt").exists());
+    let (code, _, err) = run(&["pairs", "--scene", copy.to_str().unwrap(), "--force"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(copy.join("pairs_train.txt").exists());
+    let _ = std::fs::remove_dir_all(&copy);
 }
 
 #[test]

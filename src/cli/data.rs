@@ -124,7 +124,7 @@ fn refuse_to_replace(scene_dir: &Path, out: &Path, seed: u64, files: &[PathBuf],
         return Err(input_err(
             scene_dir,
             None,
-            format!("holds the authors' split ({}), which train uses; lists written here would take its place: give --out DIR to write them elsewhere, or --force", authors.join(", ")),
+            format!("holds the authors' split ({}), which train uses; lists written here would take its place: --show prints its statistics, --out DIR writes new lists elsewhere, --force here", authors.join(", ")),
         ));
     }
     Ok(())
