@@ -127,8 +127,10 @@ fn train_resume_eval_predict_report() {
     assert!(err.contains("warning: ") && err.contains("test frames of") && err.contains("are 80x64") && err.contains("unlike the training frames"), "{err}");
     let other_v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert!(other_v["summary"]["median_rotation_deg"].as_f64().unwrap().is_finite(), "{out}");
-    let (_, _, err) = run(&["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", scene().to_str().unwrap(), "--quiet"]);
+    let (_, out, err) = run(&["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", scene().to_str().unwrap(), "--quiet"]);
     assert!(!err.contains("warning"), "the training scene's own frames: {err}");
+    // A rendered scene's pair kinds split the medians.
+    assert!(out.contains("medians by pair kind (T m / R deg)") && out.contains("\neasy "), "{out}");
     // Its one training walk leaves the validation hold-out without a pair: said, even quiet.
     let (code, out, err) = run(&train_args_on(other.to_str().unwrap(), dir.join("other_run").to_str().unwrap(), "1"));
     assert_eq!(code, 0, "{out}{err}");

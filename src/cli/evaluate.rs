@@ -53,7 +53,10 @@ pub struct EvalArgs {
 
 pub fn eval(a: EvalArgs) -> Outcome {
     let gpu = open_gpu(a.device.as_deref())?;
-    let eval = assess::evaluate_checkpoint(&gpu, &a.checkpoint, a.scene.as_deref(), &a.split, a.crops as usize, a.quiet || a.json)?;
+    let (eval, scene) = assess::evaluate_checkpoint(&gpu, &a.checkpoint, a.scene.as_deref(), &a.split, a.crops as usize, a.quiet || a.json)?;
+    // A rendered scene gives each test pair its kind: the medians of each kind too.
+    let kinds = rpnet_gpu::data::synth::kinds::read(&scene)?;
+    let by_kind = kinds.map(|kinds| rpnet_gpu::experiment::split::split(&[&eval], Some(&kinds), None).tables()).filter(|t| !t.is_empty());
     let out = a.out.clone().unwrap_or_else(|| a.checkpoint.parent().map(Path::to_path_buf).unwrap_or_default());
     let stem = a.checkpoint.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let written = report::write_evaluation(&out, &format!("eval_{stem}_{}_", a.split), &eval)?;
@@ -61,6 +64,9 @@ pub fn eval(a: EvalArgs) -> Outcome {
         println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "summary": eval.summary, "floor": eval.floor, "results": written.results, "pairs_csv": written.pairs, "plots": written.plots })).expect("serialises"));
     } else {
         print!("{}", eval.table());
+        if let Some(tables) = &by_kind {
+            print!("\n{tables}");
+        }
         println!("results: {}", written.results.display());
         println!("pairs: {}", written.pairs.display());
         for p in &written.plots {

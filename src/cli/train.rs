@@ -511,7 +511,7 @@ pub fn train(a: TrainArgs) -> Outcome {
         return Ok(ExitCode::SUCCESS);
     }
     let checkpoint = run.final_checkpoint(cfg.test_checkpoint);
-    let eval = assess::evaluate_checkpoint(&gpu, &checkpoint, Some(&cfg.scene), "test", 1, quiet)?;
+    let (eval, _) = assess::evaluate_checkpoint(&gpu, &checkpoint, Some(&cfg.scene), "test", 1, quiet)?;
     let written = report::write_evaluation(&run.0, "test_", &eval)?;
     stages.end("evaluation");
     if builtin {

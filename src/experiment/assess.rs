@@ -13,8 +13,9 @@ use crate::gpu::Gpu;
 use std::path::{Path, PathBuf};
 
 /// Evaluates the checkpoint at `path` on `split` of `scene` (the scene its run trained on
-/// when None), from `crops` crops per frame (see `evaluate`), with a progress bar unless `quiet`.
-pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: &str, crops: usize, quiet: bool) -> Result<Evaluation> {
+/// when None), from `crops` crops per frame (see `evaluate`), with a progress bar unless
+/// `quiet`; also returns the scene's folder.
+pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: &str, crops: usize, quiet: bool) -> Result<(Evaluation, PathBuf)> {
     let loaded = checkpoint::load(path, gpu)?;
     let scene: PathBuf = match scene {
         Some(s) => s.to_path_buf(),
@@ -57,7 +58,7 @@ pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: 
     let mut eval = Evaluation::new(loaded.model.config.variant.paper_name(), &pairs.scene.name(), split, &format!("{}, step {step}", path.display()), list, &errors)
         .with_estimates(estimates.into_iter().map(Some));
     eval.seconds_per_pair = Some(started.elapsed().as_secs_f64() / list.len() as f64);
-    Ok(eval)
+    Ok((eval, scene))
 }
 
 /// The split's frames of another shape than the training frames (`mean`: their mean at the

@@ -77,7 +77,7 @@ pub fn run(gpu: &Gpu, opts: &SuiteOptions, stages: &mut Stages, mut log: impl Fn
         let outcome = train::train(gpu, &run, &cfg, &TrainOptions { resume, quiet: opts.quiet, replicas: opts.replicas.min(cfg.batch).max(1), scene: None, command: std::env::args().collect() })?;
         log(Event::Trained(variant, outcome.seconds));
         let cfg = TrainConfig::load(&run.config())?;
-        let mut eval = super::assess::evaluate_checkpoint(gpu, &run.final_checkpoint(cfg.test_checkpoint), Some(&opts.scene), "test", 1, opts.quiet)?;
+        let (mut eval, _) = super::assess::evaluate_checkpoint(gpu, &run.final_checkpoint(cfg.test_checkpoint), Some(&opts.scene), "test", 1, opts.quiet)?;
         eval.method = format!("{} ({})", variant.paper_name(), if opts.quick { "quick" } else { "paper" });
         eval.summary.method = eval.method.clone();
         report::write_evaluation(&run.0, "test_", &eval)?;
