@@ -1,38 +1,20 @@
-//! Ctrl-C (or SIGTERM) during training: the run keeps its place. While a stoppable section
-//! runs (`Stoppable`, the training loop from the end of its first step), the binary's
-//! signal handler (main.rs) only asks for a stop (`take_signal`); the loop sees it between
-//! steps (`requested`), writes a checkpoint at the step it reached and returns
-//! `Error::Interrupted`. During a start's first step (`FirstStep`: on a new machine a
-//! minute of compiling) a stop would keep nothing that is not kept already (the run's last
-//! checkpoint is where the step began; the kernels compiled so far are in the shader
-//! cache), so the process ends at once, saying so. Outside both the signal ends the process
-//! as it always would (a render or a keypoint row has nothing to save). A second signal
-//! ends the process at once.
+//! Ctrl-C (or SIGTERM) during training: the run keeps its place. While a training loop
+//! runs (`TrainingLoop`) past its first step, the binary's signal handler (main.rs) only
+//! asks for a stop (`take_signal`); the loop sees it between steps (`requested`), writes a
+//! checkpoint at the step it reached and returns `Error::Interrupted`. During a start's
+//! first step (on a new machine a minute of compiling) a stop would keep nothing that is
+//! not kept already (the run's last checkpoint is where the step began; the kernels
+//! compiled so far are in the shader cache), so the process ends at once, saying so.
+//! Outside training the signal ends the process as it always would (a render or a keypoint
+//! row has nothing to save). A second signal ends the process at once.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-/// Stoppable sections running now (the replicas' threads share their trainer's), and
-/// training loops still in their first step.
+/// Training loops past their first step (the replicas' threads share their trainer's),
+/// and those still in it.
 static SECTIONS: AtomicUsize = AtomicUsize::new(0);
 static FIRST_STEPS: AtomicUsize = AtomicUsize::new(0);
 static REQUESTED: AtomicBool = AtomicBool::new(false);
-
-/// Marks a training loop's first step while it lives.
-pub struct FirstStep(());
-
-impl FirstStep {
-    #[allow(clippy::new_without_default)]
-    pub fn new() -> FirstStep {
-        FIRST_STEPS.fetch_add(1, Ordering::SeqCst);
-        FirstStep(())
-    }
-}
-
-impl Drop for FirstStep {
-    fn drop(&mut self) {
-        FIRST_STEPS.fetch_sub(1, Ordering::SeqCst);
-    }
-}
 
 /// What a Ctrl-C or SIGTERM means now.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,20 +27,33 @@ pub enum Signal {
     Default,
 }
 
-/// Marks a stoppable section while it lives.
-pub struct Stoppable(());
+/// A training loop while it lives: in its first step until `first_step_done`, stoppable
+/// from then on (each phase counted where `take_signal` looks).
+pub struct TrainingLoop {
+    past_first_step: bool,
+}
 
-impl Stoppable {
-    #[allow(clippy::new_without_default)]
-    pub fn new() -> Stoppable {
-        SECTIONS.fetch_add(1, Ordering::SeqCst);
-        Stoppable(())
+impl TrainingLoop {
+    pub fn start() -> TrainingLoop {
+        FIRST_STEPS.fetch_add(1, Ordering::SeqCst);
+        TrainingLoop { past_first_step: false }
+    }
+
+    /// From here a signal is a stop request (counted as stoppable before the first step's
+    /// count goes, so no moment has neither).
+    pub fn first_step_done(&mut self) {
+        if !self.past_first_step {
+            SECTIONS.fetch_add(1, Ordering::SeqCst);
+            FIRST_STEPS.fetch_sub(1, Ordering::SeqCst);
+            self.past_first_step = true;
+        }
     }
 }
 
-impl Drop for Stoppable {
+impl Drop for TrainingLoop {
     fn drop(&mut self) {
-        SECTIONS.fetch_sub(1, Ordering::SeqCst);
+        let phase = if self.past_first_step { &SECTIONS } else { &FIRST_STEPS };
+        phase.fetch_sub(1, Ordering::SeqCst);
     }
 }
 

@@ -397,7 +397,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     cfg.save(&run.config())?;
     // Ctrl-C from here to the end of this start's first step ends the process (nothing to
     // keep), from then on it stops between steps with a checkpoint (crate::interrupt).
-    let mut first_step = Some(crate::interrupt::FirstStep::new());
+    let mut training_loop = crate::interrupt::TrainingLoop::start();
     let mut replicas = Replicas::new(Replica { gpu: gpu.clone(), model, opt }, opts.replicas.max(1))?;
     truncate_log(&run.metrics(), start)?;
     truncate_log(&run.validation(), start)?;
@@ -449,7 +449,6 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     let mut last_loss = f32::NAN;
     let mut last_saved = start;
     let mut first_step_seconds = None;
-    let mut stoppable = None;
     let stopped = |step: u64, progress: &mut Progress| {
         progress.finish();
         let stop = Error::Interrupted { run: run.0.clone(), step, steps: cfg.steps };
@@ -471,10 +470,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
             Error::TooLarge { .. } => Error::Training(format!("{e}; try a smaller --batch")),
             e => e,
         })?;
-        if first_step.is_some() {
-            stoppable = Some(crate::interrupt::Stoppable::new());
-            first_step = None;
-        }
+        training_loop.first_step_done();
         // Every checkpoint written is verified finite (checkpoint::save refuses others), so
         // the one named here is one a resume or an eval can use.
         let diverged = |what: String, progress: &mut Progress| {
@@ -545,7 +541,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
             return Err(stopped(done, &mut progress));
         }
     }
-    drop((first_step, stoppable));
+    drop(training_loop);
     // A signal between the last step's check and the end of the section: still a stop
     // (the last step's checkpoint is written).
     if crate::interrupt::requested() {
