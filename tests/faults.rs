@@ -68,6 +68,21 @@ fn a_run_killed_at_ten_moments_resumes_to_the_uninterrupted_parameters() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Runs the program with `args`, sends it SIGINT as soon as `ready` holds (within 300 s,
+/// else the test fails saying `not_ready`), and returns how it ended and its stderr.
+fn interrupted_when(args: &[&str], not_ready: &str, ready: impl Fn() -> bool) -> (std::process::Output, String) {
+    let child = command().args(args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let waited = std::time::Instant::now();
+    while !ready() {
+        assert!(waited.elapsed().as_secs() < 300, "{not_ready} after 300 s");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) }, 0);
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    (out, err)
+}
+
 /// Ctrl-C (SIGINT) while training stops the run between steps with a checkpoint at the
 /// step it reached, far from the last periodic one, says how to go on and exits 130; the
 /// resumed run takes up the next step.
@@ -76,16 +91,8 @@ fn ctrl_c_stops_a_run_with_a_checkpoint_at_its_step() {
     let dir = scratch("ctrl-c");
     let r = dir.join("run");
     let args = [train_args(r.to_str().unwrap(), "5000"), vec!["--no-eval", "--checkpoint-every", "4000", "--validate-every", "0"]].concat();
-    let child = command().args(&args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
     let lines = || std::fs::read_to_string(r.join("metrics.jsonl")).map(|t| t.lines().count()).unwrap_or(0);
-    let waited = std::time::Instant::now();
-    while lines() < 3 {
-        assert!(waited.elapsed().as_secs() < 300, "no training steps after 300 s");
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-    assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) }, 0);
-    let out = child.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
+    let (out, err) = interrupted_when(&args, "no training steps", || lines() >= 3);
     assert_eq!(out.status.code(), Some(130), "{err}");
     let steps = metrics_steps(&r);
     let reached = steps.len() as u64;
@@ -110,16 +117,8 @@ fn ctrl_c_in_the_first_step_ends_at_once_losing_nothing() {
     let dir = scratch("ctrl-c-first");
     let r = dir.join("run");
     let args = [train_args(r.to_str().unwrap(), "5000"), vec!["--no-eval", "--validate-every", "0"]].concat();
-    let child = command().args(&args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
     let log = || std::fs::read_to_string(r.join("train.log")).unwrap_or_default();
-    let waited = std::time::Instant::now();
-    while !log().contains("the first step compiles the kernels") {
-        assert!(waited.elapsed().as_secs() < 300, "the run did not start in 300 s");
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
-    assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) }, 0);
-    let out = child.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
+    let (out, err) = interrupted_when(&args, "the run did not start", || log().contains("the first step compiles the kernels"));
     assert_eq!(out.status.signal(), Some(libc::SIGINT), "ended by the signal: {err}");
     assert!(err.contains("stopped in this start's first step: no step is lost"), "{err}");
     assert!(!r.join("last.safetensors").exists() && std::fs::read_to_string(r.join("metrics.jsonl")).unwrap_or_default().is_empty(), "no step was taken");
