@@ -400,6 +400,22 @@ mod preprocessing_and_loading {
         assert!(small[0].contains("short side is 36 pixels, under the 73") && small[0].contains("upscaled 2.0x"), "{small:?}");
         assert_eq!(warn(36, 64).len(), 2, "portrait and upscaled");
 
+        // A grey photo is named for a network trained on colour frames, not for one
+        // trained on grey frames; a colour photo never. A grey JPEG's channels decode a
+        // level or two apart: still grey.
+        let grey = image::RgbImage::from_fn(130, 73, |x, y| { let v = (x * 2 + y) as u8; image::Rgb([v, v.saturating_add(2), v]) });
+        let colour = image::RgbImage::from_fn(130, 73, |x, y| image::Rgb([(x * 2) as u8, (y * 3) as u8, 90]));
+        let mut colour_mean = mean.clone();
+        colour_mean.data.iter_mut().enumerate().for_each(|(i, v)| *v = [120.0, 100.0, 80.0][i % 3]);
+        assert!(preprocess::is_grey(&grey) && !preprocess::is_grey(&colour));
+        let mut one_pixel = grey.clone();
+        one_pixel.put_pixel(3, 5, image::Rgb([200, 40, 40]));
+        assert!(!preprocess::is_grey(&one_pixel), "one coloured pixel is colour");
+        let said = preprocess::colour_warning(&grey, &colour_mean).expect("grey for a colour network");
+        assert!(said.contains("grey") && said.contains("colour frames"), "{said}");
+        assert_eq!(preprocess::colour_warning(&grey, &mean), None, "trained on grey frames (a grey mean)");
+        assert_eq!(preprocess::colour_warning(&colour, &colour_mean), None);
+
         let path = Path::new("photo.png");
         for (w, h) in [(1, 1), (7, 100), (100, 7)] {
             let err = preprocess::refuse_tiny(path, &image::RgbImage::new(w, h), "").unwrap_err().to_string();

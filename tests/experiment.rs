@@ -196,17 +196,19 @@ fn train_resume_eval_predict_report() {
     let (code, out, _) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), a.to_str().unwrap(), b.to_str().unwrap()]);
     assert_eq!(code, 0);
     assert!(out.contains("rotation") && out.contains("translation"), "{out}");
-    // A photo turned on its side is predicted, and said to be unlike the training frames;
-    // a speck of a photo is refused, naming it.
+    // A photo turned on its side, and grey (one channel), is predicted, and said to be
+    // unlike the colour training frames on both counts; a speck of a photo is refused,
+    // naming it.
     std::fs::create_dir_all(&dir).unwrap();
     let turned = dir.join("turned.png");
-    image::imageops::rotate90(&image::open(&b).unwrap().to_rgb8()).save(&turned).unwrap();
+    image::imageops::rotate90(&image::open(&b).unwrap().to_luma8()).save(&turned).unwrap();
     let (code, out, err) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), a.to_str().unwrap(), turned.to_str().unwrap(), "--json"]);
     assert_eq!(code, 0, "{out}{err}");
     assert!(err.contains("warning: ") && err.contains("turned.png: the photo is") && err.contains("portrait"), "{err}");
+    assert!(err.contains("turned.png: the photo is grey") && err.contains("trained on colour frames"), "{err}");
     assert!(err.contains("1 of 1 pair(s) unlike the training pairs"), "{err}");
     let turned_v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(turned_v["warnings"].as_array().unwrap().len(), 1, "{out}");
+    assert_eq!(turned_v["warnings"].as_array().unwrap().len(), 2, "{out}");
     let speck = dir.join("speck.png");
     image::RgbImage::new(4, 4).save(&speck).unwrap();
     let (code, out, err) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), a.to_str().unwrap(), speck.to_str().unwrap()]);

@@ -115,7 +115,7 @@ struct Prediction {
     b: PathBuf,
     t: DVec3,
     q: DQuat,
-    /// What makes the pair unlike the training pairs (`pair_warnings`).
+    /// What makes the pair unlike the training pairs (each photo's `photo_warnings`).
     warnings: Vec<String>,
     /// Against the list's poses, where it gives them.
     errors: Option<PairErrors>,
@@ -154,11 +154,14 @@ fn is_json(path: &Path) -> bool {
     path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"))
 }
 
-/// What makes a pair of photos (their paths and sizes) unlike the pairs the network was
-/// trained on: each photo's `preprocess::photo_warnings`, naming the photo. Two sizes of
-/// one shape are no warning: both are resized to the same short side.
-fn pair_warnings(paths: (&PathBuf, &PathBuf), sizes: [(u32, u32); 2], mean: &preprocess::MeanImage, short: u32) -> Vec<String> {
-    [paths.0, paths.1].into_iter().zip(sizes).flat_map(|(path, (w, h))| preprocess::photo_warnings(w, h, mean, short).into_iter().map(move |m| format!("{}: {m}", path.display()))).collect()
+/// What makes a photo unlike the frames the network was trained on: its size's
+/// `preprocess::photo_warnings` and its colours' `colour_warning`, naming the photo. Two
+/// sizes of one shape are no warning: both are resized to the same short side.
+fn photo_warnings(path: &Path, img: &image::RgbImage, mean: &preprocess::MeanImage, short: u32) -> Vec<String> {
+    let (w, h) = img.dimensions();
+    let mut found = preprocess::photo_warnings(w, h, mean, short);
+    found.extend(preprocess::colour_warning(img, mean));
+    found.into_iter().map(|m| format!("{}: {m}", path.display())).collect()
 }
 
 /// The warnings on standard error: every one for a single pair, a few and a count for a
@@ -202,16 +205,16 @@ pub fn predict(a: PredictArgs) -> Outcome {
         let mut input = vec![0.0f32; 2 * n * per_image];
         let mut warnings = Vec::with_capacity(n);
         for (i, ListedPair { a: x, b: y, .. }) in chunk.iter().enumerate() {
-            let mut sizes = [(0, 0); 2];
+            let mut found = Vec::new();
             // First images, then second ones: the Siamese batch layout.
-            for (side, (slot, path)) in [(i, x), (n + i, y)].into_iter().enumerate() {
+            for (slot, path) in [(i, x), (n + i, y)] {
                 let img = preprocess::decode(path, "")?;
                 preprocess::refuse_tiny(path, &img, "")?;
-                sizes[side] = img.dimensions();
+                found.extend(photo_warnings(path, &img, &mean, short));
                 preprocess::centre_input(&img, &mean, short, crop as u32, &mut input[slot * per_image..(slot + 1) * per_image])
                     .map_err(|e| Failure::Runtime(format!("{}: {e}", path.display())))?;
             }
-            warnings.push(pair_warnings((x, y), sizes, &mean, short));
+            warnings.push(found);
         }
         let tensor = Tensor::from_slice(&gpu, &[2 * n, 3, crop, crop], &input)?;
         for ((pair, (t, q)), warnings) in chunk.iter().zip(predict_relative(&loaded.model, &tensor)?).zip(warnings) {

@@ -90,6 +90,29 @@ pub fn photo_warnings(width: u32, height: u32, mean: &MeanImage, short: u32) -> 
     out
 }
 
+/// How far apart (levels of 255) a pixel's channels may be in a grey image: a grey JPEG's
+/// decode rounds its channels apart by a level or so.
+const GREY_SPREAD: f32 = 3.0;
+
+/// The gap between a pixel's largest and smallest channel.
+fn channel_spread([r, g, b]: [f32; 3]) -> f32 {
+    r.max(g).max(b) - r.min(g).min(b)
+}
+
+/// Whether every pixel's three channels are equal (within `GREY_SPREAD`): a monochrome
+/// camera's photo, or one turned grey, whether stored with one channel or three.
+pub fn is_grey(img: &RgbImage) -> bool {
+    img.pixels().all(|p| channel_spread(p.0.map(f32::from)) <= GREY_SPREAD)
+}
+
+/// Why a photo's colours are unlike the training frames': a grey photo for a network that
+/// learned from colour frames (their mean image has colour) reads as a colour view with
+/// every hue gone, so the pose is less reliable. None when both are grey or both colour.
+pub fn colour_warning(img: &RgbImage, mean: &MeanImage) -> Option<String> {
+    let mean_is_grey = mean.data.chunks_exact(3).all(|p| channel_spread([p[0], p[1], p[2]]) <= GREY_SPREAD);
+    (!mean_is_grey && is_grey(img)).then(|| "the photo is grey (one channel, or three equal ones); the network was trained on colour frames".to_string())
+}
+
 fn orientation(w: u32, h: u32) -> &'static str {
     if w > h {
         "landscape"
