@@ -47,6 +47,10 @@ fn bad_arguments_give_one_line_and_exit_2() {
     let (code, _, err) = run(&["check", "--device"]);
     assert_eq!(code, 2);
     assert!(err.contains("a value is required for '--device"), "{err}");
+    // `train --out` is `--run` (every other command names its output folder --out).
+    let (code, _, err) = run(&["train", "--out", "some-run", "--resume", "other-run"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("'--run <RUN>' cannot be used with '--resume <RUN>'"), "{err}");
 }
 
 #[test]

@@ -65,7 +65,7 @@ pub struct TrainArgs {
     #[arg(long, conflicts_with = "resume")]
     quick: bool,
     /// The run folder [default: runs/VARIANT-N, the first N free].
-    #[arg(long, conflicts_with = "resume")]
+    #[arg(long, visible_alias = "out", conflicts_with = "resume")]
     run: Option<PathBuf>,
     /// Continue the run in this folder from its last checkpoint, bit for bit.
     #[arg(long, value_name = "RUN")]
