@@ -106,6 +106,50 @@ fn synth_then_pairs_on_the_rendered_scene() {
     assert!(v["splits"][0]["stats"]["x"]["std"].as_f64().unwrap() > 0.0);
 }
 
+/// A render along ShopFacade's trajectories keeps the real frame names, so the authors'
+/// split applies to it: copied with --authors-split (train then takes it), named without,
+/// and removed by the next render; a source without the split is refused before rendering.
+#[test]
+fn synth_along_real_trajectories_takes_the_authors_split_on_request() {
+    let shop = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/cambridge/ShopFacade");
+    let dir = scratch("synth-split");
+    let d = dir.to_str().unwrap();
+    let tiny = ["synth", "--poses", shop.to_str().unwrap(), "--out", d, "--width", "32", "--height", "24", "--test-size", "same", "--points", "10"];
+    let (code, out, err) = run(&[&tiny[..], &["--authors-split"]].concat());
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("copied the authors' split (train_set.txt, validation_set.txt, test_set.txt)"), "{out}");
+    for f in ["train_set.txt", "validation_set.txt", "test_set.txt"] {
+        assert_eq!(std::fs::read(dir.join(f)).unwrap(), std::fs::read(shop.join(f)).unwrap(), "{f}");
+    }
+    let (code, shown, err) = run(&["pairs", "--scene", d, "--show", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&shown).unwrap();
+    let counts: Vec<u64> = (0..3).map(|i| v["splits"][i]["stats"]["pairs"].as_u64().unwrap()).collect();
+    assert_eq!(counts, [1385, 258, 607], "every listed frame is in the render: {v}");
+    // Rendered again without it: the copied split is the earlier render's, removed.
+    let (code, out, err) = run(&tiny);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("removed") && out.contains("train_set.txt"), "{out}");
+    assert!(out.contains("holds the authors' split; this render uses the pair rule's pairs (--authors-split copies theirs)"), "{out}");
+    assert!(!dir.join("test_set.txt").exists());
+    // Asked of pose files without the split, or without --poses.
+    let bare = scratch("synth-split-source");
+    std::fs::create_dir_all(&bare).unwrap();
+    for f in ["dataset_train.txt", "dataset_test.txt"] {
+        std::fs::copy(shop.join(f), bare.join(f)).unwrap();
+    }
+    let other = scratch("synth-split-none");
+    let (code, _, err) = run(&["synth", "--poses", bare.to_str().unwrap(), "--out", other.to_str().unwrap(), "--authors-split"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--authors-split: the scene does not hold the authors' split"), "{err}");
+    assert!(!other.exists(), "refused before rendering");
+    let (code, _, err) = run(&["synth", "--out", other.to_str().unwrap(), "--authors-split"]);
+    assert_eq!(code, 2, "{err}");
+    for p in [&dir, &bare] {
+        let _ = std::fs::remove_dir_all(p);
+    }
+}
+
 #[test]
 fn pairs_works_on_a_scene_with_only_pose_files() {
     let shop = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/cambridge/ShopFacade");

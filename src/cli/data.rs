@@ -235,6 +235,11 @@ pub struct SynthArgs {
     /// Render along the trajectories of a Cambridge scene's pose files instead of walks.
     #[arg(long)]
     poses: Option<PathBuf>,
+    /// With --poses: copy that scene's split in the authors' files (train_set.txt,
+    /// validation_set.txt, test_set.txt: ShopFacade's) beside the render, whose frames keep
+    /// the real names, so it trains and tests on the paper's pairs instead of the pair rule's.
+    #[arg(long = "authors-split", requires = "poses")]
+    authors_split: bool,
     /// Write into a scene that synth did not render (photos, an import), whose pose files
     /// and frames of the same names are then replaced.
     #[arg(long)]
@@ -319,6 +324,13 @@ pub fn synth(a: SynthArgs) -> Outcome {
         )
         .into());
     }
+    let (_, split_files) = rpnet_gpu::data::scene_pairs::PAIR_LISTS[1];
+    let source_split: Option<Vec<PathBuf>> = a.poses.as_ref().map(|dir| split_files.iter().map(|f| dir.join(f)).collect());
+    let source_has_split = source_split.as_ref().is_some_and(|files| files.iter().all(|f| f.exists()));
+    if a.authors_split && !source_has_split {
+        let dir = a.poses.as_ref().expect("clap: --authors-split requires --poses");
+        return Err(input_err(dir, None, format!("--authors-split: the scene does not hold the authors' split ({})", split_files.join(", "))).into());
+    }
     // The shared progress line: redrawn on a terminal, one line per tenth in a log.
     let mut bar: Option<Progress> = None;
     let summary = synth::generate(&a.out, &cfg, |done, total| {
@@ -345,6 +357,19 @@ pub fn synth(a: SynthArgs) -> Outcome {
     println!("test pairs of the pair rule by kind ({}): {}", synth::kinds::FILE, kinds.join(", "));
     for f in &summary.removed_stale {
         println!("removed {} (derived from the scene rendered there before)", f.display());
+    }
+    if a.authors_split {
+        for from in source_split.iter().flatten() {
+            let to = a.out.join(from.file_name().expect("a file name"));
+            // Rendered into the pose files' own folder (--force): the split is already there.
+            if std::fs::canonicalize(from).ok() == std::fs::canonicalize(&to).ok() {
+                continue;
+            }
+            std::fs::copy(from, &to).map_err(|e| input_err(&to, None, format!("cannot copy {}: {e}", from.display())))?;
+        }
+        println!("copied the authors' split ({}): the scene trains and tests on it (`rpnet-gpu pairs --scene {} --show`)", split_files.join(", "), a.out.display());
+    } else if source_has_split {
+        println!("note: {} holds the authors' split; this render uses the pair rule's pairs (--authors-split copies theirs)", a.poses.as_ref().expect("a split's scene").display());
     }
     Ok(ExitCode::SUCCESS)
 }

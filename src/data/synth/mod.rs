@@ -362,7 +362,14 @@ fn sensor_for(cfg: &SynthConfig, sequence: usize, frame: usize, width: u32) -> S
 
 /// Files derived from a scene's frames and poses; a new render makes them stale.
 fn stale_files(out: &Path) -> Vec<PathBuf> {
-    let mut stale: Vec<PathBuf> = ["pairs_train.txt", "pairs_validation.txt", "pairs_test.txt"].iter().map(|f| out.join(f)).filter(|p| p.exists()).collect();
+    // The authors' split files count only in an earlier render (copied there by `synth
+    // --authors-split`); in a scene of photos written over with --force they are the user's.
+    let [(_, ours), (_, authors)] = crate::data::scene_pairs::PAIR_LISTS;
+    let mut lists = ours.to_vec();
+    if out.join(kinds::FILE).exists() {
+        lists.extend(authors);
+    }
+    let mut stale: Vec<PathBuf> = lists.iter().map(|f| out.join(f)).filter(|p| p.exists()).collect();
     if let Ok(entries) = std::fs::read_dir(out) {
         for e in entries.flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
