@@ -486,6 +486,25 @@ fn the_jobs_keypoint_rows_are_kept_with_the_scene_and_redone_when_a_frame_change
     let redone = paper_rows(&s, 1, true).unwrap();
     assert_ne!(redone[1].source, "kept by the first job");
     assert!(moved.exists() && !kept.exists());
+    // Another process computing the rows (its lock held here, the frame changed again):
+    // this one waits, then reads what that one kept instead of computing it beside it.
+    let held = rpnet_gpu::fsutil::wait_for_lock(&s.join(rpnet_gpu::experiment::keypoints::ROWS_LOCK), || panic!("nobody holds it")).expect("a writable scene");
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    std::fs::write(&frame, std::fs::read(&frame).unwrap()).unwrap();
+    let small_row = cached_row(&pairs, FeatureKind::Surf, &BaselineConfig::default()).unwrap();
+    assert!(!small_row.exists());
+    let waiter = std::thread::spawn({
+        let s = s.clone();
+        move || paper_rows(&s, 1, true).unwrap()
+    });
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let mut theirs = redone[0].clone();
+    theirs.source = "kept by the other process".into();
+    std::fs::write(&small_row, serde_json::to_string(&theirs).unwrap()).unwrap();
+    drop(held);
+    let rows = waiter.join().unwrap();
+    assert_eq!(rows[0].source, "kept by the other process");
+    assert_ne!(rows[1].source, "kept by the other process", "the full row, not kept by anyone, is computed");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

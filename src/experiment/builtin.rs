@@ -22,22 +22,32 @@ pub const TARGET_RATIO: f64 = 0.35;
 
 /// The built-in scene: rendered once, then found again by a stamp of the config it was
 /// rendered with. The stamp is written last, so a render cut short, or one from another
-/// version's config, is rendered again. Returns whether it rendered.
+/// version's config, is rendered again. Jobs started together render it once: the others
+/// wait for it (`render.lock`) instead of writing the same frames over the ones a finished
+/// render's job is reading. Returns whether it rendered.
 pub fn ensure_scene(dir: &Path, quiet: bool) -> Result<bool> {
     let cfg = SynthConfig::builtin();
-    if std::fs::read_to_string(stamp_path(dir)).is_ok_and(|s| s == stamp()) {
-        return Ok(false);
-    }
-    let frames = cfg.train_sequences * cfg.frames_per_sequence + cfg.test_sequences * cfg.test_frames_per_sequence.unwrap_or(cfg.frames_per_sequence);
-    let mut progress = Progress::new("rendering the built-in synthetic scene", 0, frames as u64, quiet);
-    let summary = synth::generate(dir, &cfg, |done, _| progress.update(done as u64, "frames"))?;
-    progress.finish();
-    write_stamp(dir)?;
-    if !quiet {
-        eprintln!("rendered {} ({} frames in {:.1} s)", dir.display(), summary.train_frames + summary.test_frames, summary.seconds);
-    }
-    Ok(true)
+    let rendered = || std::fs::read_to_string(stamp_path(dir)).is_ok_and(|s| s == stamp()).then_some(false);
+    let waiting = || {
+        if !quiet {
+            eprintln!("waiting for another job rendering {} (its lock: {})", dir.display(), dir.join(RENDER_LOCK).display());
+        }
+    };
+    crate::fsutil::once_across_processes(&dir.join(RENDER_LOCK), rendered, waiting, || {
+        let frames = cfg.train_sequences * cfg.frames_per_sequence + cfg.test_sequences * cfg.test_frames_per_sequence.unwrap_or(cfg.frames_per_sequence);
+        let mut progress = Progress::new("rendering the built-in synthetic scene", 0, frames as u64, quiet);
+        let summary = synth::generate(dir, &cfg, |done, _| progress.update(done as u64, "frames"))?;
+        progress.finish();
+        write_stamp(dir)?;
+        if !quiet {
+            eprintln!("rendered {} ({} frames in {:.1} s)", dir.display(), summary.train_frames + summary.test_frames, summary.seconds);
+        }
+        Ok(true)
+    })
 }
+
+/// The lock a job holds on the built-in scene's folder while it renders it.
+pub const RENDER_LOCK: &str = "render.lock";
 
 fn stamp_path(dir: &Path) -> std::path::PathBuf {
     dir.join("builtin_scene.txt")

@@ -69,20 +69,37 @@ pub fn paper_rows(scene: &Path, pair_seed: u64, quiet: bool) -> Result<Vec<Evalu
 /// One of the paper's keypoint rows (SURF, the authors' settings, `mode`) on a scene's test
 /// pairs. It depends on no network, so it is kept in the scene's folder (`cached_row`) and
 /// a later job or experiment on the same frames reads it back.
+/// Jobs on one scene finishing together compute it once (`keypoint_rows.lock`): the others
+/// wait and read it. A scene folder that cannot be written (read-only data) keeps nothing:
+/// the row is computed and used, with a warning.
 pub fn kept_row(pairs: &ScenePairs, mode: Mode, quiet: bool) -> Result<Evaluation> {
     let cfg = BaselineConfig { mode, ..BaselineConfig::default() };
     let cache = cached_row(pairs, FeatureKind::Surf, &cfg)?;
-    if let Ok(eval) = Evaluation::load(&cache) {
+    let kept = || {
+        let eval = Evaluation::load(&cache).ok()?;
         if !quiet {
             eprintln!("{}: the results of an earlier run on the same frames, pairs and settings ({})", eval.method, cache.display());
         }
-        return Ok(eval);
-    }
-    let eval = evaluate_split(pairs, "test", FeatureKind::Surf, &cfg, crate::workers::default_count(), quiet)?;
-    forget_other_rows(&cache);
-    crate::fsutil::write_atomic(&cache, serde_json::to_string(&eval).expect("results serialise").as_bytes())?;
-    Ok(eval)
+        Some(eval)
+    };
+    let lock = pairs.scene.root.join(ROWS_LOCK);
+    let waiting = || {
+        if !quiet {
+            eprintln!("{}: waiting for another process computing it on this scene (its lock: {})", method_label(FeatureKind::Surf, mode), lock.display());
+        }
+    };
+    crate::fsutil::once_across_processes(&lock, kept, waiting, || {
+        let eval = evaluate_split(pairs, "test", FeatureKind::Surf, &cfg, crate::workers::default_count(), quiet)?;
+        forget_other_rows(&cache);
+        if let Err(e) = crate::fsutil::write_atomic(&cache, serde_json::to_string(&eval).expect("results serialise").as_bytes()) {
+            eprintln!("warning: {}: not kept for later runs ({e})", eval.method);
+        }
+        Ok(eval)
+    })
 }
+
+/// The lock a process holds on a scene's folder while it computes a kept keypoint row.
+pub const ROWS_LOCK: &str = "keypoint_rows.lock";
 
 /// Where a keypoint row is kept: `keypoint_row_<feature>_<mode>_<key>.json` in the scene,
 /// the key a fingerprint of all it was computed from: this build, the pose files and the
