@@ -117,14 +117,19 @@ fn train_resume_eval_predict_report() {
     let (code, out, _) = run(&["predict", "--checkpoint", ckpt.to_str().unwrap(), "--pairs", authors_list.to_str().unwrap()]);
     assert_eq!(code, 0);
     assert!(out.lines().next().unwrap().ends_with(",translation_error_m,rotation_error_deg,direction_error_deg") && out.lines().nth(1).unwrap().split(',').count() == 14, "{out}");
-    // Another scene, its frames of another shape: judged all the same (each crop minus the
-    // mean's centre, as `predict` does), and said to be unlike the training frames.
+    // Another scene, its frames of another shape and grey (a monochrome camera's): judged
+    // all the same (each crop minus the mean's centre, as `predict` does), and said to be
+    // unlike the training frames on both counts.
     let other = dir.join("other_scene");
     let (code, out, err) = run(&["synth", "--out", other.to_str().unwrap(), "--width", "80", "--height", "64", "--frames", "12", "--train-seqs", "1", "--test-seqs", "1", "--points", "50"]);
     assert_eq!(code, 0, "{out}{err}");
+    for frame in std::fs::read_dir(other.join("seq2")).unwrap().flatten().map(|e| e.path()) {
+        image::open(&frame).unwrap().to_luma8().save(&frame).unwrap();
+    }
     let (code, out, err) = run(&["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", other.to_str().unwrap(), "--json"]);
     assert_eq!(code, 0, "{out}{err}");
     assert!(err.contains("warning: ") && err.contains("test frames of") && err.contains("are 80x64") && err.contains("unlike the training frames"), "{err}");
+    assert!(err.contains("test frames of") && err.contains("are grey (seq2/frame00001.png, the first, has three equal channels)"), "{err}");
     let other_v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert!(other_v["summary"]["median_rotation_deg"].as_f64().unwrap().is_finite(), "{out}");
     let (_, out, err) = run(&["eval", "--checkpoint", ckpt.to_str().unwrap(), "--scene", scene().to_str().unwrap(), "--quiet"]);

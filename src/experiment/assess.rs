@@ -66,7 +66,8 @@ pub fn evaluate_checkpoint(gpu: &Gpu, path: &Path, scene: Option<&Path>, split: 
 /// camera or another scene. Every frame that reads at another size than the mean (these,
 /// and a resize's rounding a pixel off) is cropped minus the mean's centre crop, as
 /// `predict` treats photos, and judged all the same; the network knows only its training
-/// camera. A frame whose header cannot be read is left to the loader, which names it.
+/// camera. A frame whose header cannot be read is left to the loader, which names it. Grey
+/// frames for a network trained on colour ones are said too (`preprocess::colour_warning`).
 pub fn frames_unlike_training(scene: &Path, split: &str, pairs: &[crate::data::pairs::PairRecord], mean: &crate::data::preprocess::MeanImage, short: u32) -> Vec<String> {
     let frames: std::collections::BTreeSet<&str> = pairs.iter().flat_map(|p| [p.image_a.as_str(), p.image_b.as_str()]).collect();
     let mut by_size: std::collections::BTreeMap<(u32, u32), (usize, &str)> = std::collections::BTreeMap::new();
@@ -76,6 +77,12 @@ pub fn frames_unlike_training(scene: &Path, split: &str, pairs: &[crate::data::p
             by_size.entry((w, h)).or_insert((0, frame)).0 += 1;
         }
     }
+    // Colour against grey is a property of the camera: the first frame tells.
+    let grey = frames.first().and_then(|f| image::open(scene.join(f)).ok().map(|img| (*f, img.to_rgb8())));
+    let grey = grey.and_then(|(f, img)| crate::data::preprocess::colour_warning(&img, mean).map(|_| f));
+    let colour = grey.map(|first| {
+        format!("the {split} frames of {} are grey ({first}, the first, has three equal channels); the network was trained on colour frames: its poses are less reliable", scene.display())
+    });
     by_size
         .into_iter()
         .map(|((w, h), (count, first))| {
@@ -89,5 +96,6 @@ pub fn frames_unlike_training(scene: &Path, split: &str, pairs: &[crate::data::p
                 mean.height
             )
         })
+        .chain(colour)
         .collect()
 }
