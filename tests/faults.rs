@@ -249,6 +249,33 @@ fn non_finite_and_out_of_range_options_are_refused_before_any_work() {
     }
 }
 
+/// Training starts begun together (seeds side by side) each get a run folder of their
+/// own: a name is taken by creating its folder. Before, every start found the same first
+/// free name, and all but one failed on its lock.
+#[test]
+fn starts_begun_together_get_run_folders_of_their_own() {
+    use rpnet_gpu::experiment::train::RunDir;
+    let runs = scratch("claim").join("runs");
+    std::fs::create_dir_all(runs.join("rpnet-2")).unwrap();
+    let starts = 8;
+    let together = std::sync::Arc::new(std::sync::Barrier::new(starts));
+    let handles: Vec<_> = (0..starts)
+        .map(|_| {
+            let (runs, together) = (runs.clone(), together.clone());
+            std::thread::spawn(move || {
+                together.wait();
+                RunDir::claim_new(&runs, "rpnet").unwrap().0
+            })
+        })
+        .collect();
+    let mut names: Vec<String> = handles.into_iter().map(|h| h.join().unwrap().file_name().unwrap().to_string_lossy().into_owned()).collect();
+    names.sort_by_key(|n| n["rpnet-".len()..].parse::<u32>().unwrap());
+    let want: Vec<String> = [1, 3, 4, 5, 6, 7, 8, 9].iter().map(|n| format!("rpnet-{n}")).collect();
+    assert_eq!(names, want, "each start its own folder, the one taken before skipped");
+    assert!(runs.join("rpnet-9").is_dir());
+    let _ = std::fs::remove_dir_all(runs.parent().unwrap());
+}
+
 /// Two trainers on one run folder: the second fails at once naming the first's process;
 /// once the first is gone (killed), its lock is gone too.
 #[test]

@@ -247,12 +247,6 @@ impl Replicas {
     }
 }
 
-/// `runs/<variant>-<n>` with the first n not taken.
-fn next_run_dir(variant: Variant) -> PathBuf {
-    let stem = variant.file_name();
-    (1..).map(|n| Path::new(RUNS).join(format!("{stem}-{n}"))).find(|p| !p.exists()).expect("an unused name")
-}
-
 impl TrainArgs {
     /// The options that change a config, applied on top of the defaults; then the config's
     /// own checks (ranges that depend on each other), as usage errors.
@@ -472,7 +466,10 @@ pub fn train(a: TrainArgs) -> Outcome {
                 }
                 (run, cfg, true)
             }
-            None => (RunDir(a.run.clone().unwrap_or_else(|| next_run_dir(a.variant))), cfg, false),
+            None => match &a.run {
+                Some(dir) => (RunDir(dir.clone()), cfg, false),
+                None => (RunDir::claim_new(Path::new(RUNS), &a.variant.file_name())?, cfg, false),
+            },
         }
     };
     let replicas = a.replicas.resolve(cpu).min(cfg.batch);

@@ -279,6 +279,22 @@ pub struct RunLock {
 }
 
 impl RunDir {
+    /// A new run folder `runs/<stem>-<n>` with the first n not taken, created here so that
+    /// training starts begun together (seeds side by side) each get their own: a name is
+    /// taken by creating its folder, which only one process can do.
+    pub fn claim_new(runs: &Path, stem: &str) -> Result<RunDir> {
+        std::fs::create_dir_all(runs).map_err(|e| input_err(runs, None, format!("cannot create the runs folder: {e}")))?;
+        for n in 1.. {
+            let dir = runs.join(format!("{stem}-{n}"));
+            match std::fs::create_dir(&dir) {
+                Ok(()) => return Ok(RunDir(dir)),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+                Err(e) => return Err(input_err(&dir, None, format!("cannot create the run folder: {e}"))),
+            }
+        }
+        unreachable!("an unused name")
+    }
+
     pub fn lock_path(&self) -> PathBuf {
         self.0.join("train.lock")
     }
