@@ -588,6 +588,16 @@ fn a_batch_too_large_for_the_device_names_the_largest_that_fits() {
     assert!(err.contains("max_storage_buffer_binding_size") && err.contains("the largest batch that fits is "), "{err}");
     let fits: usize = err.split("the largest batch that fits is ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
     assert!(fits > 0 && fits < 400000, "{err}");
+    // In the default run folder (runs/rpnet-N, claimed by creating it): the failed start
+    // leaves no folder behind.
+    let mut default_folder = args.clone();
+    let at = default_folder.iter().position(|a| *a == "--run").unwrap();
+    default_folder.drain(at..at + 2);
+    std::fs::create_dir_all(&dir).unwrap();
+    let (code, _, err) = support::outcome(support::command().args(&default_folder).current_dir(&dir));
+    assert_ne!(code, 0);
+    assert!(err.contains("the largest batch that fits"), "{err}");
+    assert!(!dir.join("runs").exists(), "a failed start left {:?}", std::fs::read_dir(dir.join("runs")).map(|d| d.flatten().map(|e| e.path()).collect::<Vec<_>>()));
     // And that batch passes the check (it fails later only for lack of pairs, said as such).
     args[i + 1] = Box::leak(fits.to_string().into_boxed_str());
     let _ = std::fs::remove_dir_all(&dir);

@@ -482,7 +482,11 @@ pub fn train(a: TrainArgs) -> Outcome {
     }
     let moved_scene = a.scene.clone().filter(|_| resume);
     stages.skip();
+    let claimed = !resume && a.run.is_none();
     let outcome = train::train(&gpu, &run, &cfg, &TrainOptions { resume, quiet, replicas, scene: moved_scene, command: std::env::args().collect() }).map_err(|e| {
+        if claimed {
+            run.remove_if_unused();
+        }
         if builtin {
             super::go_on_with(e, "`rpnet-gpu train` again (with the same options)")
         } else {

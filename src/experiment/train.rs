@@ -295,6 +295,20 @@ impl RunDir {
         unreachable!("an unused name")
     }
 
+    /// Removes a folder `claim_new` made for a start that failed before writing anything
+    /// (it holds the lock file at most), and the runs folder if that leaves it empty: a
+    /// failed start leaves no run behind.
+    pub fn remove_if_unused(&self) {
+        let Ok(entries) = std::fs::read_dir(&self.0) else { return };
+        if entries.flatten().all(|e| e.file_name() == "train.lock") {
+            let _ = std::fs::remove_file(self.lock_path());
+            let _ = std::fs::remove_dir(&self.0);
+            if let Some(runs) = self.0.parent().filter(|p| !p.as_os_str().is_empty()) {
+                let _ = std::fs::remove_dir(runs);
+            }
+        }
+    }
+
     pub fn lock_path(&self) -> PathBuf {
         self.0.join("train.lock")
     }
