@@ -391,6 +391,27 @@ fn the_built_in_job_prints_the_comparison_the_verdict_and_its_stages() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A job finding another rendering the built-in scene (its lock held here) waits, then
+/// takes that render instead of rendering over it.
+#[test]
+fn a_job_waits_for_the_built_in_scene_another_is_rendering() {
+    use rpnet_gpu::experiment::builtin;
+    let dir = scratch("render-lock");
+    std::fs::create_dir_all(&dir).unwrap();
+    let held = rpnet_gpu::fsutil::wait_for_lock(&dir.join(builtin::RENDER_LOCK), || panic!("nobody holds it")).expect("a writable folder");
+    let waiter = std::thread::spawn({
+        let dir = dir.clone();
+        move || builtin::ensure_scene(&dir, true).unwrap()
+    });
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    assert!(!waiter.is_finished(), "it waits for the lock");
+    builtin::write_stamp(&dir).unwrap();
+    drop(held);
+    assert!(!waiter.join().unwrap(), "the other's render is taken, not rendered again");
+    assert!(!dir.join("seq1").exists(), "nothing rendered");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The built-in job cut short goes on where it stopped when it is run again, and only a
 /// job with the same settings takes it up (the steps may grow, as with --resume).
 #[test]
