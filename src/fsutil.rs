@@ -23,6 +23,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
+/// Opens (creating) a file that is only ever locked, never truncated: its text, where it
+/// has one, names the holder.
+pub fn open_lock_file(path: &Path) -> std::io::Result<std::fs::File> {
+    std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(false).open(path)
+}
+
 /// An exclusive lock on the file `path` (created), held until the file is dropped. Taken
 /// at once when free; otherwise `waiting` is called and the lock waited for. None where the
 /// lock file cannot be created (a read-only folder): the caller goes on unlocked.
@@ -30,7 +36,7 @@ pub fn wait_for_lock(path: &Path, waiting: impl FnOnce()) -> Option<std::fs::Fil
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         let _ = std::fs::create_dir_all(dir);
     }
-    let file = std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(false).open(path).ok()?;
+    let file = open_lock_file(path).ok()?;
     match file.try_lock() {
         Ok(()) => Some(file),
         Err(std::fs::TryLockError::WouldBlock) => {

@@ -5,7 +5,7 @@ use super::{finite, usage, Outcome};
 use clap::Args;
 use rpnet_gpu::data::cambridge::Scene;
 use rpnet_gpu::data::pairs::{pair_stats, read_pair_list, scene_splits, write_pair_list, PairRecord, PairStats, SplitPairs};
-use rpnet_gpu::data::scene_pairs::PAIR_LISTS;
+use rpnet_gpu::data::scene_pairs::{holds_authors_split, AUTHORS_SPLIT};
 use rpnet_gpu::error::input_err;
 use rpnet_gpu::data::synth::{self, SynthConfig};
 use rpnet_gpu::experiment::progress::Progress;
@@ -119,12 +119,11 @@ fn refuse_to_replace(scene_dir: &Path, out: &Path, seed: u64, files: &[PathBuf],
         }
     }
     let into_scene = std::fs::canonicalize(out).ok().is_some_and(|o| std::fs::canonicalize(scene_dir).ok() == Some(o));
-    let (_, authors) = PAIR_LISTS[1];
-    if into_scene && authors.iter().all(|f| scene_dir.join(f).exists()) && !files.iter().all(|f| f.exists()) {
+    if into_scene && holds_authors_split(scene_dir) && !files.iter().all(|f| f.exists()) {
         return Err(input_err(
             scene_dir,
             None,
-            format!("holds the authors' split ({}), which train uses; lists written here would take its place: --show prints its statistics, --out DIR writes new lists elsewhere, --force here", authors.join(", ")),
+            format!("holds the authors' split ({}), which train uses; lists written here would take its place: --show prints its statistics, --out DIR writes new lists elsewhere, --force here", AUTHORS_SPLIT.join(", ")),
         ));
     }
     Ok(())
@@ -324,12 +323,10 @@ pub fn synth(a: SynthArgs) -> Outcome {
         )
         .into());
     }
-    let (_, split_files) = rpnet_gpu::data::scene_pairs::PAIR_LISTS[1];
-    let source_split: Option<Vec<PathBuf>> = a.poses.as_ref().map(|dir| split_files.iter().map(|f| dir.join(f)).collect());
-    let source_has_split = source_split.as_ref().is_some_and(|files| files.iter().all(|f| f.exists()));
+    let source_has_split = a.poses.as_deref().is_some_and(holds_authors_split);
     if a.authors_split && !source_has_split {
         let dir = a.poses.as_ref().expect("clap: --authors-split requires --poses");
-        return Err(input_err(dir, None, format!("--authors-split: the scene does not hold the authors' split ({})", split_files.join(", "))).into());
+        return Err(input_err(dir, None, format!("--authors-split: the scene does not hold the authors' split ({})", AUTHORS_SPLIT.join(", "))).into());
     }
     // The shared progress line: redrawn on a terminal, one line per tenth in a log.
     let mut bar: Option<Progress> = None;
@@ -358,16 +355,16 @@ pub fn synth(a: SynthArgs) -> Outcome {
     for f in &summary.removed_stale {
         println!("removed {} (derived from the scene rendered there before)", f.display());
     }
-    if a.authors_split {
-        for from in source_split.iter().flatten() {
-            let to = a.out.join(from.file_name().expect("a file name"));
+    if let (true, Some(source)) = (a.authors_split, &a.poses) {
+        for name in AUTHORS_SPLIT {
+            let (from, to) = (source.join(name), a.out.join(name));
             // Rendered into the pose files' own folder (--force): the split is already there.
-            if std::fs::canonicalize(from).ok() == std::fs::canonicalize(&to).ok() {
+            if std::fs::canonicalize(&from).ok() == std::fs::canonicalize(&to).ok() {
                 continue;
             }
-            std::fs::copy(from, &to).map_err(|e| input_err(&to, None, format!("cannot copy {}: {e}", from.display())))?;
+            std::fs::copy(&from, &to).map_err(|e| input_err(&to, None, format!("cannot copy {}: {e}", from.display())))?;
         }
-        println!("copied the authors' split ({}): the scene trains and tests on it (`rpnet-gpu pairs --scene {} --show`)", split_files.join(", "), a.out.display());
+        println!("copied the authors' split ({}): the scene trains and tests on it (`rpnet-gpu pairs --scene {} --show`)", AUTHORS_SPLIT.join(", "), a.out.display());
     } else if source_has_split {
         println!("note: {} holds the authors' split; this render uses the pair rule's pairs (--authors-split copies theirs)", a.poses.as_ref().expect("a split's scene").display());
     }

@@ -26,6 +26,14 @@ pub const PAIR_LISTS: [(&str, [&str; 3]); 2] = [
     ("the authors' pair lists", ["train_set.txt", "validation_set.txt", "test_set.txt"]),
 ];
 
+/// The authors' three split files (`PAIR_LISTS[1]`: ShopFacade's `train_set.txt`, ...).
+pub const AUTHORS_SPLIT: [&str; 3] = PAIR_LISTS[1].1;
+
+/// Whether `dir` holds all three of the authors' split files.
+pub fn holds_authors_split(dir: &Path) -> bool {
+    AUTHORS_SPLIT.iter().all(|f| dir.join(f).exists())
+}
+
 impl ScenePairs {
     pub fn load(scene_root: &Path, seed: u64) -> Result<ScenePairs> {
         let scene = Scene::open(scene_root)?;
@@ -49,9 +57,8 @@ impl ScenePairs {
             }
             let mut source = format!("{what} {} in {}", names.join(", "), scene_root.display());
             // Ours in front of the authors' split: say so, in case they were not meant to be.
-            let (_, authors) = PAIR_LISTS[1];
-            if names != authors && authors.iter().all(|f| scene_root.join(f).exists()) {
-                source += &format!("; the authors' split beside them ({}) is not used", authors.join(", "));
+            if names != AUTHORS_SPLIT && holds_authors_split(scene_root) {
+                source += &format!("; the authors' split beside them ({}) is not used", AUTHORS_SPLIT.join(", "));
             }
             return Ok(ScenePairs { train, validation, test, scene, source });
         }

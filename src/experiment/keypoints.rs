@@ -69,6 +69,7 @@ pub fn paper_rows(scene: &Path, pair_seed: u64, quiet: bool) -> Result<Vec<Evalu
 /// One of the paper's keypoint rows (SURF, the authors' settings, `mode`) on a scene's test
 /// pairs. It depends on no network, so it is kept in the scene's folder (`cached_row`) and
 /// a later job or experiment on the same frames reads it back.
+///
 /// Jobs on one scene finishing together compute it once (`keypoint_rows.lock`): the others
 /// wait and read it. A scene folder that cannot be written (read-only data) keeps nothing:
 /// the row is computed and used, with a warning.

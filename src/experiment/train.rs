@@ -300,7 +300,7 @@ impl RunDir {
     /// failed start leaves no run behind.
     pub fn remove_if_unused(&self) {
         let Ok(entries) = std::fs::read_dir(&self.0) else { return };
-        if entries.flatten().all(|e| e.file_name() == "train.lock") {
+        if entries.flatten().all(|e| e.path() == self.lock_path()) {
             let _ = std::fs::remove_file(self.lock_path());
             let _ = std::fs::remove_dir(&self.0);
             if let Some(runs) = self.0.parent().filter(|p| !p.as_os_str().is_empty()) {
@@ -317,13 +317,7 @@ impl RunDir {
     pub fn lock(&self) -> Result<RunLock> {
         std::fs::create_dir_all(&self.0).map_err(|e| input_err(&self.0, None, format!("cannot create the run folder: {e}")))?;
         let path = self.lock_path();
-        let mut file = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .map_err(|e| input_err(&path, None, format!("cannot open the run's lock file: {e}")))?;
+        let mut file = crate::fsutil::open_lock_file(&path).map_err(|e| input_err(&path, None, format!("cannot open the run's lock file: {e}")))?;
         match file.try_lock() {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {

@@ -364,10 +364,9 @@ fn sensor_for(cfg: &SynthConfig, sequence: usize, frame: usize, width: u32) -> S
 fn stale_files(out: &Path) -> Vec<PathBuf> {
     // The authors' split files count only in an earlier render (copied there by `synth
     // --authors-split`); in a scene of photos written over with --force they are the user's.
-    let [(_, ours), (_, authors)] = crate::data::scene_pairs::PAIR_LISTS;
-    let mut lists = ours.to_vec();
+    let mut lists = crate::data::scene_pairs::PAIR_LISTS[0].1.to_vec();
     if out.join(kinds::FILE).exists() {
-        lists.extend(authors);
+        lists.extend(crate::data::scene_pairs::AUTHORS_SPLIT);
     }
     let mut stale: Vec<PathBuf> = lists.iter().map(|f| out.join(f)).filter(|p| p.exists()).collect();
     if let Ok(entries) = std::fs::read_dir(out) {
