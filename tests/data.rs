@@ -920,3 +920,106 @@ mod colmap_import {
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
+
+/// A pose file rewritten in another world frame: X' = turn X + shift, each camera's
+/// world-to-camera rotation R' = R turn^-1 (its views unchanged).
+fn write_moved_pose_files(from: &Path, to: &Path, turn: glam::DQuat, shift: DVec3) {
+    std::fs::create_dir_all(to).unwrap();
+    let m = glam::DMat3::from_quat(turn);
+    for file in ["dataset_train.txt", "dataset_test.txt"] {
+        let mut text = String::from("Visual Landmark Dataset V1\nImageFile, Camera Position [X Y Z W P Q R]\n\n");
+        for f in read_pose_file(&from.join(file)).unwrap() {
+            let c = m * f.pose.centre + shift;
+            let q = (f.pose.rotation * turn.inverse()).normalize();
+            text += &format!("{} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6}\n", f.image, c.x, c.y, c.z, q.w, q.x, q.y, q.z);
+        }
+        std::fs::write(to.join(file), text).unwrap();
+    }
+}
+
+fn frame_difference(a: &Path, b: &Path) -> f64 {
+    let (a, b) = (image::open(a).unwrap().to_rgb8(), image::open(b).unwrap().to_rgb8());
+    assert_eq!(a.dimensions(), b.dimensions());
+    a.as_raw().iter().zip(b.as_raw()).map(|(x, y)| (*x as f64 - *y as f64).abs()).sum::<f64>() / a.as_raw().len() as f64
+}
+
+/// `synth --poses` finds the world's up from the cameras: ShopFacade's trajectories turned
+/// into worlds whose up is another axis (and moved) render the frames of the original, to
+/// within rounding of the written poses, and each render says which up it found; the
+/// relative poses written are the originals'.
+#[test]
+fn a_pose_files_world_is_turned_upright_from_its_cameras() {
+    let cfg = |poses: PathBuf| SynthConfig { width: 40, height: 24, points: 10, poses: Some(poses), ..Default::default() };
+    let original = scratch("upright-original");
+    let base = synth::generate(&original, &cfg(shop_facade()), |_, _| {}).unwrap();
+    let (axis, off) = base.world_frame.expect("a world frame for pose files").nearest_axis();
+    assert_eq!(axis, "+z", "ShopFacade's reconstruction is z-up");
+    assert!(off < 2.0, "{off}");
+    assert!(base.facades.bare.is_empty() && base.facades.least.as_ref().unwrap().0 > 0.1, "{:?}", base.facades);
+    let frames: Vec<Frame> = read_pose_file(&original.join("dataset_test.txt")).unwrap();
+    for (k, (turn, shift, expected_up)) in [
+        (glam::DQuat::from_rotation_x(std::f64::consts::FRAC_PI_2), DVec3::new(3.0, -40.0, 2.5), "-y"),
+        (glam::DQuat::from_axis_angle(DVec3::new(1.0, 0.3, 0.2).normalize(), 2.9), DVec3::new(-12.0, 5.0, 30.0), "-z"),
+        (glam::DQuat::from_rotation_z(0.8), DVec3::new(100.0, 0.0, 0.0), "+z"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let source = scratch(&format!("upright-source-{k}"));
+        write_moved_pose_files(&shop_facade(), &source, turn, shift);
+        let out = scratch(&format!("upright-render-{k}"));
+        let summary = synth::generate(&out, &cfg(source), |_, _| {}).unwrap();
+        let frame = summary.world_frame.unwrap();
+        assert_eq!(frame.nearest_axis().0, expected_up, "turn {k}: up {:?}", frame.up);
+        let worst = frames.iter().map(|f| (frame_difference(&original.join(&f.image), &out.join(&f.image)), &f.image)).fold((0.0, &frames[0].image), |a, b| if b.0 > a.0 { b } else { a });
+        assert!(worst.0 < 1.0, "turn {k}: {} differs by {:.2} grey levels on average", worst.1, worst.0);
+        // The pose file's own world is kept in what is written: the relative poses match.
+        let moved = read_pose_file(&out.join("dataset_test.txt")).unwrap();
+        let (t0, q0) = rpnet_gpu::geometry::relative_pose(&frames[0].pose, &frames[5].pose);
+        let (t1, q1) = rpnet_gpu::geometry::relative_pose(&moved[0].pose, &moved[5].pose);
+        assert!((t0 - t1).length() < 1e-4 && rotation_angle_deg(q0 * q1.inverse()) < 1e-3);
+        assert!((moved[0].pose.centre - frames[0].pose.centre).length() > 1.0, "the written poses are in the turned world");
+    }
+    // Cameras rolled every which way hold no up direction: refused, naming the pose file.
+    let rolled = scratch("upright-rolled");
+    std::fs::create_dir_all(&rolled).unwrap();
+    for file in ["dataset_train.txt", "dataset_test.txt"] {
+        let mut text = String::from("Visual Landmark Dataset V1\nImageFile, Camera Position [X Y Z W P Q R]\n\n");
+        for (i, f) in read_pose_file(&shop_facade().join(file)).unwrap().iter().enumerate() {
+            let q = (glam::DQuat::from_rotation_z(i as f64 * 2.4) * f.pose.rotation).normalize();
+            text += &format!("{} {} {} {} {} {} {} {}\n", f.image, f.pose.centre.x, f.pose.centre.y, f.pose.centre.z, q.w, q.x, q.y, q.z);
+        }
+        std::fs::write(rolled.join(file), text).unwrap();
+    }
+    let err = synth::generate(&scratch("upright-rolled-out"), &cfg(rolled.clone()), |_, _| {}).unwrap_err().to_string();
+    assert!(err.contains("no up direction stands out") && err.contains("dataset_train.txt"), "{err}");
+}
+
+/// A render along pose files keeps each frame's name, whatever order the file lists them
+/// in and however they are numbered, so a split naming frames points at their poses; a
+/// frame listed twice is refused, naming both lines.
+#[test]
+fn a_render_along_pose_files_keeps_the_frame_names() {
+    let source = scratch("names-source");
+    std::fs::create_dir_all(&source).unwrap();
+    let header = "Visual Landmark Dataset V1\nImageFile, Camera Position [X Y Z W P Q R]\n\n";
+    let shop = read_pose_file(&shop_facade().join("dataset_train.txt")).unwrap();
+    let line = |name: &str, f: &Frame| format!("{name} {} {} {} {} {} {} {}\n", f.pose.centre.x, f.pose.centre.y, f.pose.centre.z, f.pose.rotation.w, f.pose.rotation.x, f.pose.rotation.y, f.pose.rotation.z);
+    // seq2's frames out of order and with gaps, as one real Cambridge scene lists them.
+    let train = format!("{header}{}{}{}", line("seq2/frame00118.png", &shop[0]), line("seq2/frame00114.png", &shop[1]), line("seq2/frame00003.png", &shop[2]));
+    std::fs::write(source.join("dataset_train.txt"), &train).unwrap();
+    std::fs::write(source.join("dataset_test.txt"), format!("{header}{}", line("seq9/frame00007.png", &shop[3]))).unwrap();
+    let out = scratch("names-out");
+    let cfg = SynthConfig { width: 24, height: 16, points: 5, poses: Some(source.clone()), ..Default::default() };
+    synth::generate(&out, &cfg, |_, _| {}).unwrap();
+    let written = read_pose_file(&out.join("dataset_train.txt")).unwrap();
+    for (name, k) in [("seq2/frame00118.png", 0), ("seq2/frame00114.png", 1), ("seq2/frame00003.png", 2)] {
+        let f = written.iter().find(|f| f.image == name).unwrap_or_else(|| panic!("{name} not written"));
+        assert!((f.pose.centre - shop[k].pose.centre).length() < 1e-5, "{name} has another frame's pose");
+        assert!(out.join(name).exists(), "{name} not rendered");
+    }
+    assert!(out.join("seq9/frame00007.png").exists());
+    std::fs::write(source.join("dataset_test.txt"), format!("{header}{}", line("seq2/frame00114.png", &shop[3]))).unwrap();
+    let err = synth::generate(&scratch("names-twice"), &cfg, |_, _| {}).unwrap_err().to_string();
+    assert!(err.contains("dataset_test.txt:4") && err.contains("listed again") && err.contains("dataset_train.txt:5"), "{err}");
+}

@@ -352,6 +352,24 @@ pub fn synth(a: SynthArgs) -> Outcome {
     );
     let kinds: Vec<String> = summary.test_kinds.iter().map(|(k, n)| format!("{n} {}", k.name())).collect();
     println!("test pairs of the pair rule by kind ({}): {}", synth::kinds::FILE, kinds.join(", "));
+    if let Some(frame) = &summary.world_frame {
+        let (axis, off) = frame.nearest_axis();
+        println!(
+            "world up from the cameras: ({:.3}, {:.3}, {:.3}) in the pose files' world, nearest {axis} ({off:.1} deg off; their image-down axes agree to {:.2}); the street is built upright in that frame",
+            frame.up.x, frame.up.y, frame.up.z, frame.agreement
+        );
+    }
+    let f = &summary.facades;
+    match (&f.least, f.bare.len()) {
+        (Some((share, image)), 0) => println!("facades in view: every test frame (least {:.0} % of the view, {image})", share * 100.0),
+        (Some(_), n) => eprintln!(
+            "warning: {n} of {} test frames show under {:.0} % facade (all sky or ground), e.g. {}: look at them before training on the scene",
+            f.frames,
+            synth::FACADE_MIN_SHARE * 100.0,
+            f.bare.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
+        ),
+        (None, _) => {}
+    }
     for f in &summary.removed_stale {
         println!("removed {} (derived from the scene rendered there before)", f.display());
     }

@@ -21,6 +21,7 @@ pub mod camera;
 pub mod facade;
 pub mod kinds;
 pub mod noise;
+pub mod upright;
 pub mod world;
 
 pub use camera::look;
@@ -286,6 +287,41 @@ pub struct SynthSummary {
     /// Files derived from an earlier scene in the folder, removed (pair lists, mean images).
     pub removed_stale: Vec<PathBuf>,
     pub seconds: f64,
+    /// For a pose file's trajectories, the world frame found from its cameras.
+    pub world_frame: Option<upright::WorldFrame>,
+    /// How much facade the test frames show.
+    pub facades: FacadeView,
+}
+
+/// How much of the test frames' views falls on facades (not sky, ground or posts): a
+/// render in which some test frame sees none is no scene to test on (an upside-down or
+/// turned world, a trajectory off the street).
+#[derive(Debug, Clone, Default)]
+pub struct FacadeView {
+    /// The test frames, and those under `FACADE_MIN_SHARE`.
+    pub frames: usize,
+    pub bare: Vec<String>,
+    /// The smallest share and its frame.
+    pub least: Option<(f64, String)>,
+}
+
+/// A test frame showing less facade than this is reported (`FacadeView::bare`).
+pub const FACADE_MIN_SHARE: f64 = 0.05;
+
+/// The share of a 32x18 grid of a camera's rays that meet a wall.
+fn facade_share(world: &World, cam: &Camera) -> f64 {
+    let to_world = cam.pose.rotation_matrix().transpose();
+    let (nx, ny) = (32, 18);
+    let mut walls = 0;
+    for j in 0..ny {
+        for i in 0..nx {
+            let (u, v) = ((i as f64 + 0.5) * cam.width as f64 / nx as f64, (j as f64 + 0.5) * cam.height as f64 / ny as f64);
+            if let Some((_, _, world::Object::Wall(..))) = world.intersect(cam.pose.centre, cam.ray(&to_world, u, v)) {
+                walls += 1;
+            }
+        }
+    }
+    walls as f64 / (nx * ny) as f64
 }
 
 fn format_pose_line(out: &mut String, image: &str, p: &Pose) {
@@ -293,19 +329,44 @@ fn format_pose_line(out: &mut String, image: &str, p: &Pose) {
     let _ = writeln!(out, "{image} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6}", p.centre.x, p.centre.y, p.centre.z, q[0], q[1], q[2], q[3]);
 }
 
-/// The trajectories: (sequence name, split is test, poses).
-fn trajectories(cfg: &SynthConfig) -> Result<Vec<(String, bool, Vec<Pose>)>> {
+/// One sequence to render: its name, whether it is a test sequence, and its frames' names
+/// (relative to the scene) and poses.
+struct Trajectory {
+    sequence: String,
+    test: bool,
+    frames: Vec<(String, Pose)>,
+}
+
+/// A pose file's frame name as a rendered frame's: the same path, as a PNG.
+fn rendered_name(image: &str) -> String {
+    match image.rsplit_once('.') {
+        Some((stem, ext)) if !ext.contains('/') && !ext.eq_ignore_ascii_case("png") => format!("{stem}.png"),
+        Some(_) => image.to_string(),
+        None => format!("{image}.png"),
+    }
+}
+
+/// The trajectories to render: a pose file's sequences, each frame keeping its name (so
+/// the authors' split, which names frames, points at the poses they had), or generated walks.
+fn trajectories(cfg: &SynthConfig) -> Result<Vec<Trajectory>> {
     if let Some(dir) = &cfg.poses {
         let mut out = Vec::new();
+        let mut listed: std::collections::HashMap<String, (PathBuf, usize)> = Default::default();
         for (file, test) in [("dataset_train.txt", false), ("dataset_test.txt", true)] {
-            let frames: Vec<Frame> = read_pose_file(&dir.join(file))?;
+            let path = dir.join(file);
+            let frames: Vec<Frame> = read_pose_file(&path)?;
             let mut seqs: std::collections::BTreeMap<String, Vec<&Frame>> = Default::default();
-            for f in &frames {
+            for (i, f) in frames.iter().enumerate() {
+                let name = rendered_name(&f.image);
+                let (source, line) = f.source.clone().unwrap_or((path.clone(), i + 1));
+                if let Some((first, first_line)) = listed.insert(name.clone(), (source.clone(), line)) {
+                    return Err(input_err(&source, Some(line), format!("{} is listed again (first at {}:{first_line}): a frame has one pose", f.image, first.display())));
+                }
                 seqs.entry(f.sequence.clone()).or_default().push(f);
             }
             for (name, mut fs) in seqs {
                 fs.sort_by(|a, b| a.image.cmp(&b.image));
-                out.push((name, test, fs.iter().map(|f| f.pose).collect()));
+                out.push(Trajectory { sequence: name, test, frames: fs.iter().map(|f| (rendered_name(&f.image), f.pose)).collect() });
             }
         }
         return Ok(out);
@@ -317,7 +378,10 @@ fn trajectories(cfg: &SynthConfig) -> Result<Vec<(String, bool, Vec<Pose>)>> {
         .enumerate()
         .map(|(s, (test, plan))| {
             let index = if test { 500 + s - cfg.train_sequences } else { s };
-            (format!("seq{}", s + 1), test, walk(cfg.seed.wrapping_mul(1000).wrapping_add(index as u64 + 1), plan, cfg))
+            let sequence = format!("seq{}", s + 1);
+            let poses = walk(cfg.seed.wrapping_mul(1000).wrapping_add(index as u64 + 1), plan, cfg);
+            let frames = poses.into_iter().enumerate().map(|(i, p)| (format!("{sequence}/frame{:05}.png", i + 1), p)).collect();
+            Trajectory { sequence, test, frames }
         })
         .collect())
 }
@@ -325,15 +389,20 @@ fn trajectories(cfg: &SynthConfig) -> Result<Vec<(String, bool, Vec<Pose>)>> {
 /// One frame to render.
 struct Job {
     sequence: String,
-    number: usize,
+    /// Its path in the scene.
+    image: String,
     test: bool,
+    /// The camera in the world that is rendered (`upright::WorldFrame`'s canonical one
+    /// for a pose file's trajectories).
     camera: Camera,
+    /// Its pose as the scene's pose files give it (the pose file's own world).
+    written: Pose,
     sensor: Sensor,
 }
 
 impl Job {
     fn image(&self) -> String {
-        format!("{}/frame{:05}.png", self.sequence, self.number)
+        self.image.clone()
     }
 }
 
@@ -386,15 +455,27 @@ pub fn generate(out: &Path, cfg: &SynthConfig, mut progress: impl FnMut(usize, u
     let started = std::time::Instant::now();
     cfg.check().map_err(|e| input_err(out, None, e))?;
     let trajectories = trajectories(cfg)?;
-    let all_poses: Vec<Pose> = trajectories.iter().flat_map(|(_, _, p)| p.iter().copied()).collect();
-    let world = if cfg.poses.is_some() { World::around_cameras(&all_poses, cfg.seed, cfg.hard) } else { World::street(cfg.seed, cfg.landmark_hues, cfg.hard, cfg.hard_walks.0 + cfg.hard_walks.1 > 0) };
+    // A pose file's world is turned upright from its cameras (its up axis may be any);
+    // generated walks are built upright.
+    let written: Vec<Pose> = trajectories.iter().flat_map(|t| t.frames.iter().map(|(_, p)| as_written(p))).collect();
+    let world_frame = match &cfg.poses {
+        Some(dir) => Some(upright::WorldFrame::of_cameras(&written).map_err(|e| input_err(&dir.join("dataset_train.txt"), None, e))?),
+        None => None,
+    };
+    let rendered = |p: &Pose| world_frame.map_or(*p, |f| f.to_canonical(p));
+    let world = if cfg.poses.is_some() {
+        World::around_cameras(&written.iter().map(rendered).collect::<Vec<_>>(), cfg.seed, cfg.hard)
+    } else {
+        World::street(cfg.seed, cfg.landmark_hues, cfg.hard, cfg.hard_walks.0 + cfg.hard_walks.1 > 0)
+    };
 
     let mut jobs = Vec::new();
-    for (si, (seq, test, poses)) in trajectories.iter().enumerate() {
-        let (width, height) = cfg.size(*test);
-        for (i, p) in poses.iter().enumerate() {
-            let camera = Camera { pose: as_written(p), width, height, focal: cfg.focal_at(width) };
-            jobs.push(Job { sequence: seq.clone(), number: i + 1, test: *test, camera, sensor: sensor_for(cfg, si, i, width) });
+    for (si, t) in trajectories.iter().enumerate() {
+        let (width, height) = cfg.size(t.test);
+        for (i, (image, p)) in t.frames.iter().enumerate() {
+            let written = as_written(p);
+            let camera = Camera { pose: rendered(&written), width, height, focal: cfg.focal_at(width) };
+            jobs.push(Job { sequence: t.sequence.clone(), image: image.clone(), test: t.test, camera, written, sensor: sensor_for(cfg, si, i, width) });
         }
     }
     for job in &jobs {
@@ -438,7 +519,7 @@ pub fn generate(out: &Path, cfg: &SynthConfig, mut progress: impl FnMut(usize, u
     let header = "Visual Landmark Dataset V1\nImageFile, Camera Position [X Y Z W P Q R]\n\n";
     let (mut train, mut test) = (String::from(header), String::from(header));
     for job in &jobs {
-        format_pose_line(if job.test { &mut test } else { &mut train }, &job.image(), &job.camera.pose);
+        format_pose_line(if job.test { &mut test } else { &mut train }, &job.image(), &job.written);
     }
     crate::fsutil::write_atomic(&out.join("dataset_train.txt"), train.as_bytes())?;
     crate::fsutil::write_atomic(&out.join("dataset_test.txt"), test.as_bytes())?;
@@ -446,7 +527,7 @@ pub fn generate(out: &Path, cfg: &SynthConfig, mut progress: impl FnMut(usize, u
     // NVM: every camera with its focal, then points seen at pixel centres of the frames.
     let mut nvm = format!("NVM_V3\n\n{}\n", jobs.len());
     for job in &jobs {
-        crate::data::cambridge::nvm_camera_line(&mut nvm, &job.image(), job.camera.focal, &job.camera.pose);
+        crate::data::cambridge::nvm_camera_line(&mut nvm, &job.image(), job.camera.focal, &job.written);
     }
     let mut lines = String::new();
     let mut n_points = 0;
@@ -457,6 +538,8 @@ pub fn generate(out: &Path, cfg: &SynthConfig, mut progress: impl FnMut(usize, u
             if n_points == cfg.points {
                 break 'frames;
             }
+            // In the pose file's world, as the cameras are.
+            let p = world_frame.map_or(*p, |f| f.point_from_canonical(*p));
             // One measurement: image index, feature index, position relative to the centre.
             let _ = writeln!(lines, "{:.9} {:.9} {:.9} {} {} {} 1 {frame} {n_points} {:.3} {:.3}", p.x, p.y, p.z, c[0], c[1], c[2], *u as f64 - cx, *v as f64 - cy);
             n_points += 1;
@@ -474,7 +557,27 @@ pub fn generate(out: &Path, cfg: &SynthConfig, mut progress: impl FnMut(usize, u
         .map(|&k| (k, records.iter().filter(|r| r.kind == k && r.image_a < r.image_b && test_images.contains(&r.image_a)).count()))
         .collect();
     let train_frames = jobs.iter().filter(|j| !j.test).count();
-    Ok(SynthSummary { train_frames, test_frames: jobs.len() - train_frames, points: n_points, test_kinds, removed_stale, seconds: started.elapsed().as_secs_f64() })
+    let mut facades = FacadeView::default();
+    for job in jobs.iter().filter(|j| j.test) {
+        let share = facade_share(&world, &job.camera);
+        facades.frames += 1;
+        if share < FACADE_MIN_SHARE {
+            facades.bare.push(job.image());
+        }
+        if facades.least.as_ref().is_none_or(|(s, _)| share < *s) {
+            facades.least = Some((share, job.image()));
+        }
+    }
+    Ok(SynthSummary {
+        train_frames,
+        test_frames: jobs.len() - train_frames,
+        points: n_points,
+        test_kinds,
+        removed_stale,
+        seconds: started.elapsed().as_secs_f64(),
+        world_frame,
+        facades,
+    })
 }
 
 /// PNG with fast compression: frames of photo-like detail compress poorly whatever the
