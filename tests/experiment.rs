@@ -45,8 +45,12 @@ fn train_resume_eval_predict_report() {
         assert_png(&run_dir.join(format!("test_cdf_{m}.png")));
     }
     assert!(out.contains("RPNet") && out.contains("floor (T = 0, identity R)"), "{out}");
-    // The quick config is judged at the end of its budget, not by its best validation.
-    assert!(out.contains("last.safetensors, step 6)"), "{out}");
+    // The quick config keeps its last weights unless validation says the run overfit,
+    // and the log says which it kept and why: the test takes that one.
+    let kept = log.lines().find_map(|l| l.split_once("kept for the test: ").map(|(_, why)| why.to_string())).expect("the kept weights in train.log");
+    let file = if kept.starts_with("the last weights") { "last.safetensors, step 6)" } else { "best.safetensors" };
+    assert!(kept.starts_with("the last weights") || kept.starts_with("the best weights"), "{kept}");
+    assert!(out.contains(file), "kept {kept}, but the test took another:\n{out}");
 
     // Resume for two more steps: the log reads as one run.
     let (code, out, err) = run(&["train", "--resume", r, "--steps", "8", "--quiet", "--no-eval", "--replicas", "auto"]);

@@ -4,7 +4,7 @@
 use super::data::parse_variant;
 use super::{finite, open_gpu, usage, Failure, Outcome, Switch};
 use clap::{Args, ValueEnum};
-use rpnet_gpu::experiment::config::{short_side_for, TestCheckpoint, TrainConfig, WeightAveraging};
+use rpnet_gpu::experiment::config::{short_side_for, RunLength, SceneSize, TestCheckpoint, TrainConfig, WeightAveraging, REFERENCE_BASELINE_M};
 use rpnet_gpu::metrics::{table_header, table_row};
 use rpnet_gpu::experiment::progress::duration;
 use rpnet_gpu::experiment::report::{self, Evaluation};
@@ -46,6 +46,9 @@ pub enum WhichCheckpoint {
     Last,
     /// The mean of the weights from --average-from on.
     Average,
+    /// The last, unless its validation score lies 15 % or more above the best (overfit):
+    /// then the best.
+    Auto,
 }
 
 /// Options of `train`. Those that change a new run's config.json
@@ -80,6 +83,20 @@ pub struct TrainArgs {
     /// Training epochs, converted to steps over the scene's training pairs.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "steps", conflicts_with = "resume")]
     epochs: Option<u64>,
+    /// Passes over the scene's training pairs (the quick recipe's default: 32, at least
+    /// 1500 steps; given, exactly this many passes).
+    #[arg(long, value_parser = positive_passes, conflicts_with = "steps", conflicts_with = "epochs", conflicts_with = "resume")]
+    passes: Option<f64>,
+    /// Minutes the training loop may take: after its first 20 timed steps a run that
+    /// would take longer is cut to fit (never below the quick recipe's 1500 steps); 0:
+    /// no budget [default: 25 for --quick on a CPU adapter, else none].
+    #[arg(long = "time-budget", value_parser = finite::<f64>, conflicts_with = "resume")]
+    time_budget: Option<f64>,
+    /// Metres in one unit of the network's positions (the loss compares positions
+    /// divided by it; predictions are multiplied back) [default: with --quick on a scene,
+    /// its median training baseline over the built-in street's 6.5 m; else 1].
+    #[arg(long = "position-unit", value_parser = finite::<f64>, conflicts_with = "resume")]
+    position_unit: Option<f64>,
     /// Pairs per step.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..), conflicts_with = "resume")]
     batch: Option<u64>,
@@ -267,6 +284,7 @@ impl TrainArgs {
                 WhichCheckpoint::Best => TestCheckpoint::Best,
                 WhichCheckpoint::Last => TestCheckpoint::Last,
                 WhichCheckpoint::Average => TestCheckpoint::Average,
+                WhichCheckpoint::Auto => TestCheckpoint::Auto,
             };
         }
         if let Some(AverageFrom(from)) = self.average_from {
@@ -304,20 +322,45 @@ impl TrainArgs {
         if let Some(v) = self.batch {
             cfg.batch = v as usize;
         }
+        if let Some(v) = self.position_unit {
+            cfg.model.position_unit_m = v;
+        }
         let default_steps = cfg.steps;
+        let mut steps = cfg.steps;
         if let Some(v) = self.steps {
-            cfg.steps = v;
+            steps = v;
         }
         if let Some(e) = self.epochs {
-            cfg.steps = e * (train_pairs / cfg.batch.max(1)).max(1) as u64;
+            steps = e * (train_pairs / cfg.batch.max(1)).max(1) as u64;
         }
-        // The schedule, validation and checkpoints keep their place in a longer or shorter run.
-        let rescale = |v: u64| if v == 0 { 0 } else { (v * cfg.steps / default_steps.max(1)).max(1) };
-        cfg.optimizer.schedule.every = rescale(cfg.optimizer.schedule.every);
-        cfg.validate_every = rescale(cfg.validate_every);
-        // A config's own averaging too; a step given with --average-from is the user's.
-        if let (None, Some(a)) = (self.average_from, cfg.average.as_mut()) {
-            a.from = rescale(a.from);
+        if self.steps.is_some() || self.epochs.is_some() {
+            // The user's length: no passes, no budget.
+            cfg.length = None;
+        }
+        if let Some(passes) = self.passes {
+            let length = cfg.length.get_or_insert(crate_length(train_pairs));
+            (length.passes, length.min_steps, length.train_pairs) = (passes, 1, train_pairs);
+        }
+        if let Some(minutes) = self.time_budget {
+            if minutes < 0.0 {
+                return Err(usage(format!("--time-budget {minutes} must be 0 (none) or a number of minutes")));
+            }
+            let length = cfg.length.get_or_insert(crate_length(train_pairs));
+            length.budget_s = (minutes > 0.0).then_some(minutes * 60.0);
+        }
+        if let Some(length) = &cfg.length {
+            if self.steps.is_none() && self.epochs.is_none() {
+                // A changed --batch or --passes changes the steps the passes take.
+                steps = length.steps(cfg.batch);
+            }
+        }
+        // The schedule, validation and checkpoints keep their place in a longer or shorter
+        // run; a step given with --average-from is the user's.
+        let users_average = self.average_from.is_some().then_some(cfg.average).flatten();
+        cfg.steps = default_steps;
+        cfg.set_steps(steps);
+        if users_average.is_some() {
+            cfg.average = users_average;
         }
         let o = &mut cfg.optimizer;
         match self.optimizer {
@@ -384,7 +427,7 @@ fn describe(cfg: &TrainConfig) -> String {
         OptimizerKind::Adam { .. } => "adam".into(),
     };
     format!(
-        "{} on {}: input {} (frames resized to {}), width {}, batch {} pairs, {} steps, {opt} lr {} (x{} every {}), weight decay {}{}, {}{}tested at the {} checkpoint",
+        "{} on {}: input {} (frames resized to {}), width {}, batch {} pairs, {} steps, {opt} lr {} (x{} every {}), weight decay {}{}, {}{}{}tested at the {} checkpoint",
         m.variant.paper_name(),
         cfg.scene.display(),
         m.input,
@@ -403,6 +446,7 @@ fn describe(cfg: &TrainConfig) -> String {
             (true, true) => "random crops labelled with their turn, ",
         },
         cfg.average.map_or(String::new(), |a| format!("weights averaged from step {} every {}, ", a.from, a.every)),
+        if m.position_unit_m == 1.0 { String::new() } else { format!("positions in units of {} m (the scene's median training baseline over the built-in street's {REFERENCE_BASELINE_M} m), ", m.position_unit_m) },
         cfg.test_checkpoint.name()
     )
 }
@@ -411,7 +455,7 @@ pub fn train(a: TrainArgs) -> Outcome {
     let quiet = a.quiet;
     // Every option is checked before anything is rendered, trained or written.
     if a.resume.is_none() {
-        a.apply(&mut TrainConfig::quick(a.variant, Path::new("."), true), 1)?;
+        a.apply(&mut TrainConfig::quick_for_scene(a.variant, Path::new("."), true, SceneSize { train_pairs: 1, median_baseline_m: REFERENCE_BASELINE_M }), 1)?;
     }
     a.replicas.prepare();
     let gpu = open_gpu(a.device.as_deref())?;
@@ -450,7 +494,13 @@ pub fn train(a: TrainArgs) -> Outcome {
             return Err(usage(format!("--scene {}: no such folder", scene.display())));
         }
         let pairs = ScenePairs::load(&scene, a.pair_seed.unwrap_or(1))?;
-        let mut cfg = if builtin || a.quick { TrainConfig::quick(a.variant, &scene, cpu) } else { TrainConfig::full(a.variant, &scene, pairs.train.len()) };
+        // The built-in job keeps its fixed length (its ten minutes are part of what it
+        // promises); a scene given with --quick gets the recipe sized to it.
+        let mut cfg = match (builtin, a.quick) {
+            (true, _) => TrainConfig::quick(a.variant, &scene, cpu),
+            (false, true) => TrainConfig::quick_for_scene(a.variant, &scene, cpu, SceneSize::of(&pairs.train)),
+            (false, false) => TrainConfig::full(a.variant, &scene, pairs.train.len()),
+        };
         a.apply(&mut cfg, pairs.train.len())?;
         cfg.builtin_job = builtin;
         // The built-in job cut short earlier goes on where it stopped (with --run, the
@@ -538,4 +588,19 @@ fn builtin_comparison(eval: Evaluation, cfg: &TrainConfig, run: &RunDir, json: &
     println!("{}", verdict.line(cfg.model.variant.paper_name(), cfg.seed));
     println!("{}", stages.line());
     Ok(ExitCode::SUCCESS)
+}
+
+/// A length of `train_pairs` pairs for a config that had none (the authors' settings
+/// given --passes or --time-budget): the steps its epochs give, no minimum.
+fn crate_length(train_pairs: usize) -> RunLength {
+    RunLength { passes: 1.0, train_pairs, min_steps: 1, budget_s: None, budget_checked: None }
+}
+
+fn positive_passes(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("{s} is not a number"))?;
+    if v.is_finite() && v > 0.0 && v <= 1e6 {
+        Ok(v)
+    } else {
+        Err(format!("{s} must be a number of passes in (0, 1e6]"))
+    }
 }

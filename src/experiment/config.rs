@@ -65,6 +65,14 @@ pub struct TrainConfig {
     /// job's comparison as it would have. Older configs lack it: not.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub builtin_job: bool,
+    /// How the run's length was chosen, for a recipe sized to its scene (the quick
+    /// recipe: passes over the training pairs, a time budget on a CPU adapter). Older
+    /// configs and runs given --steps lack it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub length: Option<RunLength>,
+    /// Which weights the test takes and why (written when training ends).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kept_weights: Option<String>,
     /// Every command that trained in the run folder: the start, then each resume.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub history: Vec<Invocation>,
@@ -119,6 +127,103 @@ impl WeightAveraging {
     }
 }
 
+/// The quick recipe's length: this many passes over the scene's training pairs, never
+/// fewer than `QUICK_MIN_STEPS` steps. Both scenes it was tuned on have about 1,400
+/// training pairs, and 1500 steps of 32 were 35 passes over ShopFacade's; a scene of 8,700
+/// pairs given the same 1500 steps (5.5 passes) did not learn, and did at 22 passes
+/// (docs/EXPERIMENTS.md, issue 49).
+pub const QUICK_PASSES: f64 = 32.0;
+/// The CPU quick config's own length, the fewest steps its sized recipe takes (on a GPU
+/// its 3000).
+pub const QUICK_MIN_STEPS: u64 = 1500;
+/// On a CPU adapter the quick recipe's training loop is cut to this many seconds (a run
+/// of a large scene ends, test included, within half an hour); never below
+/// `QUICK_MIN_STEPS`, so the built-in job is never cut.
+pub const QUICK_CPU_BUDGET_S: f64 = 25.0 * 60.0;
+/// The steps a run times before it decides whether its budget cuts it.
+pub const BUDGET_TIMED_STEPS: u64 = 20;
+
+/// What the quick recipe sizes itself by: the training pairs and their median baseline
+/// (the length of the relative translation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneSize {
+    pub train_pairs: usize,
+    pub median_baseline_m: f64,
+}
+
+impl SceneSize {
+    pub fn of(train: &[crate::data::pairs::PairRecord]) -> SceneSize {
+        let median_baseline_m = crate::data::pairs::pair_stats(train).map_or(REFERENCE_BASELINE_M, |s| s.median_length);
+        SceneSize { train_pairs: train.len(), median_baseline_m }
+    }
+}
+
+/// The median training baseline of the scene the quick recipe's beta and learning rate
+/// were tuned on (the built-in street: `pairs --scene rpnet-data/synthetic --show`).
+pub const REFERENCE_BASELINE_M: f64 = 6.50;
+
+/// The quick recipe's position unit for a scene of median training baseline
+/// `median_baseline_m`: that baseline over the built-in street's, so the translation and
+/// rotation terms of the loss keep the balance beta was tuned for (in metres, a scene
+/// with baselines twice as long weighs the translation twice as much, as if beta were
+/// halved). Rounded to 3 digits, so it reads as a number; at least a millimetre.
+pub fn scene_position_unit(median_baseline_m: f64) -> f64 {
+    if !(median_baseline_m.is_finite() && median_baseline_m > 0.0) {
+        return 1.0;
+    }
+    ((median_baseline_m / REFERENCE_BASELINE_M * 1000.0).round() / 1000.0).max(1e-3)
+}
+
+/// How a run sized to its scene got its step count.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RunLength {
+    /// Passes over the training pairs asked for.
+    pub passes: f64,
+    pub train_pairs: usize,
+    /// The fewest steps the recipe takes.
+    pub min_steps: u64,
+    /// The training loop's budget in seconds (None: no budget).
+    pub budget_s: Option<f64>,
+    /// Where the budget was checked, once timed, and what it decided (None: not yet).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub budget_checked: Option<String>,
+}
+
+impl RunLength {
+    /// The steps `passes` over the pairs take in batches of `batch`, at least `min_steps`.
+    pub fn steps(&self, batch: usize) -> u64 {
+        ((self.passes * self.train_pairs as f64 / batch.max(1) as f64).ceil() as u64).max(self.min_steps)
+    }
+
+    /// The passes over the training pairs that `steps` steps of `batch` make.
+    pub fn passes_of(&self, steps: u64, batch: usize) -> f64 {
+        steps as f64 * batch as f64 / self.train_pairs.max(1) as f64
+    }
+
+    /// The line a run prints and logs about its length.
+    pub fn describe(&self, steps: u64, batch: usize) -> String {
+        let asked = self.steps(batch);
+        let mut line = format!(
+            "length: {steps} steps of {batch} pairs, {:.1} passes over the {} training pairs (the recipe: {} passes, at least {} steps",
+            self.passes_of(steps, batch),
+            self.train_pairs,
+            self.passes,
+            self.min_steps
+        );
+        if let Some(b) = self.budget_s {
+            line += &format!(", the training loop within {:.0} min on a CPU adapter", b / 60.0);
+        }
+        line += ")";
+        if steps < asked {
+            line += &format!("; cut from {asked} steps");
+        }
+        if let Some(c) = &self.budget_checked {
+            line += &format!("; {c}");
+        }
+        line
+    }
+}
+
 /// Which checkpoint a run is judged by.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -131,7 +236,17 @@ pub enum TestCheckpoint {
     /// The running mean of the weights (`TrainConfig::average`; the last when the run
     /// averages none).
     Average,
+    /// The last, unless validation says the run overfit: its last validation score more
+    /// than `OVERFIT_MARGIN` above its best, then the best (`RunDir::kept_weights`).
+    Auto,
 }
+
+/// How far (as a share) the last validation score may lie above the best before `Auto`
+/// keeps the best weights. Validation is a few dozen pairs of one held-out walk: its
+/// score wanders by about a tenth between validations where the test error falls (the
+/// large held-out scene of issue 49: last 1.01, best 0.90 at step 4800, and the last
+/// weights tested better, 0.35 / 0.57 of the floors against 0.40 / 0.57).
+pub const OVERFIT_MARGIN: f64 = 0.15;
 
 impl TestCheckpoint {
     /// Its name on the command line and in config.json.
@@ -140,11 +255,12 @@ impl TestCheckpoint {
             TestCheckpoint::Best => "best",
             TestCheckpoint::Last => "last",
             TestCheckpoint::Average => "average",
+            TestCheckpoint::Auto => "auto",
         }
     }
 
     pub fn from_name(name: &str) -> Option<TestCheckpoint> {
-        [TestCheckpoint::Best, TestCheckpoint::Last, TestCheckpoint::Average].into_iter().find(|c| c.name() == name)
+        [TestCheckpoint::Best, TestCheckpoint::Last, TestCheckpoint::Average, TestCheckpoint::Auto].into_iter().find(|c| c.name() == name)
     }
 }
 
@@ -191,14 +307,45 @@ impl TrainConfig {
             test_checkpoint: TestCheckpoint::Best,
             average: None,
             builtin_job: false,
+            length: None,
+            kept_weights: None,
             history: Vec::new(),
         }
+    }
+
+    /// The quick recipe sized to a scene (`QUICK_PASSES` over its training pairs, at least
+    /// `QUICK_MIN_STEPS`, on a CPU adapter within `QUICK_CPU_BUDGET_S`; the schedule's cuts
+    /// and the validations keep their share of the longer run), its positions in units of
+    /// the scene's scale (`scene_position_unit`).
+    pub fn quick_for_scene(variant: Variant, scene: &Path, cpu_adapter: bool, size: SceneSize) -> TrainConfig {
+        let mut cfg = TrainConfig::quick(variant, scene, cpu_adapter);
+        // At least the config's own length (1500 steps on a CPU adapter, 3000 on a GPU).
+        let length = RunLength { passes: QUICK_PASSES, train_pairs: size.train_pairs, min_steps: cfg.steps, budget_s: cpu_adapter.then_some(QUICK_CPU_BUDGET_S), budget_checked: None };
+        cfg.set_steps(length.steps(cfg.batch));
+        cfg.length = Some(length);
+        cfg.model.position_unit_m = scene_position_unit(size.median_baseline_m);
+        cfg
+    }
+
+    /// A new step count, the learning-rate cuts, validations and averaging start keeping
+    /// their share of the run.
+    pub fn set_steps(&mut self, steps: u64) {
+        let old = self.steps.max(1);
+        let rescale = |v: u64| if v == 0 { 0 } else { (v * steps / old).max(1) };
+        self.optimizer.schedule.every = rescale(self.optimizer.schedule.every);
+        self.validate_every = rescale(self.validate_every);
+        if let Some(a) = self.average.as_mut() {
+            a.from = rescale(a.from);
+        }
+        self.steps = steps;
     }
 
     /// The built-in demo: a network small enough to train in minutes on the adapter found.
     /// On a CPU adapter (lavapipe) a 64-pixel input at an eighth of GoogLeNet's width; on a
     /// GPU the full width at 224. Adam from Xavier's init, since the small net starts from
-    /// scratch; judged at its last step (see `test_checkpoint`); rotation weighted 30x
+    /// scratch; judged at its last step unless it overfit (see `test_checkpoint`); its
+    /// length fixed here (the built-in job's), sized to a scene by `quick_for_scene`;
+    /// rotation weighted 30x
     /// (beta) for RPNet and 5x for RPNetFC, because at beta 1 a net this small learns the
     /// translation and leaves the rotation at the identity floor.
     pub fn quick(variant: Variant, scene: &Path, cpu_adapter: bool) -> TrainConfig {
@@ -267,10 +414,13 @@ impl TrainConfig {
             // The scene's validation hold-out is one walk, and on the built-in scene its
             // score does not follow the test error (measured in docs/EXPERIMENTS.md: test errors fall
             // steadily to the last step while the best validation score can come at step
-            // 100), so a minutes-long run is judged at the end of its budget.
-            test_checkpoint: TestCheckpoint::Last,
+            // 100), so a run keeps its last weights unless validation says it overfit
+            // (`TestCheckpoint::Auto`, `OVERFIT_MARGIN`).
+            test_checkpoint: TestCheckpoint::Auto,
             average: None,
             builtin_job: false,
+            length: None,
+            kept_weights: None,
             history: Vec::new(),
         }
     }
@@ -294,6 +444,9 @@ impl TrainConfig {
         }
         if crate::nn::googlenet::parameter_specs(m).is_err() {
             return Err(format!("--input {} is too small for GoogLeNet's five poolings (48 works)", m.input));
+        }
+        if !(m.position_unit_m.is_finite() && m.position_unit_m > 0.0) {
+            return Err(format!("--position-unit {} must be a positive number of metres", m.position_unit_m));
         }
         if !(m.width > 0.0 && m.width <= 4.0) {
             return Err(format!("--width {} must lie in (0, 4]", m.width));
@@ -344,5 +497,44 @@ impl TrainConfig {
     pub fn load(path: &Path) -> Result<TrainConfig> {
         let text = std::fs::read_to_string(path).map_err(|e| input_err(path, None, format!("cannot read the run's config: {e}")))?;
         serde_json::from_str(&text).map_err(|e| input_err(path, Some(e.line()), format!("not a run config: {e}")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The quick recipe's length follows the scene: a scene of ShopFacade's size keeps the
+    /// 1500 steps it was tuned with, a scene six times larger gets its 32 passes, and the
+    /// learning-rate cuts and validations keep their thirds and fifths.
+    #[test]
+    fn the_quick_recipe_is_sized_by_passes_over_the_scene() {
+        let fixed = TrainConfig::quick(Variant::RpNet, Path::new(""), true);
+        let size = |train_pairs| SceneSize { train_pairs, median_baseline_m: REFERENCE_BASELINE_M };
+        let small = TrainConfig::quick_for_scene(Variant::RpNet, Path::new(""), true, size(1385));
+        assert_eq!((small.steps, small.optimizer.schedule.every, small.validate_every), (fixed.steps, fixed.optimizer.schedule.every, fixed.validate_every));
+        assert_eq!(small.steps, QUICK_MIN_STEPS);
+        let large = TrainConfig::quick_for_scene(Variant::RpNet, Path::new(""), true, size(8700));
+        assert_eq!(large.steps, (QUICK_PASSES * 8700.0 / 32.0).ceil() as u64);
+        assert_eq!(large.optimizer.schedule.every, large.steps / 3);
+        assert_eq!(large.validate_every, large.steps / 5);
+        let length = large.length.as_ref().unwrap();
+        assert_eq!(length.budget_s, Some(QUICK_CPU_BUDGET_S));
+        assert!((length.passes_of(large.steps, large.batch) - QUICK_PASSES).abs() < 0.01);
+        assert!(length.describe(large.steps, large.batch).contains("32.0 passes over the 8700 training pairs"), "{}", length.describe(large.steps, large.batch));
+        // No budget on a GPU; the same passes.
+        let gpu = TrainConfig::quick_for_scene(Variant::RpNet, Path::new(""), false, size(8700));
+        assert_eq!(gpu.length.unwrap().budget_s, None);
+        // Positions in units of the scene's scale: the built-in street's in metres, a scene
+        // twice its size in units of two metres.
+        assert_eq!(small.model.position_unit_m, 1.0);
+        let twice = TrainConfig::quick_for_scene(Variant::RpNet, Path::new(""), true, SceneSize { train_pairs: 1385, median_baseline_m: 13.0 });
+        assert_eq!(twice.model.position_unit_m, 2.0);
+        assert_eq!(scene_position_unit(9.54), 1.468);
+        assert_eq!(scene_position_unit(f64::NAN), 1.0);
+        // Old configs read without a length.
+        let mut value = serde_json::to_value(&fixed).unwrap();
+        value.as_object_mut().unwrap().remove("length");
+        assert_eq!(serde_json::from_value::<TrainConfig>(value).unwrap().length, None);
     }
 }

@@ -2,7 +2,7 @@
 //! from `TrainConfig::full` and `TrainConfig::quick` themselves, so the help cannot drift
 //! from what a run is given.
 
-use super::config::TrainConfig;
+use super::config::{SceneSize, TrainConfig, REFERENCE_BASELINE_M};
 use crate::nn::googlenet::{LossWeights, Variant, ALL_VARIANTS};
 use crate::nn::model::Init;
 use crate::nn::optim::OptimizerKind;
@@ -19,8 +19,8 @@ struct Family {
 
 const FAMILIES: [Family; 3] = [
     Family { heading: "authors' (--scene)", unit: " epochs", config: |v| TrainConfig::full(v, Path::new(""), 0) },
-    Family { heading: "--quick, CPU adapter", unit: "", config: |v| TrainConfig::quick(v, Path::new(""), true) },
-    Family { heading: "--quick, GPU", unit: "", config: |v| TrainConfig::quick(v, Path::new(""), false) },
+    Family { heading: "--quick, CPU adapter", unit: "", config: |v| TrainConfig::quick_for_scene(v, Path::new(""), true, SceneSize { train_pairs: 0, median_baseline_m: REFERENCE_BASELINE_M }) },
+    Family { heading: "--quick, GPU", unit: "", config: |v| TrainConfig::quick_for_scene(v, Path::new(""), false, SceneSize { train_pairs: 0, median_baseline_m: REFERENCE_BASELINE_M }) },
 ];
 
 /// A number as a person writes it: 1e-5, 0.03, 100.
@@ -46,7 +46,14 @@ type Setting = fn(&TrainConfig, &str) -> String;
 /// The rows of the settings table: an option's name and its value.
 fn settings() -> Vec<(&'static str, Setting)> {
     vec![
-        ("--steps", |c, u| format!("{}{u}", c.steps)),
+        ("--steps", |c, u| match &c.length {
+            Some(l) => format!("{} passes, at least {}", l.passes, l.min_steps),
+            None => format!("{}{u}", c.steps),
+        }),
+        ("--time-budget", |c, _| match c.length.as_ref().and_then(|l| l.budget_s) {
+            Some(b) => format!("{} min", b / 60.0),
+            None => "none".into(),
+        }),
         ("--batch", |c, _| c.batch.to_string()),
         ("--optimizer", |c, _| match c.optimizer.kind {
             OptimizerKind::Sgd { momentum, nesterov } => format!("{} (--momentum {})", if nesterov { "nesterov" } else { "sgd" }, num(momentum as f64)),
@@ -120,7 +127,8 @@ pub fn defaults_table() -> String {
     }
     let mut out = String::from(
         "Defaults by config (the authors' step counts are epochs of the scene's training pairs; with --steps or --epochs \
-         the decays and validations keep their share of the run):\n\n",
+         the decays and validations keep their share of the run; the built-in job, `train` without --scene, takes the quick \
+         config's 1500 steps):\n\n",
     );
     out += &columns(&rows);
 
@@ -164,13 +172,15 @@ mod tests {
         let table = defaults_table();
         let full = TrainConfig::full(Variant::RpNet, Path::new(""), 0);
         let fc = TrainConfig::full(Variant::RpNetFc, Path::new(""), 0);
-        let quick = TrainConfig::quick(Variant::RpNet, Path::new(""), true);
+        let quick = TrainConfig::quick_for_scene(Variant::RpNet, Path::new(""), true, SceneSize { train_pairs: 0, median_baseline_m: REFERENCE_BASELINE_M });
         assert_ne!(full.optimizer.schedule.base, fc.optimizer.schedule.base, "the test expects RPNetFC's lr to differ");
         assert_eq!(row(&table, "--lr")[1], format!("{} (RPNetFC {})", num(full.optimizer.schedule.base as f64), num(fc.optimizer.schedule.base as f64)));
         assert_eq!(row(&table, "--steps")[1], format!("{} epochs", full.steps));
-        assert_eq!(row(&table, "--steps")[2], quick.steps.to_string());
+        assert_eq!(row(&table, "--steps")[2], format!("{} passes, at least {}", super::super::config::QUICK_PASSES, quick.steps));
+        assert_eq!(row(&table, "--steps")[3], format!("{} passes, at least 3000", super::super::config::QUICK_PASSES));
+        assert_eq!(row(&table, "--time-budget")[1..], ["none", "25 min", "none"]);
         assert_eq!(row(&table, "--lr-every")[2], quick.optimizer.schedule.every.to_string());
-        assert_eq!(row(&table, "--input")[3], TrainConfig::quick(Variant::RpNet, Path::new(""), false).model.input.to_string());
+        assert_eq!(row(&table, "--input")[3], TrainConfig::quick_for_scene(Variant::RpNet, Path::new(""), false, SceneSize { train_pairs: 0, median_baseline_m: REFERENCE_BASELINE_M }).model.input.to_string());
         assert_eq!(row(&table, "--crop-rotation")[1..], ["off", &on_off(quick.crop_rotation), "off"]);
         assert_eq!(row(&table, "RPNet")[1..], weights(&full.model.weights)[..]);
         let quick_line = table.lines().find(|l| l.trim_start().starts_with("RPNet, --quick")).expect("a line for RPNet's quick weights");

@@ -33,7 +33,9 @@ pub fn predict_relative(model: &Model, images: &crate::tensor::Tensor) -> Result
     let main = if model.config.variant == Variant::RpNetFc { "rpnet_fc" } else { "cls3" };
     let head = heads.iter().find(|h| h.name == main).ok_or_else(|| Error::Tape(format!("the model has no {main} head")))?;
     let (xyz, wpqr) = (&head.xyz, &head.wpqr);
-    let v3 = |i: usize| DVec3::new(xyz[3 * i] as f64, xyz[3 * i + 1] as f64, xyz[3 * i + 2] as f64);
+    // Positions come out in the network's unit (`ModelConfig::position_unit_m`).
+    let unit = model.config.position_unit_m;
+    let v3 = |i: usize| DVec3::new(xyz[3 * i] as f64, xyz[3 * i + 1] as f64, xyz[3 * i + 2] as f64) * unit;
     if model.config.variant == Variant::RpNetFc {
         return Ok((0..xyz.len() / 3).map(|i| (v3(i), quat_of(&wpqr[4 * i..4 * i + 4]))).collect());
     }

@@ -62,6 +62,12 @@ impl Progress {
     }
 
     /// A line for the log file only (what the caller reports in its own way on screen).
+    /// The work's new end (a run whose budget shortened it).
+    pub fn set_total(&mut self, total: u64) {
+        self.total = total;
+        self.last_logged_tenth = self.last_logged_tenth.min(10);
+    }
+
     pub fn log_only(&mut self, line: &str) {
         self.log_line(line);
     }

@@ -6,7 +6,7 @@
 //! stopped (a run cut short resumes from its last checkpoint).
 
 use super::comparison::{self, Comparison};
-use super::config::TrainConfig;
+use super::config::{SceneSize, TrainConfig};
 use super::keypoints;
 use super::report::{self, Evaluation};
 use super::stages::Stages;
@@ -63,15 +63,17 @@ pub fn run(gpu: &Gpu, opts: &SuiteOptions, stages: &mut Stages, mut log: impl Fn
             continue;
         }
         let resume = run.config().exists();
-        let mut cfg = if opts.quick { TrainConfig::quick(variant, &opts.scene, cpu) } else { TrainConfig::full(variant, &opts.scene, pairs.train.len()) };
+        let mut cfg = if opts.quick { TrainConfig::quick_for_scene(variant, &opts.scene, cpu, SceneSize::of(&pairs.train)) } else { TrainConfig::full(variant, &opts.scene, pairs.train.len()) };
         cfg.seed = opts.seed;
         if let Some(batch) = opts.batch {
             cfg.batch = batch;
+            if let Some(steps) = cfg.length.as_ref().map(|l| l.steps(batch)) {
+                cfg.set_steps(steps);
+            }
         }
         if let Some(steps) = opts.steps {
-            cfg.optimizer.schedule.every = (cfg.optimizer.schedule.every * steps / cfg.steps.max(1)).max(1);
-            cfg.validate_every = (cfg.validate_every * steps / cfg.steps.max(1)).max(1);
-            cfg.steps = steps;
+            cfg.length = None;
+            cfg.set_steps(steps);
         }
         log(Event::Training(variant, &run.0));
         let outcome = train::train(gpu, &run, &cfg, &TrainOptions { resume, quiet: opts.quiet, replicas: opts.replicas.min(cfg.batch).max(1), scene: None, command: std::env::args().collect() })?;

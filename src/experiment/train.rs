@@ -76,8 +76,41 @@ impl RunDir {
         match which {
             TestCheckpoint::Best if self.best().exists() => self.best(),
             TestCheckpoint::Average if self.average().exists() => self.average(),
+            TestCheckpoint::Auto => self.kept_weights().0,
             _ => self.last(),
         }
+    }
+
+    /// `TestCheckpoint::Auto`'s choice, read from the run's validations: the last weights,
+    /// unless the last validation score lies more than `OVERFIT_MARGIN` above the best
+    /// (and best.safetensors holds that best), and why, in words.
+    pub fn kept_weights(&self) -> (PathBuf, String) {
+        let scores: Vec<(u64, f64)> = std::fs::read_to_string(self.validation())
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .filter_map(|v| Some((v["steps"].as_u64()?, v["score"].as_f64()?)))
+            .collect();
+        let (Some(&(last_step, last)), Some(&(best_step, best))) = (scores.last(), scores.iter().min_by(|a, b| a.1.total_cmp(&b.1))) else {
+            return (self.last(), "the last weights (no validation to judge by)".into());
+        };
+        if last > best * (1.0 + super::config::OVERFIT_MARGIN) && self.best().exists() {
+            let why = format!(
+                "the best weights, step {best_step}: the last validation (step {last_step}, score {last:.3}) lies {:.0} % above the best ({best:.3}), over the {:.0} % margin",
+                (last / best - 1.0) * 100.0,
+                super::config::OVERFIT_MARGIN * 100.0
+            );
+            return (self.best(), why);
+        }
+        let why = if best_step == last_step {
+            format!("the last weights, step {last_step}: the best validation score ({last:.3})")
+        } else {
+            format!(
+                "the last weights, step {last_step}: its validation score {last:.3} is within {:.0} % of the best ({best:.3} at step {best_step})",
+                super::config::OVERFIT_MARGIN * 100.0
+            )
+        };
+        (self.last(), why)
     }
 }
 
@@ -129,16 +162,18 @@ impl CropFocals {
 /// The loss targets of a batch: absolute poses of the first images then the second ones, and
 /// the relative poses. Quaternions are put on the w >= 0 hemisphere (q and -q are the same
 /// rotation; the loss compares components).
-pub fn targets(gpu: &Gpu, pairs: &[PairRecord]) -> Result<Targets<Tensor>> {
+pub fn targets(gpu: &Gpu, pairs: &[PairRecord], position_unit_m: f64) -> Result<Targets<Tensor>> {
     let hemi = |q: glam::DQuat| -> [f32; 4] { wxyz(crate::geometry::w_positive(q)).map(|x| x as f32) };
+    // Positions in the network's unit; the metre leaves the values exactly as they were.
+    let unit = |v: f64| if position_unit_m == 1.0 { v as f32 } else { (v / position_unit_m) as f32 };
     let (mut abs_c, mut abs_q, mut rel_t, mut rel_q) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for pose in pairs.iter().map(|p| &p.pose_a).chain(pairs.iter().map(|p| &p.pose_b)) {
-        abs_c.extend(pose.centre.to_array().map(|v| v as f32));
+        abs_c.extend(pose.centre.to_array().map(unit));
         abs_q.extend(hemi(pose.rotation));
     }
     for p in pairs {
         let (t, q) = p.relative();
-        rel_t.extend(t.to_array().map(|v| v as f32));
+        rel_t.extend(t.to_array().map(unit));
         rel_q.extend(hemi(q));
     }
     let (n, b) = (2 * pairs.len(), pairs.len());
@@ -473,13 +508,21 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
     let mut last_loss = f32::NAN;
     let mut last_saved = start;
     let mut first_step_seconds = None;
-    let stopped = |step: u64, progress: &mut Progress| {
+    let stopped = |step: u64, steps: u64, progress: &mut Progress| {
         progress.finish();
-        let stop = Error::Interrupted { run: run.0.clone(), step, steps: cfg.steps };
+        let stop = Error::Interrupted { run: run.0.clone(), step, steps };
         progress.log_only(&stop.to_string());
         stop
     };
-    for step in start..cfg.steps {
+    if let Some(length) = &cfg.length {
+        progress.println(&length.describe(cfg.steps, cfg.batch));
+    }
+    let mut timed_from = None;
+    // `cfg.steps` can shrink during the run (`check_budget`).
+    for step in start.. {
+        if step >= cfg.steps {
+            break;
+        }
         let t0 = Instant::now();
         let batch = loader.next().ok_or_else(|| Error::Training("the loader stopped early".into()))??;
         let lr = replicas.primary().opt.learning_rate();
@@ -488,7 +531,7 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         let losses = replicas.train_step(cfg.batch, step as u32, |gpu, range| {
             let images = share_images(&batch.images, cfg.batch, range.clone());
             let side = cfg.model.input;
-            Ok((Tensor::from_slice(gpu, &[2 * range.len(), 3, side, side], &images)?, targets(gpu, &labelled[range])?))
+            Ok((Tensor::from_slice(gpu, &[2 * range.len(), 3, side, side], &images)?, targets(gpu, &labelled[range], cfg.model.position_unit_m)?))
         });
         let losses = losses.map_err(|e| match e {
             Error::TooLarge { .. } => Error::Training(format!("{e}; try a smaller --batch")),
@@ -518,6 +561,17 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         let terms: serde_json::Map<String, serde_json::Value> = losses.terms.iter().map(|(n, v)| (n.clone(), serde_json::json!(v))).collect();
         append_line(&run.metrics(), &serde_json::json!({ "step": step, "loss": losses.total, "terms": terms, "lr": lr, "pairs_per_s": pairs_per_s, "seconds": dt }))?;
         let done = step + 1;
+        if done == start + 1 {
+            timed_from = Some(Instant::now());
+        }
+        if let Some(t) = timed_from.filter(|_| done == start + 1 + super::config::BUDGET_TIMED_STEPS) {
+            if let Some(cut) = check_budget(&mut cfg, done, t.elapsed().as_secs_f64(), started.elapsed().as_secs_f64()) {
+                replicas.set_schedule(cfg.optimizer.schedule);
+                progress.set_total(cfg.steps);
+                progress.println(&cut);
+                cfg.save(&run.config())?;
+            }
+        }
         progress.update(done, &format!("loss {:.3}  {pairs_per_s:.1} pairs/s", losses.total));
         if cfg.average.is_some_and(|a| a.takes(done)) {
             let snapshot = replicas.primary().model.params.iter().map(Tensor::to_vec).collect::<Result<Vec<_>>>()?;
@@ -562,16 +616,30 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
             last_saved = done;
         }
         if stop {
-            return Err(stopped(done, &mut progress));
+            return Err(stopped(done, cfg.steps, &mut progress));
         }
     }
     drop(training_loop);
     // A signal between the last step's check and the end of the section: still a stop
     // (the last step's checkpoint is written).
     if crate::interrupt::requested() {
-        return Err(stopped(cfg.steps, &mut progress));
+        return Err(stopped(cfg.steps, cfg.steps, &mut progress));
     }
     progress.finish();
+    // What the test will take, in the log, on the terminal and in config.json.
+    let kept = match cfg.test_checkpoint {
+        TestCheckpoint::Auto => run.kept_weights().1,
+        TestCheckpoint::Best => match best {
+            Some((score, step)) if run.best().exists() => format!("the best weights, step {step} (validation score {score:.3}; --test-checkpoint best)"),
+            _ => "the last weights (no validation; --test-checkpoint best)".into(),
+        },
+        TestCheckpoint::Last => format!("the last weights, step {} (--test-checkpoint last)", cfg.steps),
+        TestCheckpoint::Average if run.average().exists() => "the weight average (--test-checkpoint average)".into(),
+        TestCheckpoint::Average => "the last weights (no average was taken; --test-checkpoint average)".into(),
+    };
+    progress.println(&format!("kept for the test: {kept}"));
+    cfg.kept_weights = Some(kept);
+    cfg.save(&run.config())?;
     write_curves(run)?;
     let seconds = started.elapsed().as_secs_f64();
     let trained = cfg.steps.saturating_sub(start);
@@ -584,6 +652,41 @@ pub fn train(gpu: &Gpu, run: &RunDir, cfg: &TrainConfig, opts: &TrainOptions) ->
         final_loss: last_loss,
         best,
     })
+}
+
+/// Once `timed` seconds of the `BUDGET_TIMED_STEPS` steps after the first (the compile)
+/// have measured the speed, a run with a time budget (`RunLength::budget_s`) that would
+/// overrun it is cut to the steps that fit (never below its `min_steps`), its schedule
+/// keeping its share. Records the check in the config; returns the line saying what it
+/// decided when it cut the run.
+fn check_budget(cfg: &mut TrainConfig, done: u64, timed: f64, elapsed: f64) -> Option<String> {
+    let length = cfg.length.as_mut()?;
+    let budget = length.budget_s?;
+    if length.budget_checked.is_some() {
+        return None;
+    }
+    // Validations and checkpoints add a few percent to the steps' own time.
+    let per_step = timed / super::config::BUDGET_TIMED_STEPS as f64 * 1.05;
+    let projected = elapsed + per_step * cfg.steps.saturating_sub(done) as f64;
+    let speed = cfg.batch as f64 / per_step;
+    if projected <= budget {
+        length.budget_checked = Some(format!("at step {done}, {speed:.0} pairs/s: {:.0} min, within the budget", projected / 60.0));
+        return None;
+    }
+    let fit = done + ((budget - elapsed).max(0.0) / per_step) as u64;
+    let steps = fit.max(length.min_steps).min(cfg.steps);
+    length.budget_checked = Some(format!(
+        "at step {done}, {speed:.0} pairs/s: {} steps would take {:.0} min, over the {:.0} min budget: cut to {steps}",
+        cfg.steps,
+        projected / 60.0,
+        budget / 60.0
+    ));
+    if steps == cfg.steps {
+        return None;
+    }
+    let line = format!("{} ({:.1} passes)", length.budget_checked.clone().unwrap_or_default(), length.passes_of(steps, cfg.batch));
+    cfg.set_steps(steps);
+    Some(line)
 }
 
 /// The images of the pairs in `range` out of a batch of `pairs` pairs laid out as every
@@ -688,4 +791,85 @@ fn fresh_model(gpu: &Gpu, cfg: &TrainConfig) -> Result<(Model, Optimizer)> {
     }
     let opt = Optimizer::new(cfg.optimizer, model.specs.len());
     Ok((model, opt))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::config::{SceneSize, BUDGET_TIMED_STEPS, QUICK_CPU_BUDGET_S, QUICK_MIN_STEPS};
+    use crate::nn::googlenet::Variant;
+
+    fn large_scene() -> TrainConfig {
+        TrainConfig::quick_for_scene(Variant::RpNet, Path::new(""), true, SceneSize { train_pairs: 8700, median_baseline_m: 6.5 })
+    }
+
+    /// A run that would overrun its budget is cut to what fits at the speed measured, its
+    /// schedule keeping its thirds; one that fits is left alone; neither is cut twice nor
+    /// below the recipe's minimum; the check is recorded in the config.
+    #[test]
+    fn the_budget_cuts_a_run_that_would_overrun_it() {
+        let mut cfg = large_scene();
+        let steps = cfg.steps;
+        // 0.2 s a step (x1.05 for validations) from step 21, 30 s gone: (1500 - 30) / 0.21.
+        let line = check_budget(&mut cfg, 21, 20.0 * 0.2, 30.0).expect("cut");
+        let per_step = 20.0 * 0.2 / BUDGET_TIMED_STEPS as f64 * 1.05;
+        let fit = 21 + ((QUICK_CPU_BUDGET_S - 30.0) / per_step) as u64;
+        assert_eq!(cfg.steps, fit, "{line}");
+        assert!(cfg.steps < steps);
+        assert_eq!(cfg.optimizer.schedule.every, fit * (steps / 3) / steps);
+        assert!(line.contains(&format!("cut to {fit}")) && line.contains("pairs/s"), "{line}");
+        assert!(cfg.length.as_ref().unwrap().budget_checked.is_some());
+        assert!(check_budget(&mut cfg, 21, 20.0 * 10.0, 30.0).is_none(), "checked once");
+        assert_eq!(cfg.steps, fit);
+
+        // Fast enough: left as it was, the check recorded.
+        let mut cfg = large_scene();
+        assert!(check_budget(&mut cfg, 21, 20.0 * 0.01, 5.0).is_none());
+        assert_eq!(cfg.steps, steps);
+        assert!(cfg.length.as_ref().unwrap().budget_checked.as_ref().unwrap().contains("within the budget"));
+
+        // Very slow: never below the minimum.
+        let mut cfg = large_scene();
+        check_budget(&mut cfg, 21, 20.0 * 50.0, 30.0);
+        assert_eq!(cfg.steps, QUICK_MIN_STEPS);
+
+        // No budget (a GPU, or --time-budget 0): nothing to check.
+        let mut cfg = TrainConfig::quick_for_scene(Variant::RpNet, Path::new(""), false, SceneSize { train_pairs: 8700, median_baseline_m: 6.5 });
+        assert!(check_budget(&mut cfg, 21, 20.0 * 50.0, 30.0).is_none());
+        assert!(cfg.length.unwrap().budget_checked.is_none());
+    }
+
+    /// `auto` keeps the last weights unless the last validation lies more than the margin
+    /// above the best, and says why.
+    #[test]
+    fn auto_keeps_the_last_weights_unless_validation_says_the_run_overfit() {
+        let dir = std::env::temp_dir().join(format!("rpnet-kept-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let run = RunDir(dir.clone());
+        let (kept, why) = run.kept_weights();
+        assert_eq!(kept, run.last());
+        assert!(why.contains("no validation"), "{why}");
+        let write = |scores: &[f64]| {
+            let text: String = scores.iter().enumerate().map(|(i, s)| format!("{{\"step\":{},\"steps\":{},\"score\":{s}}}\n", i * 100 + 99, i * 100 + 100)).collect();
+            std::fs::write(run.validation(), text).unwrap();
+        };
+        std::fs::write(run.best(), b"x").unwrap();
+        write(&[1.5, 1.0, 1.1]);
+        let (kept, why) = run.kept_weights();
+        assert_eq!(kept, run.last(), "{why}");
+        assert!(why.contains("within 15 %") && why.contains("step 300"), "{why}");
+        write(&[1.5, 1.0, 1.2]);
+        let (kept, why) = run.kept_weights();
+        assert_eq!(kept, run.best(), "{why}");
+        assert!(why.contains("step 200") && why.contains("20 % above"), "{why}");
+        assert_eq!(run.final_checkpoint(TestCheckpoint::Auto), run.best());
+        write(&[1.5, 1.0, 0.9]);
+        assert!(run.kept_weights().1.contains("the best validation score"));
+        // Without best.safetensors the last is all there is.
+        std::fs::remove_file(run.best()).unwrap();
+        write(&[1.5, 1.0, 1.2]);
+        assert_eq!(run.kept_weights().0, run.last());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

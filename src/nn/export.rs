@@ -98,6 +98,16 @@ impl Emitter<'_> {
     }
 
     /// Names `v` as the graph output `name`.
+    /// Positions in the network's unit (`ModelConfig::position_unit_m`) as metres: a Mul
+    /// node, none where the unit is the metre.
+    fn in_metres(&mut self, x: &Value, unit: f64) -> Value {
+        if unit == 1.0 {
+            return x.clone();
+        }
+        let k = self.float_const(vec![1], vec![unit as f32]);
+        self.node("Mul", &[&x.name, &k], vec![], x.shape.clone())
+    }
+
     fn output(&mut self, v: &Value, name: &str) {
         self.nodes.push(Node { op: "Identity", inputs: vec![v.name.clone()], outputs: vec![name.into()], attrs: vec![] });
     }
@@ -284,7 +294,8 @@ pub fn export(m: &Exportable, kind: GraphKind) -> Result<Vec<u8>> {
             let hs = heads(&mut e, cfg, &x, 0)?;
             let main = hs.last().expect("the main head comes last");
             let q = e.unit_quaternions(&main.wpqr);
-            e.output(&main.xyz, "position");
+            let position = e.in_metres(&main.xyz, cfg.position_unit_m);
+            e.output(&position, "position");
             e.output(&q, "rotation");
             (
                 vec![("image".to_string(), vec![None, Some(3), Some(crop), Some(crop)])],
@@ -310,6 +321,7 @@ pub fn export(m: &Exportable, kind: GraphKind) -> Result<Vec<u8>> {
                 let (t, q) = e.relative_pose(&ca, &qa, &cb, &qb)?;
                 (t, e.unit_quaternions(&q))
             };
+            let t = e.in_metres(&t, cfg.position_unit_m);
             e.output(&t, "translation");
             e.output(&q, "rotation");
             (

@@ -87,6 +87,21 @@ pub struct ModelConfig {
     pub dropout: bool,
     pub fc_form: FcForm,
     pub weights: LossWeights,
+    /// The length, in metres, of one unit of the network's position outputs: the loss
+    /// compares positions and translations divided by it, and every reader of a
+    /// prediction multiplies them back (`experiment::evaluate::predict_relative`, the ONNX
+    /// graph). 1 (metres) unless the recipe sets it from the scene's scale. Older configs
+    /// lack it: 1.
+    #[serde(default = "metre", skip_serializing_if = "is_metre")]
+    pub position_unit_m: f64,
+}
+
+fn metre() -> f64 {
+    1.0
+}
+
+fn is_metre(v: &f64) -> bool {
+    *v == 1.0
 }
 
 impl ModelConfig {
@@ -98,7 +113,7 @@ impl ModelConfig {
             Variant::RpNetPlus => LossWeights { aux: 0.3, rel_t: 10.0, rel_q: 100.0, abs_t: 1.0, abs_q: 1.0 },
             Variant::RpNetFc => LossWeights { aux: 0.0, rel_t: 1.0, rel_q: 10.0, abs_t: 0.0, abs_q: 0.0 },
         };
-        ModelConfig { variant, input: 224, width: 1.0, aux_heads: variant != Variant::RpNetFc, dropout: true, fc_form: FcForm::Paper, weights }
+        ModelConfig { variant, input: 224, width: 1.0, aux_heads: variant != Variant::RpNetFc, dropout: true, fc_form: FcForm::Paper, weights, position_unit_m: 1.0 }
     }
 
     /// A small network for tests and a quick demo on a CPU adapter.

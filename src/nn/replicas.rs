@@ -103,6 +103,14 @@ impl Replicas {
         &self.replicas
     }
 
+    /// A new learning-rate schedule for every replica's optimiser (a run whose budget
+    /// shortened it keeps its cuts at their share of the run).
+    pub fn set_schedule(&mut self, schedule: crate::nn::optim::StepSchedule) {
+        for r in &mut self.replicas {
+            r.opt.config.schedule = schedule;
+        }
+    }
+
     /// One training step on a batch of `pairs` pairs. `inputs(gpu, range)` builds the images
     /// and targets of the pairs in `range` on `gpu` (each replica's share, on its device).
     pub fn train_step<F>(&mut self, pairs: usize, seed: u32, inputs: F) -> Result<StepLosses>

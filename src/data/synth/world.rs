@@ -269,9 +269,12 @@ impl World {
         let ground_z = if ground_z.is_finite() { ground_z } else { 0.0 };
         let mut cells: Vec<((i64, i64), usize)> = counts.into_iter().collect();
         cells.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
-        let (lo, hi) = cells.iter().take(48).fold((i64::MAX, i64::MIN), |(lo, hi), ((cx, _), _)| (lo.min(*cx), hi.max(*cx)));
+        // The 48 most looked-at cells hold buildings (ShopFacade's 334 frames); a larger
+        // scene's cameras look at more places, so a building for every 7 frames beyond.
+        let buildings_wanted = 48.max(finite.len() / 7);
+        let (lo, hi) = cells.iter().take(buildings_wanted).fold((i64::MAX, i64::MIN), |(lo, hi), ((cx, _), _)| (lo.min(*cx), hi.max(*cx)));
         let mut buildings = Vec::new();
-        for (rank, ((cx, cy), _)) in cells.into_iter().take(48).enumerate() {
+        for (rank, ((cx, cy), _)) in cells.into_iter().take(buildings_wanted).enumerate() {
             let (x0, y0) = (cx as f64 * cell + 0.5, cy as f64 * cell + 0.5);
             let (min, max) = (DVec3::new(x0, y0, ground_z), DVec3::new(x0 + cell - 1.0, y0 + cell - 1.0, ground_z + 6.0 + 12.0 * rng.unit()));
             let clear = finite.iter().all(|p| {
