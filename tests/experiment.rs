@@ -188,6 +188,10 @@ fn train_resume_eval_predict_report() {
         assert!(exported > 50, "{exported}");
         let crop: usize = meta["crop"].parse().unwrap();
         assert!(outline.initializers.iter().any(|i| i.shape == [1, 3, crop, crop]), "the mean image's crop is in the graph");
+        // The quick recipe's positions are in units of the scene's scale: the graph turns
+        // them back into metres.
+        let unit = config["model"]["position_unit_m"].as_f64().expect("the tiny scene's unit is not the metre");
+        assert!(outline.initializers.iter().any(|i| i.shape == [1] && i.data == [unit as f32]), "{graph}: no factor {unit} back to metres");
     }
     let (code, _, err) = run(&["export", "--checkpoint", ckpt.to_str().unwrap(), "--out", dir.join("x.txt").to_str().unwrap()]);
     assert_eq!(code, 2, "{err}");
@@ -769,4 +773,57 @@ fn the_experiment_command_compares_every_variant_with_the_keypoints() {
     assert_eq!((stamp("rpnet/test_results.json"), stamp("baseline_surf_full_test_results.json")), before);
     // Work found done is no stage of this run's.
     assert_eq!(stage_names(&out), ["comparison"]);
+}
+
+/// `train --scene S --quick` sizes its length to the scene: `--passes` passes over the
+/// training pairs, cut by `--time-budget` once 20 steps past the first have been timed,
+/// the schedule keeping its thirds; the length, the cut and the weights kept are in the
+/// log and config.json; positions are in units of the scene's median training baseline
+/// over the built-in street's.
+#[test]
+fn the_quick_recipe_sizes_itself_to_the_scene_and_its_budget() {
+    let dir = scratch("sized");
+    let run_dir = dir.join("run");
+    let r = run_dir.to_str().unwrap();
+    let pairs = rpnet_gpu::data::scene_pairs::ScenePairs::load(scene(), 1).unwrap();
+    let args = |passes: &str, budget: &str| -> Vec<String> {
+        ["train", "--scene", scene().to_str().unwrap(), "--quick", "--input", "48", "--width", "0.0625", "--batch", "2", "--passes", passes, "--time-budget", budget, "--run", r, "--quiet", "--no-eval", "--replicas", "1"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    };
+    // A multiple of 1/4, so the steps it makes are exact.
+    let passes = (50.0 / pairs.train.len() as f64 * 4.0).ceil() / 4.0;
+    let asked = (passes * pairs.train.len() as f64 / 2.0).ceil() as u64;
+    assert!(asked > 22, "the test needs more than 21 steps ({asked})");
+    // A budget no run can keep (0.6 s): cut to the 21 steps already timed.
+    let a = args(&format!("{passes}"), "0.01");
+    let (code, out, err) = run(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(code, 0, "{out}{err}");
+    let config: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["steps"], 21, "{config}");
+    assert_eq!(config["length"]["train_pairs"], pairs.train.len(), "{config}");
+    let checked = config["length"]["budget_checked"].as_str().unwrap();
+    assert!(checked.contains(&format!("{asked} steps would take")) && checked.contains("cut to 21"), "{checked}");
+    assert_eq!(config["optimizer"]["schedule"]["every"], 21 * (asked / 3) / asked, "{config}");
+    assert_eq!(metrics_steps(&run_dir), (0..21).collect::<Vec<_>>());
+    let log = std::fs::read_to_string(run_dir.join("train.log")).unwrap();
+    assert!(log.contains(&format!("length: {asked} steps of 2 pairs")), "{log}");
+    assert!(log.contains("cut to 21") && log.contains("kept for the test: "), "{log}");
+    assert!(config["kept_weights"].as_str().unwrap().starts_with("the "), "{config}");
+    let median = rpnet_gpu::data::pairs::pair_stats(&pairs.train).unwrap().median_length;
+    let unit = config["model"]["position_unit_m"].as_f64().unwrap();
+    assert_eq!(unit, rpnet_gpu::experiment::config::scene_position_unit(median), "{config}");
+    assert!((unit - median / rpnet_gpu::experiment::config::REFERENCE_BASELINE_M).abs() < 1e-3);
+    // No budget (0): the passes asked for, and the rule's schedule.
+    std::fs::remove_dir_all(&run_dir).unwrap();
+    let a = args(&format!("{passes}"), "0");
+    let (code, out, err) = run(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(code, 0, "{out}{err}");
+    let config: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["steps"], asked, "{config}");
+    assert!(config["length"]["budget_s"].is_null(), "{config}");
+    // --steps is a length of the user's: no passes, no budget; --passes with it is refused.
+    let (code, _, err) = run(&["train", "--scene", scene().to_str().unwrap(), "--quick", "--steps", "3", "--passes", "2", "--run", dir.join("x").to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
 }
