@@ -338,14 +338,14 @@ impl TrainArgs {
             cfg.length = None;
         }
         if let Some(passes) = self.passes {
-            let length = cfg.length.get_or_insert(crate_length(train_pairs));
+            let length = cfg.length.get_or_insert(length_for(train_pairs));
             (length.passes, length.min_steps, length.train_pairs) = (passes, 1, train_pairs);
         }
         if let Some(minutes) = self.time_budget {
             if minutes < 0.0 {
                 return Err(usage(format!("--time-budget {minutes} must be 0 (none) or a number of minutes")));
             }
-            let length = cfg.length.get_or_insert(crate_length(train_pairs));
+            let length = cfg.length.get_or_insert(length_for(train_pairs));
             length.budget_s = (minutes > 0.0).then_some(minutes * 60.0);
         }
         if let Some(length) = &cfg.length {
@@ -592,7 +592,7 @@ fn builtin_comparison(eval: Evaluation, cfg: &TrainConfig, run: &RunDir, json: &
 
 /// A length of `train_pairs` pairs for a config that had none (the authors' settings
 /// given --passes or --time-budget): the steps its epochs give, no minimum.
-fn crate_length(train_pairs: usize) -> RunLength {
+fn length_for(train_pairs: usize) -> RunLength {
     RunLength { passes: 1.0, train_pairs, min_steps: 1, budget_s: None, budget_checked: None }
 }
 

@@ -75,7 +75,8 @@ pub fn unfinished_run(runs: &Path, stem: &str, cfg: &TrainConfig) -> Option<(Run
     let scene = std::fs::canonicalize(&cfg.scene).ok()?;
     let fingerprint = crate::data::fingerprint::scene(&scene).ok()?;
     let pairs = crate::data::scene_pairs::ScenePairs::load(&scene, cfg.pair_seed).ok()?.fingerprint();
-    let wanted = TrainConfig { scene, scene_fingerprint: Some(fingerprint), pairs_fingerprint: None, history: Vec::new(), steps: 0, ..cfg.clone() };
+    // What a run records as it goes (its history, the weights it kept) is not a setting.
+    let wanted = TrainConfig { scene, scene_fingerprint: Some(fingerprint), pairs_fingerprint: None, history: Vec::new(), steps: 0, kept_weights: None, ..cfg.clone() };
     let mut candidates: Vec<(u64, RunDir)> = std::fs::read_dir(runs)
         .ok()?
         .flatten()
@@ -92,7 +93,7 @@ pub fn unfinished_run(runs: &Path, stem: &str, cfg: &TrainConfig) -> Option<(Run
         if saved.pairs_fingerprint.as_ref().is_some_and(|fp| *fp != pairs) {
             return None;
         }
-        if (TrainConfig { history: Vec::new(), steps: 0, pairs_fingerprint: None, ..saved } != wanted) || run.0.join("comparison").join("comparison.json").exists() {
+        if (TrainConfig { history: Vec::new(), steps: 0, pairs_fingerprint: None, kept_weights: None, ..saved } != wanted) || run.0.join("comparison").join("comparison.json").exists() {
             return None;
         }
         // No checkpoint: stopped in its first step (it starts again in its folder).
